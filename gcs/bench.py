@@ -1,0 +1,174 @@
+"""``gcs bench core``: how fast the controller, the plant and the simulator run.
+
+Figures are medians and 99th percentiles, not single timings: these machines are shared.
+The same run measures the alternatives side by side: the compiled kernels called from
+Python, the whole loop compiled, and the same source interpreted (``NUMBA_DISABLE_JIT=1``,
+in a child process), which is what a straightforward pure-Python simulator costs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["bench_core", "format_core"]
+
+
+def _per_call_us(fn: Any, calls: int) -> dict[str, float]:
+    """Median and p99 of single calls, µs, with the timer's own cost removed."""
+    clock = time.perf_counter_ns
+    overhead = np.empty(2000)
+    for i in range(overhead.size):
+        a = clock()
+        overhead[i] = clock() - a
+    base = float(np.median(overhead))
+    samples = np.empty(calls)
+    for i in range(calls):
+        a = clock()
+        fn()
+        samples[i] = clock() - a
+    samples = np.maximum(samples - base, 0.0) / 1e3
+    return {"median_us": float(np.median(samples)), "p99_us": float(np.percentile(samples, 99))}
+
+
+def _controller_figures(calls: int) -> dict[str, dict[str, float]]:
+    from gcs.core.controller import KernelController
+
+    est = np.zeros(12)
+    est[0:3] = (0.51, 0.02, 0.99)
+    est[3:6] = (0.01, 0.3, 0.0)
+    ref = np.zeros(12)
+    ref[0:3] = (0.5, 0.0, 1.0)
+    ref[4] = 0.314
+    out = {}
+    for name in ("smc", "smc-pid", "pid"):
+        c = KernelController(name)
+        c.step(est, ref)
+        out[name] = _per_call_us(lambda c=c: c.step(est, ref), calls)
+    return out
+
+
+def _plant_figures(calls: int) -> dict[str, dict[str, float]]:
+    from gcs.sim.plant import SimPlant
+
+    cmd = np.array([0.01, 0.02, 0.0, 4.9, 0.0])
+    out = {}
+    for model in ("autopilot", "identified", "full"):
+        plant = SimPlant(model, ground=False)
+        plant.reset(np.array([0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]))
+        plant.step(cmd, 1 / 120)
+        out[model] = _per_call_us(lambda p=plant: p.step(cmd, 1 / 120), calls)
+    return out
+
+
+def _sim_speed(engine: str, repeats: int, duration: float | None = None) -> dict[str, float]:
+    from gcs.core.trajectories import Circle
+    from gcs.sim.runner import Scenario, simulate
+
+    scenario = Scenario(name="circle", trajectory=Circle(), duration=duration)
+    simulate(Scenario(name="warm", trajectory=Circle(), duration=1.0), engine=engine)  # type: ignore[arg-type]
+    ratios = []
+    for _ in range(repeats):
+        r = simulate(scenario, engine=engine)  # type: ignore[arg-type]
+        ratios.append(scenario.flight_time / r.wall_seconds)
+    return {
+        "median_x_real_time": float(np.median(ratios)),
+        "min_x_real_time": float(np.min(ratios)),
+        "sim_seconds": scenario.flight_time,
+        "repeats": repeats,
+    }
+
+
+def _interpreted(quick: bool) -> dict[str, Any]:
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    cmd = [sys.executable, "-m", "gcs.bench", "--interpreted-worker"]
+    if quick:
+        cmd.append("--quick")
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
+    if done.returncode != 0:
+        return {"error": done.stderr.strip().splitlines()[-1] if done.stderr else "failed"}
+    parsed: dict[str, Any] = json.loads(done.stdout)
+    return parsed
+
+
+def bench_core(*, quick: bool = False, interpreted: bool = True) -> dict[str, Any]:
+    """Runs the core benchmark; returns the figures (see :func:`format_core`)."""
+    calls = 2000 if quick else 20000
+    figures: dict[str, Any] = {
+        "controller_step": _controller_figures(calls),
+        "plant_tick": _plant_figures(calls),
+        "sim_circle": {
+            "compiled_loop": _sim_speed("compiled", 3 if quick else 7),
+            "python_loop": _sim_speed("python", 1 if quick else 3),
+        },
+    }
+    if interpreted:
+        figures["interpreted"] = _interpreted(quick)
+    return figures
+
+
+def format_core(f: dict[str, Any]) -> str:
+    """The benchmark as a readable table."""
+    lines = ["controller step (Python call into the compiled kernel), µs: median / p99"]
+    for name, v in f["controller_step"].items():
+        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (target ≤ 3)")
+    lines.append("plant tick (RK4, 10 sub-steps, Python call), µs: median / p99")
+    for name, v in f["plant_tick"].items():
+        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}")
+    lines.append("default circle (smc, autopilot plant, 30 s), simulated s per wall s:")
+    for name, v in f["sim_circle"].items():
+        lines.append(
+            f"  {name:<14} median {v['median_x_real_time']:8.0f}x  min "
+            f"{v['min_x_real_time']:8.0f}x  over {v['repeats']} runs   (target ≥ 1000x)"
+        )
+    interp = f.get("interpreted")
+    if interp:
+        if "error" in interp:
+            lines.append(f"interpreted (NUMBA_DISABLE_JIT=1): failed: {interp['error']}")
+        else:
+            lines.append("same code interpreted (NUMBA_DISABLE_JIT=1), for comparison:")
+            lines.append(
+                f"  smc step   {interp['controller_step_us']['median_us']:7.2f} µs median; "
+                f"autopilot tick {interp['plant_tick_us']['median_us']:8.2f} µs median; "
+                f"circle {interp['x_real_time']:6.1f}x real time"
+            )
+    return "\n".join(lines)
+
+
+def _interpreted_worker(quick: bool) -> None:
+    from gcs.core.controller import KernelController
+    from gcs.core.trajectories import Circle
+    from gcs.sim.plant import SimPlant
+    from gcs.sim.runner import Scenario, simulate
+
+    calls = 300 if quick else 3000
+    c = KernelController("smc")
+    est = np.zeros(12)
+    est[2] = 0.99
+    ref = np.zeros(12)
+    ref[2] = 1.0
+    plant = SimPlant("autopilot", ground=False)
+    plant.reset(np.array([0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]))
+    cmd = np.array([0.01, 0.02, 0.0, 4.9, 0.0])
+    scenario = Scenario(name="circle", trajectory=Circle(), duration=1.0 if quick else 3.0)
+    r = simulate(scenario, engine="compiled")
+    print(
+        json.dumps(
+            {
+                "controller_step_us": _per_call_us(lambda: c.step(est, ref), calls),
+                "plant_tick_us": _per_call_us(lambda: plant.step(cmd, 1 / 120), calls // 10),
+                "x_real_time": scenario.flight_time / r.wall_seconds,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    if "--interpreted-worker" in sys.argv:
+        _interpreted_worker("--quick" in sys.argv)

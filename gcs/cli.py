@@ -1,0 +1,284 @@
+"""The ``gcs`` command line. Every mistake ends in one line naming what is wrong, exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = ["main"]
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A mistake in what the user asked for; printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def _whole(lo: int, hi: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be a whole number in [{lo}, {hi}], got {text!r}"
+            ) from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    return parse
+
+
+def _vector3(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"must be X,Y,Z (three numbers), got {text!r}")
+    x, y, z = (_finite_float(p) for p in parts)
+    return (x, y, z)
+
+
+def _read_text(path: str, what: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{what} {path!r}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{what} {path!r}: cannot read ({exc.__class__.__name__})") from None
+
+
+def _sim_parser() -> _Parser:
+    from gcs.sim.scenarios import SCENARIO_NAMES
+
+    p = _Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
+    p.add_argument("scenario", choices=SCENARIO_NAMES)
+    p.add_argument("--duration", type=_finite_float, help="run length, s")
+    p.add_argument("--radius", type=_finite_float, default=0.5, help="circle radius, m")
+    p.add_argument("--period", type=_finite_float, default=10.0, help="time per lap, s")
+    p.add_argument("--height", type=_finite_float, default=1.0, help="hover height, m")
+    p.add_argument("--laps", type=_whole(1, 1000), default=3)
+    p.add_argument("--step-x", type=_finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-y", type=_finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-z", type=_finite_float, default=0.0, help="step offset, m")
+    p.add_argument("--waypoints", help="waypoint file (.toml, .json or .csv)")
+    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    p.add_argument("--plant", choices=("autopilot", "identified", "full"), default="autopilot")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a gain (lambda_x ... epsilon, kp_xy ...) or option (xy_drag, z_drag, "
+        "tilt_max_deg, thrust_min, thrust_max)",
+    )
+    p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
+    p.add_argument("--noise-mm", type=_finite_float, default=0.3)
+    p.add_argument("--noise-mrad", type=_finite_float, default=0.3)
+    p.add_argument("--seed", type=_whole(0, 2**63 - 1), default=0)
+    p.add_argument("--latency-ticks", type=_whole(0, 120), default=0)
+    p.add_argument("--dropout", type=_finite_float, default=0.0, help="mocap drop probability")
+    p.add_argument(
+        "--wind",
+        type=_vector3,
+        default=(0.0, 0.0, 0.0),
+        metavar="X,Y,Z",
+        help="constant world-frame force, N",
+    )
+    p.add_argument(
+        "--eval-from",
+        type=_finite_float,
+        default=0.2,
+        help="start of the metrics window, fraction of the run",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--csv", metavar="FILE")
+    return p
+
+
+def _waypoint_trajectory(path: str) -> Any:
+    from gcs.core.trajectories import parse_waypoints
+
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in ("toml", "json", "csv"):
+        raise UsageError(f"--waypoints {path!r}: the file must end in .toml, .json or .csv")
+    return parse_waypoints(_read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
+
+
+def _progress_printer() -> Any:
+    if not sys.stderr.isatty():
+        return None
+
+    def show(fraction: float) -> None:
+        bar = "#" * int(30 * fraction)
+        end = "\n" if fraction >= 1.0 else ""
+        sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %{end}")
+        sys.stderr.flush()
+
+    return show
+
+
+def _cmd_sim(argv: Sequence[str]) -> int:
+    if argv and argv[0] == "compare":
+        return _cmd_compare(argv[1:])
+    args = _sim_parser().parse_args(argv)
+    from gcs.core.estimator import MocapNoise
+    from gcs.sim.report import summary_table, write_csv, write_plot
+    from gcs.sim.runner import Scenario, simulate
+    from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
+    from gcs.sim.settings import ControllerSettings, parse_assignments, settings_from_toml
+
+    settings = ControllerSettings()
+    if args.gains:
+        settings = settings_from_toml(_read_text(args.gains, "--gains"))
+    settings = settings.apply(parse_assignments(args.set))
+    if args.scenario == "waypoints":
+        if not args.waypoints:
+            raise UsageError("gcs sim waypoints: needs --waypoints FILE")
+        trajectory = _waypoint_trajectory(args.waypoints)
+    else:
+        if args.waypoints:
+            raise UsageError("--waypoints only goes with the waypoints scenario")
+        trajectory = build_trajectory(
+            args.scenario,
+            TrajectoryArgs(
+                duration=args.duration,
+                radius=args.radius,
+                period=args.period,
+                height=args.height,
+                laps=args.laps,
+                step=(args.step_x, args.step_y, args.step_z),
+            ),
+        )
+    if args.duration is not None and not 0.0 < args.duration <= 86400.0:
+        raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
+    if not 0.0 <= args.eval_from < 1.0:
+        raise UsageError(f"--eval-from must be in [0, 1), got {args.eval_from:g}")
+    from gcs.sim.plant import parse_wind
+
+    parse_wind(args.wind)
+    scenario = Scenario(
+        name=args.scenario,
+        trajectory=trajectory,
+        duration=args.duration,
+        controller=args.controller,
+        gains=settings.gains,
+        pid_gains=settings.pid_gains,
+        options=settings.options,
+        plant=args.plant,
+        mocap=MocapNoise(
+            position_mm=args.noise_mm,
+            angle_mrad=args.noise_mrad,
+            latency_ticks=args.latency_ticks,
+            dropout=args.dropout,
+        ),
+        wind=args.wind,
+        seed=args.seed,
+        eval_from=args.eval_from,
+    )
+    progress = _progress_printer() if scenario.flight_time > 600 else None
+    result = simulate(scenario, progress=progress)
+    summary = result.summary()
+    if args.scenario == "step":
+        summary.update(result.step_response())
+    summary["settings"] = scenario.settings()
+    if args.csv:
+        try:
+            write_csv(result, Path(args.csv))
+        except OSError as exc:
+            raise UsageError(f"--csv {args.csv!r}: cannot write ({exc.strerror})") from None
+    if args.plot:
+        try:
+            write_plot(result, Path(args.plot))
+        except OSError as exc:
+            raise UsageError(f"--plot {args.plot!r}: cannot write ({exc.strerror})") from None
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        print(summary_table(summary))
+    return 0
+
+
+def _cmd_compare(argv: Sequence[str]) -> int:
+    p = _Parser(prog="gcs sim compare", description="The paper's scenarios under each controller.")
+    p.add_argument("--seed", type=_whole(0, 2**63 - 1), default=0)
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    from gcs.sim.compare import run_compare
+    from gcs.sim.report import compare_table
+
+    rows = run_compare(seed=args.seed)
+    if args.json:
+        print(json.dumps({"rows": rows}, allow_nan=False))
+    else:
+        print(compare_table(rows))
+    return 0
+
+
+def _cmd_bench(argv: Sequence[str]) -> int:
+    p = _Parser(prog="gcs bench", description="Benchmarks that print their figures.")
+    p.add_argument("what", choices=("core",))
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
+    p.add_argument(
+        "--no-interpreted",
+        action="store_true",
+        help="skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
+    )
+    args = p.parse_args(argv)
+    from gcs.bench import bench_core, format_core
+
+    figures = bench_core(quick=args.quick, interpreted=not args.no_interpreted)
+    print(json.dumps(figures) if args.json else format_core(figures))
+    return 0
+
+
+COMMANDS = {"sim": _cmd_sim, "bench": _cmd_bench}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``gcs`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(
+            "usage: gcs {sim,bench} ...\n\n"
+            "  sim SCENARIO [options]   fly a scenario headless (gcs sim --help)\n"
+            "  sim compare              the paper's scenarios under each controller\n"
+            "  bench core               controller, plant and simulator speed"
+        )
+        return 0 if argv else EXIT_USAGE
+    command = COMMANDS.get(argv[0])
+    try:
+        if command is None:
+            raise UsageError(f"unknown command {argv[0]!r}; choose from {', '.join(COMMANDS)}")
+        return command(argv[1:])
+    except (UsageError, ValueError) as exc:
+        message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        print(f"gcs: error: {message}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("gcs: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,321 @@
+"""The sliding-mode controller of the paper (eqs 14–18, exact inversion for eqs 19–20).
+
+Per axis q ∈ {x, y, z, ψ} with error q̃ = q − q_d (ψ̃ wrapped to [−π, π)):
+
+* eq 14, the sliding surface: s_q = dq̃/dt + λ_q q̃;
+* the smoothed switching function sat(s) = s/(|s| + ε);
+* the acceleration demand q̈_d − λ_q dq̃/dt − σ_q sat(s_q) (+ drag), which makes
+  ṡ = −σ sat(s) on the model and so V = ½s² decrease outside the boundary layer;
+* eq 15 turns the z demand into thrust u1 (clipped), eqs 17–18 the x and y demands into
+  u_x, u_y with the *clipped* u1, and the exact inversion of
+  u_x = CφSθCψ + SφSψ, u_y = CφSθSψ − SφCψ (erratum 5) gives φd and θd;
+* eq 16 gives the yaw torque u4; a rate autopilot gets the rate that puts ψ on its
+  surface, ψ̇d − λψ ψ̃.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.core._jit import kernel
+from gcs.core._validate import check_range
+
+__all__ = [
+    "XY_DRAG_MODES",
+    "SlidingModeGains",
+    "SmcOptions",
+    "attitude_from_acceleration",
+    "sat",
+    "sliding_axis",
+    "smc_step",
+    "thrust_from_acceleration",
+    "wrap_angle",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+GAIN_NAMES = (
+    "lambda_x",
+    "lambda_y",
+    "lambda_z",
+    "lambda_psi",
+    "sigma_x",
+    "sigma_y",
+    "sigma_z",
+    "sigma_psi",
+    "epsilon",
+)
+LAMBDA_MAX = 1000.0
+SIGMA_MAX = 1000.0
+EPSILON_MAX = 100.0
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SlidingModeGains:
+    """Sliding-mode gains by their paper names (defaults: Table I).
+
+    Attributes:
+        lambda_x: λx, slope of the x sliding surface, 1/s.
+        lambda_y: λy, 1/s.
+        lambda_z: λz, 1/s.
+        lambda_psi: λψ, 1/s.
+        sigma_x: σx, switching gain, m/s^2.
+        sigma_y: σy, m/s^2.
+        sigma_z: σz, m/s^2.
+        sigma_psi: σψ, rad/s^2.
+        epsilon: ε, smoothing of sign(s) ≈ s/(|s|+ε), in the units of s.
+    """
+
+    lambda_x: float = 2.0
+    lambda_y: float = 2.0
+    lambda_z: float = 10.0
+    lambda_psi: float = 2.0
+    sigma_x: float = 1.5
+    sigma_y: float = 1.5
+    sigma_z: float = 1.0
+    sigma_psi: float = 1.5
+    epsilon: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in GAIN_NAMES[:4]:
+            check_range("gain", name, getattr(self, name), lo=0.0, hi=LAMBDA_MAX, lo_open=True)
+        for name in GAIN_NAMES[4:8]:
+            check_range("gain", name, getattr(self, name), lo=0.0, hi=SIGMA_MAX)
+        check_range("gain", "epsilon", self.epsilon, lo=0.0, hi=EPSILON_MAX, lo_open=True)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The gain names in the paper's order."""
+        return GAIN_NAMES
+
+    def replace(self, changes: Mapping[str, Any]) -> SlidingModeGains:
+        """Returns a copy with ``changes`` applied together (all or none)."""
+        unknown = sorted(set(changes) - set(GAIN_NAMES))
+        if unknown:
+            raise ValueError(f"gain {unknown[0]!r} is unknown; allowed: {', '.join(GAIN_NAMES)}")
+        return dataclasses.replace(self, **dict(changes))
+
+    def as_dict(self) -> dict[str, float]:
+        """Every gain by its paper name."""
+        return {name: float(getattr(self, name)) for name in GAIN_NAMES}
+
+    def to_array(self) -> FloatArray:
+        """Packed for the kernels, in the paper's order."""
+        return np.array([getattr(self, name) for name in GAIN_NAMES], dtype=np.float64)
+
+
+XY_DRAG_MODES = {"off": 0, "per_mass": 1, "printed": 2}
+XyDrag = Literal["off", "per_mass", "printed"]
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SmcOptions:
+    """Choices the paper leaves open or prints ambiguously (design.md, errata 3, 4, 6).
+
+    Attributes:
+        xy_drag: Drag compensation in eqs 17–18: ``per_mass`` adds Kft·ẋ/m (the
+            dimensionally consistent reading, default), ``printed`` adds Kft·ẋ as
+            printed, ``off`` adds nothing.
+        z_drag: Whether eq 15 gets the Kftz·ż/m term it lacks in the paper.
+        tilt_max_deg: Limit on each of φd and θd, degrees, in (0, 80].
+        thrust_min: Lower thrust limit as a multiple of m·g.
+        thrust_max: Upper thrust limit as a multiple of m·g.
+    """
+
+    xy_drag: XyDrag = "per_mass"
+    z_drag: bool = False
+    tilt_max_deg: float = 30.0
+    thrust_min: float = 0.1
+    thrust_max: float = 2.5
+
+    def __post_init__(self) -> None:
+        if self.xy_drag not in XY_DRAG_MODES:
+            raise ValueError(
+                f"option xy_drag must be one of {', '.join(XY_DRAG_MODES)}, got {self.xy_drag!r}"
+            )
+        if not isinstance(self.z_drag, bool):
+            raise ValueError(f"option z_drag must be true or false, got {self.z_drag!r}")
+        check_range("option", "tilt_max_deg", self.tilt_max_deg, lo=0.0, hi=80.0, lo_open=True)
+        check_range("option", "thrust_min", self.thrust_min, lo=0.0, hi=1.0, hi_open=True)
+        check_range("option", "thrust_max", self.thrust_max, lo=1.0, hi=10.0, lo_open=True)
+
+    def to_array(self) -> FloatArray:
+        """Packed for the kernels: [xy_drag, z_drag, tilt_max rad, thrust_min, thrust_max]."""
+        return np.array(
+            [
+                XY_DRAG_MODES[self.xy_drag],
+                1.0 if self.z_drag else 0.0,
+                math.radians(self.tilt_max_deg),
+                self.thrust_min,
+                self.thrust_max,
+            ],
+            dtype=np.float64,
+        )
+
+
+# Below this, 1/(cos φ cos θ) in eq 15 would ask for huge thrust from a badly tilted
+# estimate; cos(60°)² bounds the compensation at 4x (the thrust clip acts after it).
+COS_TILT_FLOOR = 0.25
+
+
+@kernel
+def wrap_angle(a: float) -> float:
+    """Wraps an angle to [−π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@kernel
+def sat(s: float, epsilon: float) -> float:
+    """The paper's smoothed sign: sign(s) ≈ s/(|s| + ε)."""
+    return s / (abs(s) + epsilon)
+
+
+@kernel
+def sliding_axis(
+    err: float, err_dot: float, acc_d: float, lam: float, sigma: float, epsilon: float
+) -> tuple[float, float, float, float]:
+    """One axis of eqs 14–18.
+
+    Returns:
+        (s, sat(s), equivalent part q̈_d − λ q̃̇, switching part −σ sat(s)); the last
+        two are accelerations in the axis' units.
+    """
+    s = err_dot + lam * err
+    sw = sat(s, epsilon)
+    return s, sw, acc_d - lam * err_dot, -sigma * sw
+
+
+@kernel
+def thrust_from_acceleration(
+    acc_z: float, phi: float, theta: float, mass: float, g: float, lo: float, hi: float
+) -> float:
+    """Eq 15's outer step: u1 = m·(z̈ demand + g)/(cos φ cos θ), clipped to [lo, hi]·m·g.
+
+    ``acc_z`` excludes g.
+    """
+    c = max(math.cos(phi) * math.cos(theta), COS_TILT_FLOOR)
+    u1 = mass * (acc_z + g) / c
+    return min(max(u1, lo * mass * g), hi * mass * g)
+
+
+@kernel
+def attitude_from_acceleration(
+    acc_x: float, acc_y: float, u1: float, psi: float, mass: float, tilt_max: float
+) -> tuple[float, float]:
+    """Eqs 17–18 and the exact inversion that replaces eqs 19–20.
+
+    u_x = m·acc_x/u1 and u_y = m·acc_y/u1 are the x, y components of the thrust
+    direction that produces the demanded accelerations. Solving
+    u_x = CφSθCψ + SφSψ, u_y = CφSθSψ − SφCψ gives
+    φd = asin(u_x Sψ − u_y Cψ) and θd = asin((u_x Cψ + u_y Sψ)/cos φd). Each angle is
+    clipped to ±tilt_max; θd is solved with the clipped φd, the one the vehicle flies.
+    """
+    ux = mass * acc_x / u1
+    uy = mass * acc_y / u1
+    sps, cps = math.sin(psi), math.cos(psi)
+    a = min(max(ux * sps - uy * cps, -1.0), 1.0)
+    phi_d = min(max(math.asin(a), -tilt_max), tilt_max)
+    b = min(max((ux * cps + uy * sps) / math.cos(phi_d), -1.0), 1.0)
+    theta_d = min(max(math.asin(b), -tilt_max), tilt_max)
+    return phi_d, theta_d
+
+
+@kernel
+def drag_compensation(mode: float, K: float, v: float, mass: float) -> float:
+    """The drag term of eqs 17–18 in the chosen reading (``XY_DRAG_MODES``)."""
+    if mode == 1.0:
+        return K * v / mass
+    if mode == 2.0:
+        return K * v
+    return 0.0
+
+
+@kernel
+def guard_command(cmd: FloatArray, diag: FloatArray, hover_thrust: float) -> None:
+    """Replaces a command holding a non-finite value with level attitude at hover thrust.
+
+    Nothing non-finite may reach an autopilot. Diagnostics that are not finite (an
+    overflowing s from an absurd estimate, say) are zeroed so they can be logged and sent
+    as JSON; the guard flag records a replaced command.
+    """
+    bad = False
+    for i in range(cmd.shape[0]):
+        if not math.isfinite(cmd[i]):
+            bad = True
+    for i in range(diag.shape[0]):
+        if not math.isfinite(diag[i]):
+            diag[i] = 0.0
+    if bad:
+        cmd[0] = 0.0
+        cmd[1] = 0.0
+        cmd[2] = 0.0
+        cmd[3] = hover_thrust
+        cmd[4] = 0.0
+    diag[16] = 1.0 if bad else 0.0
+
+
+@kernel
+def smc_step(
+    est: FloatArray,
+    ref: FloatArray,
+    gains: FloatArray,
+    options: FloatArray,
+    vp: FloatArray,
+    cmd: FloatArray,
+    diag: FloatArray,
+) -> None:
+    """One tick of the all-SMC controller (x, y, z, ψ), written into ``cmd`` and ``diag``.
+
+    Args:
+        est: State estimate (layout STATE).
+        ref: Reference sample (layout REF).
+        gains: ``SlidingModeGains.to_array()``.
+        options: ``SmcOptions.to_array()``.
+        vp: ``VehicleParams.to_array()``: the model the controller assumes.
+        cmd: Output command (layout CMD).
+        diag: Output diagnostics (layout DIAG).
+    """
+    mass, g = vp[0], vp[1]
+    eps = gains[8]
+    psi = est[8]
+
+    s_z, sat_z, eq_z, sw_z = sliding_axis(
+        est[2] - ref[2], est[5] - ref[5], ref[8], gains[2], gains[6], eps
+    )
+    if options[1] == 1.0:
+        eq_z += vp[8] * est[5] / mass  # erratum 4: the Kftz·ż/m term, as an option
+    u1 = thrust_from_acceleration(eq_z + sw_z, est[6], est[7], mass, g, options[3], options[4])
+
+    s_x, sat_x, eq_x, sw_x = sliding_axis(
+        est[0] - ref[0], est[3] - ref[3], ref[6], gains[0], gains[4], eps
+    )
+    eq_x += drag_compensation(options[0], vp[6], est[3], mass)
+    s_y, sat_y, eq_y, sw_y = sliding_axis(
+        est[1] - ref[1], est[4] - ref[4], ref[7], gains[1], gains[5], eps
+    )
+    eq_y += drag_compensation(options[0], vp[7], est[4], mass)
+    phi_d, theta_d = attitude_from_acceleration(eq_x + sw_x, eq_y + sw_y, u1, psi, mass, options[2])
+
+    psi_err = wrap_angle(psi - ref[9])
+    s_p, sat_p, eq_p, sw_p = sliding_axis(
+        psi_err, est[11] - ref[10], ref[11], gains[3], gains[7], eps
+    )
+    eq_p += vp[11] / vp[5] * est[11]  # eq 16's Kfaz/Iz·ψ̇
+    u4 = vp[5] * (eq_p + sw_p)
+
+    cmd[0] = phi_d
+    cmd[1] = theta_d
+    cmd[2] = ref[10] - gains[3] * psi_err
+    cmd[3] = u1
+    cmd[4] = u4
+    diag[0], diag[1], diag[2], diag[3] = s_x, s_y, s_z, s_p
+    diag[4], diag[5], diag[6], diag[7] = sat_x, sat_y, sat_z, sat_p
+    diag[8], diag[9], diag[10], diag[11] = eq_x, eq_y, eq_z, eq_p
+    diag[12], diag[13], diag[14], diag[15] = sw_x, sw_y, sw_z, sw_p
+    guard_command(cmd, diag, mass * g)
