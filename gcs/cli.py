@@ -57,6 +57,13 @@ def _vector3(text: str) -> tuple[float, float, float]:
     return (x, y, z)
 
 
+def _flag_range(flag: str, value: float, lo: float, hi: float, unit: str) -> None:
+    if not lo <= value <= hi:
+        raise UsageError(
+            f"{flag} must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}, got {value:g}"
+        )
+
+
 def _read_text(path: str, what: str) -> str:
     try:
         return Path(path).read_text(encoding="utf-8")
@@ -169,6 +176,10 @@ def _cmd_sim(argv: Sequence[str]) -> int:
                 step=(args.step_x, args.step_y, args.step_z),
             ),
         )
+    _flag_range("--height", args.height, 0.0, 1000.0, "m (z is up; the ground is z = 0)")
+    _flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
+    _flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
+    _flag_range("--dropout", args.dropout, 0.0, 0.9, "")
     if args.duration is not None and not 0.0 < args.duration <= 86400.0:
         raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
     if not 0.0 <= args.eval_from < 1.0:

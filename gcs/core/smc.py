@@ -135,7 +135,7 @@ class SmcOptions:
     thrust_max: float = 2.5
 
     def __post_init__(self) -> None:
-        if self.xy_drag not in XY_DRAG_MODES:
+        if not isinstance(self.xy_drag, str) or self.xy_drag not in XY_DRAG_MODES:
             raise ValueError(
                 f"option xy_drag must be one of {', '.join(XY_DRAG_MODES)}, got {self.xy_drag!r}"
             )

@@ -20,7 +20,7 @@ from gcs.core.estimator import (
     estimator_update,
     lowpass_alpha,
 )
-from gcs.core.layout import CMD_SIZE, DIAG_SIZE, STATE_SIZE
+from gcs.core.layout import CMD_SIZE, DIAG_SIZE, REF_SIZE, STATE_SIZE
 from gcs.core.params import FullModelParams, VehicleParams
 from gcs.core.pid import PidGains
 from gcs.core.smc import SlidingModeGains, SmcOptions
@@ -182,6 +182,17 @@ def simulate(
         )
     t = np.arange(ticks, dtype=np.float64) * dt
     refs = np.ascontiguousarray(scenario.trajectory.sample(t), dtype=np.float64)
+    if refs.shape != (ticks, REF_SIZE) or not np.all(np.isfinite(refs)):
+        raise ValueError(
+            f"trajectory {scenario.name}: sample(t) must return finite values of shape "
+            f"(N, {REF_SIZE}), got shape {refs.shape}"
+        )
+    lowest = int(np.argmin(refs[:, 2]))
+    if refs[lowest, 2] < 0.0:
+        raise ValueError(
+            f"trajectory {scenario.name}: z must stay >= 0 m (the ground), reaches "
+            f"{refs[lowest, 2]:.2f} m at t = {t[lowest]:.2f} s"
+        )
     state0 = np.ascontiguousarray(scenario.trajectory.initial_state(), dtype=np.float64)
     rng = np.random.default_rng(scenario.seed)
     noise, dropped = scenario.mocap.draw(ticks, rng)
