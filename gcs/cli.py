@@ -117,6 +117,11 @@ def _sim_parser() -> _Parser:
         help="start of the metrics window, fraction of the run",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="fly a trajectory that fails the feasibility check (speed, acceleration, tilt)",
+    )
     p.add_argument("--plot", metavar="FILE.png")
     p.add_argument("--csv", metavar="FILE")
     return p
@@ -129,6 +134,19 @@ def _waypoint_trajectory(path: str) -> Any:
     if suffix not in ("toml", "json", "csv"):
         raise UsageError(f"--waypoints {path!r}: the file must end in .toml, .json or .csv")
     return parse_waypoints(_read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
+
+
+def _check_feasible(trajectory: Any, tilt_max_deg: float, *, force: bool) -> None:
+    """Refuses a reference the vehicle cannot fly (speed, acceleration, implied tilt)."""
+    from gcs.core.trajectories import check_feasibility
+
+    violations = check_feasibility(trajectory, tilt_max_rad=math.radians(tilt_max_deg))
+    if not violations:
+        return
+    if not force:
+        raise UsageError(f"infeasible trajectory: {violations[0].message} (--force flies it)")
+    for v in violations[:3]:
+        print(f"gcs: warning: {v.message}", file=sys.stderr)
 
 
 def _progress_printer() -> Any:
@@ -180,6 +198,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     _flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
     _flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
     _flag_range("--dropout", args.dropout, 0.0, 0.9, "")
+    _check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
     if args.duration is not None and not 0.0 < args.duration <= 86400.0:
         raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
     if not 0.0 <= args.eval_from < 1.0:
@@ -264,18 +283,18 @@ def _cmd_bench(argv: Sequence[str]) -> int:
 
 
 COMMANDS = {"sim": _cmd_sim, "bench": _cmd_bench}
+USAGE = """usage: gcs {sim,bench} ...
+
+  sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
+  sim compare              the paper's scenarios under each controller
+  bench core               controller, plant and simulator speed"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gcs`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print(
-            "usage: gcs {sim,bench} ...\n\n"
-            "  sim SCENARIO [options]   fly a scenario headless (gcs sim --help)\n"
-            "  sim compare              the paper's scenarios under each controller\n"
-            "  bench core               controller, plant and simulator speed"
-        )
+        print(USAGE, file=sys.stdout if argv else sys.stderr)
         return 0 if argv else EXIT_USAGE
     command = COMMANDS.get(argv[0])
     try:

@@ -413,6 +413,11 @@ BAD_INPUTS: list[Any] = [
     pytest.param(["sim", "circle", "--radius", "-1"], ["radius"], id="radius-negative"),
     pytest.param(["sim", "circle", "--radius", "nan"], ["radius"], id="radius-nan"),
     pytest.param(["sim", "circle", "--period", "0"], ["period"], id="period-zero"),
+    pytest.param(
+        ["sim", "circle", "--radius", "50", "--period", "1"],
+        ["infeasible", "speed", "--force"],
+        id="circle-infeasible",
+    ),
     pytest.param(["sim", "circle", "--laps", "0"], ["laps"], id="laps-zero"),
     pytest.param(["sim", "circle", "--laps", "1.5"], ["laps"], id="laps-fraction"),
     pytest.param(["sim", "hover", "--duration", "-5"], ["duration"], id="duration-hover"),
@@ -502,3 +507,13 @@ def test_bad_input_is_one_line_and_exit_2(
     for word in words:
         assert word in lines[0], f"{word!r} not named in {lines[0]!r}"
     assert out == "", "nothing on stdout after an error"
+
+
+def test_force_flies_an_infeasible_trajectory_with_warnings(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["sim", "circle", "--radius", "2", "--period", "2", "--laps", "1", "--json", "--force"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "warning" in captured.err and "tilt" in captured.err
+    assert json.loads(captured.out)["scenario"] == "circle"
