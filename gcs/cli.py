@@ -2,90 +2,40 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
+
+from gcs._cliutil import (
+    EXIT_USAGE,
+    Parser,
+    UsageError,
+    finite_float,
+    flag_range,
+    read_text,
+    vector3,
+    whole,
+)
 
 __all__ = ["main"]
 
-EXIT_USAGE = 2
 
-
-class UsageError(Exception):
-    """A mistake in what the user asked for; printed as one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(f"{self.prog}: {message}")
-
-
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
-def _whole(lo: int, hi: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be a whole number in [{lo}, {hi}], got {text!r}"
-            ) from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {value}")
-        return value
-
-    return parse
-
-
-def _vector3(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"must be X,Y,Z (three numbers), got {text!r}")
-    x, y, z = (_finite_float(p) for p in parts)
-    return (x, y, z)
-
-
-def _flag_range(flag: str, value: float, lo: float, hi: float, unit: str) -> None:
-    if not lo <= value <= hi:
-        raise UsageError(
-            f"{flag} must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}, got {value:g}"
-        )
-
-
-def _read_text(path: str, what: str) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(f"{what} {path!r}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{what} {path!r}: cannot read ({exc.__class__.__name__})") from None
-
-
-def _sim_parser() -> _Parser:
+def _sim_parser() -> Parser:
     from gcs.sim.scenarios import SCENARIO_NAMES
 
-    p = _Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
+    p = Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
     p.add_argument("scenario", choices=SCENARIO_NAMES)
-    p.add_argument("--duration", type=_finite_float, help="run length, s")
-    p.add_argument("--radius", type=_finite_float, default=0.5, help="circle radius, m")
-    p.add_argument("--period", type=_finite_float, default=10.0, help="time per lap, s")
-    p.add_argument("--height", type=_finite_float, default=1.0, help="hover height, m")
-    p.add_argument("--laps", type=_whole(1, 1000), default=3)
-    p.add_argument("--step-x", type=_finite_float, default=0.5, help="step offset, m")
-    p.add_argument("--step-y", type=_finite_float, default=0.5, help="step offset, m")
-    p.add_argument("--step-z", type=_finite_float, default=0.0, help="step offset, m")
+    p.add_argument("--duration", type=finite_float, help="run length, s")
+    p.add_argument("--radius", type=finite_float, default=0.5, help="circle radius, m")
+    p.add_argument("--period", type=finite_float, default=10.0, help="time per lap, s")
+    p.add_argument("--height", type=finite_float, default=1.0, help="hover height, m")
+    p.add_argument("--laps", type=whole(1, 1000), default=3)
+    p.add_argument("--step-x", type=finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-y", type=finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-z", type=finite_float, default=0.0, help="step offset, m")
     p.add_argument("--waypoints", help="waypoint file (.toml, .json or .csv)")
     p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
     p.add_argument("--plant", choices=("autopilot", "identified", "full"), default="autopilot")
@@ -98,21 +48,21 @@ def _sim_parser() -> _Parser:
         "tilt_max_deg, thrust_min, thrust_max)",
     )
     p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
-    p.add_argument("--noise-mm", type=_finite_float, default=0.3)
-    p.add_argument("--noise-mrad", type=_finite_float, default=0.3)
-    p.add_argument("--seed", type=_whole(0, 2**63 - 1), default=0)
-    p.add_argument("--latency-ticks", type=_whole(0, 120), default=0)
-    p.add_argument("--dropout", type=_finite_float, default=0.0, help="mocap drop probability")
+    p.add_argument("--noise-mm", type=finite_float, default=0.3)
+    p.add_argument("--noise-mrad", type=finite_float, default=0.3)
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
+    p.add_argument("--latency-ticks", type=whole(0, 120), default=0)
+    p.add_argument("--dropout", type=finite_float, default=0.0, help="mocap drop probability")
     p.add_argument(
         "--wind",
-        type=_vector3,
+        type=vector3,
         default=(0.0, 0.0, 0.0),
         metavar="X,Y,Z",
         help="constant world-frame force, N",
     )
     p.add_argument(
         "--eval-from",
-        type=_finite_float,
+        type=finite_float,
         default=0.2,
         help="start of the metrics window, fraction of the run",
     )
@@ -133,7 +83,7 @@ def _waypoint_trajectory(path: str) -> Any:
     suffix = Path(path).suffix.lower().lstrip(".")
     if suffix not in ("toml", "json", "csv"):
         raise UsageError(f"--waypoints {path!r}: the file must end in .toml, .json or .csv")
-    return parse_waypoints(_read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
+    return parse_waypoints(read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
 
 
 def _check_feasible(trajectory: Any, tilt_max_deg: float, *, force: bool) -> None:
@@ -174,7 +124,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
 
     settings = ControllerSettings()
     if args.gains:
-        settings = settings_from_toml(_read_text(args.gains, "--gains"))
+        settings = settings_from_toml(read_text(args.gains, "--gains"))
     settings = settings.apply(parse_assignments(args.set))
     if args.scenario == "waypoints":
         if not args.waypoints:
@@ -194,10 +144,10 @@ def _cmd_sim(argv: Sequence[str]) -> int:
                 step=(args.step_x, args.step_y, args.step_z),
             ),
         )
-    _flag_range("--height", args.height, 0.0, 1000.0, "m (z is up; the ground is z = 0)")
-    _flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
-    _flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
-    _flag_range("--dropout", args.dropout, 0.0, 0.9, "")
+    flag_range("--height", args.height, 0.0, 1000.0, "m (z is up; the ground is z = 0)")
+    flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
+    flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
+    flag_range("--dropout", args.dropout, 0.0, 0.9, "")
     _check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
     if args.duration is not None and not 0.0 < args.duration <= 86400.0:
         raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
@@ -249,8 +199,8 @@ def _cmd_sim(argv: Sequence[str]) -> int:
 
 
 def _cmd_compare(argv: Sequence[str]) -> int:
-    p = _Parser(prog="gcs sim compare", description="The paper's scenarios under each controller.")
-    p.add_argument("--seed", type=_whole(0, 2**63 - 1), default=0)
+    p = Parser(prog="gcs sim compare", description="The paper's scenarios under each controller.")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     from gcs.sim.compare import run_compare
@@ -265,7 +215,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 
 def _cmd_bench(argv: Sequence[str]) -> int:
-    p = _Parser(prog="gcs bench", description="Benchmarks that print their figures.")
+    p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
     p.add_argument("what", choices=("core",))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
@@ -282,11 +232,18 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     return 0
 
 
-COMMANDS = {"sim": _cmd_sim, "bench": _cmd_bench}
-USAGE = """usage: gcs {sim,bench} ...
+def _cmd_controller(argv: Sequence[str]) -> int:
+    from gcs.controller.cli import main as controller_main
+
+    return controller_main(argv)
+
+
+COMMANDS = {"sim": _cmd_sim, "controller": _cmd_controller, "bench": _cmd_bench}
+USAGE = """usage: gcs {sim,controller,bench} ...
 
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
+  controller --vehicle ID  one vehicle's controller process on Zenoh
   bench core               controller, plant and simulator speed"""
 
 

@@ -130,6 +130,14 @@ class KernelController:
             self.pid_gains = pid_gains
             self._pid[:] = pid_gains.to_array()
 
+    def live_gains(self) -> tuple[FloatArray, FloatArray]:
+        """The packed sliding-mode and PID gain arrays the kernel reads each step.
+
+        Writing into them changes the next step's gains; an in-flight ramp does this
+        rather than rebuilding (and revalidating) gain objects every tick.
+        """
+        return self._gains, self._pid
+
     def reset(self) -> None:
         """Clears the PID integrators."""
         self._integral[:] = 0.0

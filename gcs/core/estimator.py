@@ -63,14 +63,36 @@ class MocapNoise:
             "mocap", "cutoff_hz", self.cutoff_hz, lo=0.0, hi=1000.0, lo_open=True, unit="Hz"
         )
 
-    def draw(
-        self, ticks: int, rng: np.random.Generator
-    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-        """Draws every tick's noise (ticks × 6: x, y, z m; φ, θ, ψ rad) and dropout mask."""
-        noise = rng.standard_normal((ticks, 6))
-        noise[:, :3] *= self.position_mm * 1e-3
-        noise[:, 3:] *= self.angle_mrad * 1e-3
-        dropped = rng.random(ticks) < self.dropout if self.dropout > 0 else np.zeros(ticks, bool)
+    def streams(self, seed: int) -> MocapStreams:
+        """The noise and dropout streams of ``seed`` (see :class:`MocapStreams`)."""
+        return MocapStreams(self, seed)
+
+    def draw(self, ticks: int, seed: int) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """Every tick's noise (ticks × 6: x, y, z m; φ, θ, ψ rad) and dropout mask."""
+        return self.streams(seed).draw(ticks)
+
+
+class MocapStreams:
+    """Seeded noise and dropout draws, identical however they are chunked.
+
+    Noise and dropouts come from two independent child streams of one seed, so drawing
+    tick by tick (the controller process) and all at once (``gcs sim``) give the same
+    numbers, and turning dropouts on does not change the noise.
+    """
+
+    def __init__(self, mocap: MocapNoise, seed: int) -> None:
+        noise_seed, drop_seed = np.random.SeedSequence(seed).spawn(2)
+        self._mocap = mocap
+        self._noise = np.random.default_rng(noise_seed)
+        self._drop = np.random.default_rng(drop_seed)
+
+    def draw(self, ticks: int) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """The next ``ticks`` ticks' noise (ticks × 6) and dropout mask."""
+        m = self._mocap
+        noise = self._noise.standard_normal((ticks, 6))
+        noise[:, :3] *= m.position_mm * 1e-3
+        noise[:, 3:] *= m.angle_mrad * 1e-3
+        dropped = self._drop.random(ticks) < m.dropout
         return noise, dropped
 
 

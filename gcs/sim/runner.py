@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable
 from typing import Any, Literal
@@ -26,6 +25,7 @@ from gcs.core.pid import PidGains
 from gcs.core.smc import SlidingModeGains, SmcOptions
 from gcs.core.trajectories import Trajectory
 from gcs.sim._closed_loop import run_closed_loop
+from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 
 __all__ = ["Scenario", "SimResult", "simulate"]
@@ -194,8 +194,7 @@ def simulate(
             f"{refs[lowest, 2]:.2f} m at t = {t[lowest]:.2f} s"
         )
     state0 = np.ascontiguousarray(scenario.trajectory.initial_state(), dtype=np.float64)
-    rng = np.random.default_rng(scenario.seed)
-    noise, dropped = scenario.mocap.draw(ticks, rng)
+    noise, dropped = scenario.mocap.draw(ticks, scenario.seed)
     alpha = lowpass_alpha(dt, scenario.mocap.cutoff_hz)
     controller = _kernel_controller(scenario)
     plant = SimPlant(
@@ -234,37 +233,19 @@ def simulate(
             if progress is not None:
                 progress(k1 / ticks)
     else:
-        _python_loop(
-            controller,
-            plant,
-            refs,
-            noise,
-            dropped,
-            state0,
-            dt,
-            scenario.mocap.latency_ticks,
-            alpha,
-            truth,
-            est,
-            cmd,
-            diag,
-        )
+        mocap = SimMocap(scenario.mocap, seed=scenario.seed, state0=state0, dt=dt)
+        _python_loop(controller, plant, refs, mocap, state0, dt, alpha, truth, est, cmd, diag)
     wall = time.perf_counter() - start
     return SimResult(scenario, t, truth, est, refs, cmd, diag, wall)
-
-
-_POSE = [0, 1, 2, 6, 7, 8]
 
 
 def _python_loop(
     controller: Controller,
     plant: SimPlant,
     refs: FloatArray,
-    noise: FloatArray,
-    dropped: npt.NDArray[np.bool_],
+    mocap: SimMocap,
     state0: FloatArray,
     dt: float,
-    latency: int,
     alpha: float,
     truth: FloatArray,
     est: FloatArray,
@@ -276,14 +257,10 @@ def _python_loop(
     plant.reset(state0)
     memory = np.empty(ESTIMATOR_SIZE)
     estimator_init(state0, dt, memory)
-    backwards = state0[[3, 4, 5, 9, 10, 11]]
     for k in range(refs.shape[0]):
         truth[k] = plant.state
-        j = k - latency
-        pose = truth[j, _POSE] if j >= 0 else state0[_POSE] + backwards * j * dt
-        pose = pose + noise[k]
-        pose[5] = (pose[5] + math.pi) % (2.0 * math.pi) - math.pi
-        estimator_update(pose, not dropped[k], alpha, dt, memory, est[k])
+        pose, valid = mocap.sample(truth[k])
+        estimator_update(pose, valid, alpha, dt, memory, est[k])
         c, d = controller.step(est[k], refs[k])
         cmd[k] = c
         diag[k] = d

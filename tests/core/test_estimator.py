@@ -89,10 +89,13 @@ def test_yaw_rate_across_the_wrap() -> None:
 
 def test_noise_draw_is_seeded_and_scaled() -> None:
     m = MocapNoise(position_mm=2.0, angle_mrad=1.0, dropout=0.25)
-    a, da = m.draw(20000, np.random.default_rng(3))
-    b, db = m.draw(20000, np.random.default_rng(3))
-    np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(da, db)
+    a, da = m.draw(20000, 3)
+    streams = m.streams(3)
+    chunks = [streams.draw(n) for n in (1, 999, 19000)]
+    np.testing.assert_array_equal(a, np.vstack([c[0] for c in chunks]))
+    np.testing.assert_array_equal(da, np.concatenate([c[1] for c in chunks]))
+    quiet = MocapNoise(position_mm=2.0, angle_mrad=1.0).draw(20000, 3)[0]
+    np.testing.assert_array_equal(a, quiet)  # dropouts do not change the noise
     assert np.std(a[:, 0]) == pytest.approx(2e-3, rel=0.05)
     assert np.std(a[:, 5]) == pytest.approx(1e-3, rel=0.05)
     assert da.mean() == pytest.approx(0.25, abs=0.02)

@@ -23,6 +23,8 @@ from ._registry import GENERATORS as GENERATORS
 from ._registry import make_trajectory as make_trajectory
 from ._spline import MIN_SEGMENT_TIME_S as MIN_SEGMENT_TIME_S
 from ._spline import WaypointSpline as WaypointSpline
+from ._transition import Transition as Transition
+from ._transition import quintic_coefficients as quintic_coefficients
 from ._waypoints import FORMATS as FORMATS
 from ._waypoints import Format as Format
 from ._waypoints import format_waypoints as format_waypoints

@@ -1,0 +1,75 @@
+"""Argument types and errors shared by the ``gcs`` sub-commands."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any, NoReturn
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A mistake in what the user asked for; printed as one line, exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose mistakes are :class:`UsageError` (one line, exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def finite_float(text: str) -> float:
+    """A finite float, or an argparse error."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def whole(lo: int, hi: int) -> Any:
+    """An argparse type for whole numbers in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be a whole number in [{lo}, {hi}], got {text!r}"
+            ) from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo}, {hi}], got {value}")
+        return value
+
+    return parse
+
+
+def vector3(text: str) -> tuple[float, float, float]:
+    """Three comma-separated finite numbers."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"must be X,Y,Z (three numbers), got {text!r}")
+    x, y, z = (finite_float(p) for p in parts)
+    return (x, y, z)
+
+
+def flag_range(flag: str, value: float, lo: float, hi: float, unit: str) -> None:
+    """Raises a :class:`UsageError` naming ``flag`` unless lo <= value <= hi."""
+    if not lo <= value <= hi:
+        shown = f" {unit}" if unit else ""
+        raise UsageError(f"{flag} must be in [{lo:g}, {hi:g}]{shown}, got {value:g}")
+
+
+def read_text(path: str, what: str) -> str:
+    """A file's text, or a :class:`UsageError` naming ``what`` and the path."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{what} {path!r}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{what} {path!r}: cannot read ({exc.__class__.__name__})") from None

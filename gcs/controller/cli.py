@@ -1,0 +1,194 @@
+"""``gcs controller``: one vehicle's controller process on Zenoh."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any
+
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, read_text, vector3, whole
+
+__all__ = ["DEFAULT_ENDPOINT", "main"]
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def _parser() -> Parser:
+    from gcs.sim.scenarios import SCENARIO_NAMES
+
+    p = Parser(prog="gcs controller", description="Run one vehicle's controller on Zenoh.")
+    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id, [A-Za-z0-9_-]")
+    p.add_argument("--plant", choices=("sim", "mavlink"), default="sim")
+    p.add_argument(
+        "--plant-model",
+        choices=("autopilot", "identified", "full"),
+        default="autopilot",
+        help="model of the sim plant",
+    )
+    p.add_argument("--rate", type=finite_float, default=120.0, help="loop rate, Hz")
+    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    p.add_argument("--zenoh", metavar="FILE.json5", help="a full Zenoh configuration")
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"Zenoh endpoint to listen on (default {DEFAULT_ENDPOINT})",
+    )
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--no-bus", action="store_true", help="run without Zenoh (scenarios)")
+    p.add_argument("--clock", choices=("real", "sim"), default="real")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--gains", metavar="FILE.toml")
+    p.add_argument("--gain-ramp", type=finite_float, default=0.5, help="s")
+    p.add_argument(
+        "--operator-timeout",
+        type=finite_float,
+        default=None,
+        help="s without an operator heartbeat while tracking (0: off; default "
+        "3 on the real clock, off on the sim clock)",
+    )
+    p.add_argument("--operator-action", choices=("hold", "land", "none"), default="hold")
+    p.add_argument("--noise-mm", type=finite_float, default=0.3)
+    p.add_argument("--noise-mrad", type=finite_float, default=0.3)
+    p.add_argument("--latency-ticks", type=whole(0, 120), default=0)
+    p.add_argument("--dropout", type=finite_float, default=0.0)
+    p.add_argument("--wind", type=vector3, default=(0.0, 0.0, 0.0), metavar="X,Y,Z")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
+    p.add_argument("--duration", type=finite_float, help="stop after this long, s")
+    p.add_argument(
+        "--scenario",
+        choices=[n for n in SCENARIO_NAMES if n != "waypoints"],
+        help="fly a gcs sim scenario from its start state, then exit",
+    )
+    p.add_argument("--radius", type=finite_float, default=0.5)
+    p.add_argument("--period", type=finite_float, default=10.0)
+    p.add_argument("--height", type=finite_float, default=1.0)
+    p.add_argument("--laps", type=whole(1, 1000), default=3)
+    p.add_argument("--json", action="store_true", help="scenario summary as one JSON object")
+    return p
+
+
+def _open_session(args: Any) -> Any:
+    from gcs.bus.session import BusError, default_config, load_config, open_session
+
+    if args.zenoh and (args.listen or args.connect):
+        raise UsageError("--zenoh takes the whole configuration; drop --listen/--connect")
+    config = (
+        load_config(args.zenoh)
+        if args.zenoh
+        else default_config(
+            listen=args.listen or ([] if args.connect else [DEFAULT_ENDPOINT]),
+            connect=args.connect,
+        )
+    )
+    try:
+        return open_session(config)
+    except BusError as exc:
+        endpoints = ", ".join(args.listen or [DEFAULT_ENDPOINT])
+        raise UsageError(f"zenoh: cannot open a session on {endpoints} ({exc})") from None
+
+
+def _node_config(args: Any) -> Any:
+    from gcs.controller.node import NodeConfig
+    from gcs.core.estimator import MocapNoise
+    from gcs.sim.plant import parse_wind
+    from gcs.sim.settings import ControllerSettings, parse_assignments, settings_from_toml
+
+    if args.plant == "mavlink":
+        raise UsageError("--plant mavlink is not available yet in this build; use --plant sim")
+    flag_range("--rate", args.rate, 1.0, 1000.0, "Hz")
+    flag_range("--gain-ramp", args.gain_ramp, 0.0, 10.0, "s")
+    flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
+    flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
+    flag_range("--dropout", args.dropout, 0.0, 0.9, "")
+    if args.duration is not None:
+        flag_range("--duration", args.duration, 0.0, 86400.0, "s")
+    timeout = args.operator_timeout
+    if timeout is None:
+        timeout = 3.0 if args.clock == "real" and not args.scenario else 0.0
+    flag_range("--operator-timeout", timeout, 0.0, 3600.0, "s")
+    settings = ControllerSettings()
+    if args.gains:
+        settings = settings_from_toml(read_text(args.gains, "--gains"))
+    settings = settings.apply(parse_assignments(args.set))
+    parse_wind(args.wind)
+    return NodeConfig(
+        vehicle_id=args.vehicle,
+        controller=args.controller,
+        rate_hz=args.rate,
+        clock=args.clock,
+        plant_model=args.plant_model,
+        mocap=MocapNoise(
+            position_mm=args.noise_mm,
+            angle_mrad=args.noise_mrad,
+            latency_ticks=args.latency_ticks,
+            dropout=args.dropout,
+        ),
+        seed=args.seed,
+        wind=args.wind,
+        settings=settings,
+        gain_ramp_s=args.gain_ramp,
+        operator_timeout_s=timeout,
+        operator_action=args.operator_action,
+    )
+
+
+def main(argv: Sequence[str]) -> int:
+    """Runs ``gcs controller``; returns the exit status."""
+    args = _parser().parse_args(argv)
+    config = _node_config(args)
+    from gcs.controller.node import ControllerNode
+
+    session = None if args.no_bus else _open_session(args)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        node = ControllerNode(config, session=session)
+        if args.scenario:
+            return _fly_scenario(node, args, stop)
+        if session is not None and not args.json:
+            where = ", ".join(args.listen or args.connect or [DEFAULT_ENDPOINT])
+            print(f"gcs controller: vehicle {config.vehicle_id} on {where}", file=sys.stderr)
+        ticks = None if args.duration is None else round(args.duration * config.rate_hz)
+        node.run(ticks=ticks, stop=stop)
+        return 0
+    finally:
+        if node is not None:
+            node.close()
+        if session is not None:
+            session.close()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _fly_scenario(node: Any, args: Any, stop: threading.Event) -> int:
+    from gcs.controller.scenario import fly_scenario
+    from gcs.sim.report import summary_table
+    from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
+
+    trajectory = build_trajectory(
+        args.scenario,
+        TrajectoryArgs(
+            duration=args.duration,
+            radius=args.radius,
+            period=args.period,
+            height=args.height,
+            laps=args.laps,
+        ),
+    )
+    result = fly_scenario(node, args.scenario, trajectory, duration=args.duration, stop=stop)
+    summary = result.summary()
+    summary["settings"] = result.scenario.settings()
+    summary["loop"] = {"overruns": node.loop.stats().overruns, "clock": args.clock}
+    print(json.dumps(summary, allow_nan=False) if args.json else summary_table(summary))
+    return 0

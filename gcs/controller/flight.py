@@ -1,0 +1,347 @@
+"""The flight state machine and the reference it flies (pure: no I/O, no clock).
+
+``DISARMED → ARMED → TAKEOFF → HOVER ⇄ TRACKING → LANDING → DISARMED``, and ``ESTOP`` from
+anywhere. Every change of reference is a smooth leg (:class:`Transition`) from the
+reference being flown, so no command ever asks for a jump: starting a trajectory first
+flies an approach leg to its start point *and speed*; holding, or reaching a trajectory's
+end, flies a stop leg to rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.core import layout
+from gcs.core._validate import check_range
+from gcs.core.trajectories import Trajectory, Transition, check_feasibility
+
+__all__ = ["Flight", "FlightLimits", "FlightState", "Refused"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class FlightState(enum.StrEnum):
+    """Where the vehicle is in its flight."""
+
+    DISARMED = "DISARMED"
+    ARMED = "ARMED"
+    TAKEOFF = "TAKEOFF"
+    HOVER = "HOVER"
+    TRACKING = "TRACKING"
+    LANDING = "LANDING"
+    ESTOP = "ESTOP"
+
+
+class Refused(ValueError):
+    """A command that does not fit the flight state or the limits (one-line reason)."""
+
+
+AIRBORNE = frozenset(
+    {FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING, FlightState.LANDING}
+)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class FlightLimits:
+    """Controller-side limits; the browser and scripts are never trusted for these.
+
+    Attributes:
+        fence_min: Lower corner of the flight volume (geofence), m.
+        fence_max: Upper corner, m.
+        takeoff_speed: Mean climb speed of a take-off, m/s.
+        landing_speed: Mean descent speed of a landing, m/s.
+        approach_speed: Mean speed of the leg to a trajectory's start, m/s.
+        brake_accel: Deceleration of a stop leg, m/s^2.
+        max_speed: Fastest reference accepted, m/s.
+        max_accel: Largest reference acceleration accepted, m/s^2.
+        tilt_max_deg: Largest tilt a reference may imply, degrees.
+        min_leg_s: Shortest take-off, approach, stop or landing leg, s.
+        landed_height: Below this height (m) and nearly still, a landing is done.
+    """
+
+    fence_min: tuple[float, float, float] = (-3.0, -3.0, 0.0)
+    fence_max: tuple[float, float, float] = (3.0, 3.0, 3.0)
+    takeoff_speed: float = 0.5
+    landing_speed: float = 0.4
+    approach_speed: float = 0.5
+    brake_accel: float = 1.0
+    max_speed: float = 2.0
+    max_accel: float = 4.0
+    tilt_max_deg: float = 30.0
+    min_leg_s: float = 1.0
+    landed_height: float = 0.03
+
+    def __post_init__(self) -> None:
+        for axis, lo, hi in zip("xyz", self.fence_min, self.fence_max, strict=True):
+            check_range("fence", f"{axis} min", lo, lo=-1000.0, hi=1000.0, unit="m")
+            check_range("fence", f"{axis} max", hi, lo=-1000.0, hi=1000.0, unit="m")
+            if hi - lo < 0.5:
+                raise ValueError(f"fence {axis} must span at least 0.5 m, got {lo:g} to {hi:g}")
+        for name in ("takeoff_speed", "landing_speed", "approach_speed", "brake_accel"):
+            check_range("limit", name, getattr(self, name), lo=0.05, hi=5.0)
+        check_range("limit", "max_speed", self.max_speed, lo=0.1, hi=20.0, unit="m/s")
+        check_range("limit", "max_accel", self.max_accel, lo=0.1, hi=30.0, unit="m/s^2")
+        check_range("limit", "tilt_max_deg", self.tilt_max_deg, lo=1.0, hi=80.0)
+        check_range("limit", "min_leg_s", self.min_leg_s, lo=0.1, hi=60.0, unit="s")
+
+    def inside(self, points: FloatArray) -> int | None:
+        """Index of the first point (rows of x, y, z) outside the fence, or None."""
+        lo = np.asarray(self.fence_min)
+        hi = np.asarray(self.fence_max)
+        bad = np.flatnonzero(np.any((points < lo - 1e-9) | (points > hi + 1e-9), axis=1))
+        return int(bad[0]) if bad.size else None
+
+
+@dataclasses.dataclass
+class _Leg:
+    t0: float
+    traj: Trajectory
+    kind: str  # "leg" (take-off, approach, stop, landing) or "trajectory"
+
+
+def _rest(position: FloatArray, yaw: float) -> FloatArray:
+    row = np.zeros(layout.REF_SIZE)
+    row[0:3] = position
+    row[layout.REF_PSI] = yaw
+    return row
+
+
+class Flight:
+    """The state machine of one vehicle and the reference it is flying.
+
+    Every method takes the controller time ``t`` (s) and, where it matters, the current
+    state estimate; none reads a clock, so a flight replays exactly in simulation.
+    """
+
+    def __init__(self, limits: FlightLimits | None = None) -> None:
+        self.limits = limits or FlightLimits()
+        self.state = FlightState.DISARMED
+        self.trajectory: Trajectory | None = None
+        self.needs_reset = False
+        self._legs: list[_Leg] = []
+        self._rest_row = _rest(np.zeros(3), 0.0)
+        self._landed_since: float | None = None
+
+    # ---- the reference -------------------------------------------------------------
+    def _leg_at(self, t: float) -> _Leg | None:
+        for leg in reversed(self._legs):
+            if t >= leg.t0:
+                return leg
+        return self._legs[0] if self._legs else None
+
+    def reference(self, t: float) -> FloatArray:
+        """The reference row (layout REF) at time ``t``."""
+        leg = self._leg_at(t)
+        if leg is None:
+            return self._rest_row.copy()
+        row: FloatArray = leg.traj.sample(np.array([t - leg.t0]))[0]
+        return row
+
+    @property
+    def motors_on(self) -> bool:
+        """Whether the controller's command goes to the vehicle (off: zero thrust)."""
+        return self.state in AIRBORNE
+
+    def trajectory_progress(self, t: float) -> float:
+        """Fraction of the loaded trajectory flown, [0, 1] (0 when not tracking it)."""
+        for leg in self._legs:
+            if leg.kind == "trajectory":
+                return float(min(max((t - leg.t0) / leg.traj.duration, 0.0), 1.0))
+        return 0.0
+
+    def _set_legs(self, *legs: _Leg) -> None:
+        self._legs = list(legs)
+
+    def _stop_leg(self, t: float, row: FloatArray) -> _Leg:
+        """From ``row`` (possibly moving) to rest along its velocity, inside the fence."""
+        v = row[layout.REF_VEL]
+        speed = float(np.linalg.norm(v))
+        duration = max(self.limits.min_leg_s, 2.0 * speed / self.limits.brake_accel)
+        target = row[layout.REF_POS] + v * duration / 2.0
+        target = np.clip(target, self.limits.fence_min, self.limits.fence_max)
+        return _Leg(t, Transition(row, _rest(target, row[layout.REF_PSI]), duration), "leg")
+
+    # ---- commands ------------------------------------------------------------------
+    def _require(self, command: str, *allowed: FlightState) -> None:
+        if self.state not in allowed:
+            names = ", ".join(s.value for s in allowed)
+            raise Refused(f"{command}: not allowed in {self.state.value} (allowed in {names})")
+
+    def arm(self, t: float, estimate: FloatArray) -> None:
+        """DISARMED → ARMED, on the ground."""
+        self._require("arm", FlightState.DISARMED)
+        if self.needs_reset:
+            raise Refused("arm: the sim vehicle needs a reset after an estop")
+        if estimate[layout.Z] > 0.2:
+            raise Refused(f"arm: vehicle must be on the ground, it is {estimate[2]:.2f} m up")
+        self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
+        self._set_legs()
+        self.state = FlightState.ARMED
+
+    def disarm(self, t: float) -> None:
+        """ARMED or ESTOP → DISARMED (motors stay off)."""
+        if self.state in AIRBORNE:
+            raise Refused(f"disarm: vehicle is flying ({self.state.value}); land first or estop")
+        self._require("disarm", FlightState.ARMED, FlightState.ESTOP, FlightState.DISARMED)
+        self.state = FlightState.DISARMED
+        self._set_legs()
+
+    def takeoff(self, t: float, estimate: FloatArray, *, height: float) -> None:
+        """ARMED → TAKEOFF: climbs straight up to ``height`` (m), then HOVER."""
+        self._require("takeoff", FlightState.ARMED)
+        lo, hi = self.limits.fence_min[2] + 0.2, self.limits.fence_max[2]
+        if not math.isfinite(height) or not lo <= height <= hi:
+            raise Refused(f"takeoff: height must be in [{lo:g}, {hi:g}] m, got {height:g}")
+        start = _rest(estimate[0:3], estimate[layout.PSI])
+        start[2] = max(start[2], 0.0)
+        end = start.copy()
+        end[2] = height
+        duration = max(
+            self.limits.min_leg_s, 1.875 * (height - start[2]) / self.limits.takeoff_speed
+        )
+        self._set_legs(_Leg(t, Transition(start, end, duration), "leg"))
+        self.state = FlightState.TAKEOFF
+
+    def hold(self, t: float) -> None:
+        """TAKEOFF, TRACKING, LANDING or HOVER → HOVER: stop smoothly where the reference is."""
+        self._require(
+            "hold",
+            FlightState.TAKEOFF,
+            FlightState.HOVER,
+            FlightState.TRACKING,
+            FlightState.LANDING,
+        )
+        self._set_legs(self._stop_leg(t, self.reference(t)))
+        self.state = FlightState.HOVER
+
+    def land(self, t: float) -> None:
+        """TAKEOFF, HOVER or TRACKING → LANDING: stop, then descend at the landing speed."""
+        self._require("land", FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING)
+        stop = self._stop_leg(t, self.reference(t))
+        top = stop.traj.sample(np.array([stop.traj.duration]))[0]
+        ground = top.copy()
+        ground[2] = self.limits.fence_min[2] - 0.05  # press onto the ground, then disarm
+        duration = max(self.limits.min_leg_s, 1.875 * top[2] / self.limits.landing_speed)
+        t1 = t + stop.traj.duration
+        self._set_legs(stop, _Leg(t1, Transition(top, ground, duration), "leg"))
+        self.state = FlightState.LANDING
+        self._landed_since = None
+
+    def estop(self, t: float) -> None:
+        """Any state → ESTOP: motors off at once."""
+        self.state = FlightState.ESTOP
+        self.needs_reset = True
+        self._set_legs()
+
+    def reset_done(self, estimate: FloatArray) -> None:
+        """The sim vehicle was put back on the ground: arming is allowed again."""
+        self._require("reset", FlightState.DISARMED, FlightState.ESTOP)
+        self.needs_reset = False
+        self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
+
+    def check_trajectory(self, traj: Trajectory) -> None:
+        """Refuses a trajectory that leaves the fence or exceeds a speed, acceleration or
+        tilt limit, naming where."""
+        lim = self.limits
+        violations = check_feasibility(
+            traj,
+            v_max=lim.max_speed,
+            a_max=lim.max_accel,
+            tilt_max_rad=math.radians(lim.tilt_max_deg),
+        )
+        if violations:
+            raise Refused(f"trajectory: {violations[0].message}")
+        t = np.linspace(0.0, traj.duration, max(2, int(traj.duration * 20) + 1))
+        rows = traj.sample(t)
+        bad = lim.inside(rows[:, 0:3])
+        if bad is not None:
+            p = rows[bad, 0:3]
+            raise Refused(
+                f"trajectory: leaves the fence at t={t[bad]:.2f} s, ({p[0]:.2f}, {p[1]:.2f}, "
+                f"{p[2]:.2f}) m; fence {lim.fence_min} to {lim.fence_max} m"
+            )
+
+    def set_trajectory(self, traj: Trajectory) -> None:
+        """Loads the trajectory that ``start`` will fly."""
+        if self.state == FlightState.TRACKING:
+            raise Refused("trajectory: cannot replace the trajectory while TRACKING; hold first")
+        self.check_trajectory(traj)
+        self.trajectory = traj
+
+    def start(self, t: float) -> None:
+        """HOVER → TRACKING: an approach leg to the trajectory's start state, then it."""
+        self._require("start", FlightState.HOVER)
+        if self.trajectory is None:
+            raise Refused("start: no trajectory loaded")
+        now = self.reference(t)
+        first = self.trajectory.sample(np.array([0.0]))[0]
+        distance = float(np.linalg.norm(first[0:3] - now[0:3]))
+        speed = float(np.linalg.norm(first[layout.REF_VEL]))
+        duration = max(
+            self.limits.min_leg_s,
+            1.875 * distance / self.limits.approach_speed,
+            2.0 * speed / self.limits.brake_accel,
+        )
+        lim = self.limits
+        for _ in range(8):  # lengthen the leg until it is gentle enough
+            leg = Transition(now, first, duration)
+            if not check_feasibility(
+                leg,
+                v_max=lim.max_speed,
+                a_max=lim.max_accel,
+                tilt_max_rad=math.radians(lim.tilt_max_deg),
+            ):
+                break
+            duration *= 1.5
+        else:
+            raise Refused("start: no feasible approach to the trajectory's start")
+        path = leg.sample(np.linspace(0.0, duration, 50))[:, 0:3]
+        if lim.inside(path) is not None:
+            raise Refused("start: the approach to the trajectory's start leaves the fence")
+        self._set_legs(_Leg(t, leg, "leg"), _Leg(t + duration, self.trajectory, "trajectory"))
+        self.state = FlightState.TRACKING
+
+    def begin_scenario(self, t: float, traj: Trajectory) -> None:
+        """Starts TRACKING ``traj`` at once, from its own initial state (the vehicle is
+        placed there): the ``gcs sim`` scenarios, flown by the controller process."""
+        self.trajectory = traj
+        self._set_legs(_Leg(t, traj, "trajectory"))
+        self.state = FlightState.TRACKING
+
+    # ---- per tick ------------------------------------------------------------------
+    def update(self, t: float, estimate: FloatArray) -> FlightState | None:
+        """Advances time-driven transitions; returns the new state when one happened."""
+        if self.state == FlightState.TAKEOFF:
+            leg = self._legs[-1]
+            target = leg.traj.sample(np.array([leg.traj.duration]))[0]
+            if t >= leg.t0 + leg.traj.duration and abs(estimate[2] - target[2]) < 0.1:
+                self.state = FlightState.HOVER
+                return self.state
+        elif self.state == FlightState.TRACKING:
+            leg = self._legs[-1]
+            if leg.kind == "trajectory" and t >= leg.t0 + leg.traj.duration:
+                t_end = leg.t0 + leg.traj.duration
+                end = leg.traj.sample(np.array([leg.traj.duration]))[0]
+                self._set_legs(*self._legs, self._stop_leg(t_end, end))
+                self.state = FlightState.HOVER
+                return self.state
+        elif self.state == FlightState.LANDING:
+            still = abs(estimate[layout.VZ]) < 0.1
+            if estimate[2] < self.limits.landed_height + self.limits.fence_min[2] and still:
+                if self._landed_since is None:
+                    self._landed_since = t
+                elif t - self._landed_since >= 0.5:
+                    self.state = FlightState.DISARMED
+                    self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
+                    self._set_legs()
+                    return self.state
+            else:
+                self._landed_since = None
+        if self.state in (FlightState.DISARMED, FlightState.ARMED):
+            self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
+        return None

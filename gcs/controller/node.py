@@ -1,0 +1,597 @@
+"""The controller process of one vehicle: the fixed-rate loop wired to the plant, the flight
+state machine and the public Zenoh interface.
+
+Threads. The loop runs on the thread that calls :meth:`ControllerNode.run`. Zenoh delivers
+queries and heartbeats on its own threads; a query is decoded and checked there, then handed
+to the loop through a queue and applied at the next tick boundary, where it either takes
+effect whole or not at all. The Zenoh thread waits for that verdict and replies; the loop
+never waits for Zenoh, a lock held by another thread, the disk or the UI.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import math
+import threading
+import time
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
+from typing import Any, Literal
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from gcs.bus import keys
+from gcs.bus.messages import (
+    BadRequest,
+    CommandRequest,
+    Event,
+    GainsRequest,
+    LoopMsg,
+    PlantRequest,
+    RmseMsg,
+    Status,
+    TakeoffRequest,
+    TrajectoryInfo,
+    TrajectoryRequest,
+    decode_heartbeat,
+    decode_request,
+    encode,
+    encode_reply,
+    encode_telemetry,
+)
+from gcs.controller.flight import AIRBORNE, Flight, FlightLimits, FlightState, Refused
+from gcs.controller.gains import FLIGHT_GAIN_LIMITS, GainRamp, apply_gain_request
+from gcs.controller.loop import FixedRateLoop, LoopStats
+from gcs.core.controller import ControllerName, KernelController
+from gcs.core.estimator import (
+    ESTIMATOR_SIZE,
+    MocapNoise,
+    estimator_init,
+    estimator_update,
+    lowpass_alpha,
+)
+from gcs.core.layout import CMD_SIZE, DIAG_SIZE, STATE_SIZE
+from gcs.core.trajectories import Trajectory, WaypointSpline, make_trajectory
+from gcs.sim.mocap import SimMocap
+from gcs.sim.plant import PlantModel, SimPlant
+from gcs.sim.settings import ControllerSettings
+
+__all__ = ["ControllerNode", "NodeConfig", "OperatorLossAction"]
+
+_log = logging.getLogger(__name__)
+FloatArray = npt.NDArray[np.float64]
+OperatorLossAction = Literal["hold", "land", "none"]
+REPLY_TIMEOUT_S = 2.0
+RMSE_WINDOW_S = 10.0
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class NodeConfig:
+    """How one controller process runs.
+
+    Attributes:
+        vehicle_id: The id in every key, ``[A-Za-z0-9_-]{1,32}``.
+        controller: ``smc``, ``smc-pid`` or ``pid``.
+        rate_hz: Loop (and mocap) rate, Hz.
+        clock: ``real`` (wall-clock deadlines) or ``sim`` (ticks back to back).
+        plant_model: The sim plant's model.
+        mocap: Noise of the sim's motion capture.
+        seed: Seed of the sim's noise.
+        wind: Constant wind force on the sim vehicle, N.
+        settings: Initial gains and controller options.
+        limits: Geofence and reference limits.
+        gain_ramp_s: Time over which an in-flight gain change blends in, s.
+        operator_timeout_s: Heartbeat age that counts as operator loss while tracking,
+            s; 0 disables the check.
+        operator_action: What operator loss does: ``hold`` (default), ``land`` or ``none``.
+        status_hz: Status rate, Hz (and at once on any change).
+    """
+
+    vehicle_id: str = "v1"
+    controller: ControllerName = "smc"
+    rate_hz: float = 120.0
+    clock: Literal["real", "sim"] = "real"
+    plant_model: PlantModel = "autopilot"
+    mocap: MocapNoise = dataclasses.field(default_factory=MocapNoise)
+    seed: int = 0
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    settings: ControllerSettings = dataclasses.field(default_factory=ControllerSettings)
+    limits: FlightLimits = dataclasses.field(default_factory=FlightLimits)
+    gain_ramp_s: float = 0.5
+    operator_timeout_s: float = 0.0
+    operator_action: OperatorLossAction = "hold"
+    status_hz: float = 2.0
+
+    def __post_init__(self) -> None:
+        keys.check_vehicle_id(self.vehicle_id)
+        if not 0.0 <= self.gain_ramp_s <= 10.0:
+            raise ValueError(f"gain ramp must be in [0, 10] s, got {self.gain_ramp_s:g}")
+        if not 0.0 <= self.operator_timeout_s <= 3600.0:
+            raise ValueError(
+                f"operator timeout must be in [0, 3600] s, got {self.operator_timeout_s:g}"
+            )
+        if self.operator_action not in ("hold", "land", "none"):
+            raise ValueError(
+                f"operator action must be hold, land or none, got {self.operator_action!r}"
+            )
+        if not 0.5 <= self.status_hz <= 50.0:
+            raise ValueError(f"status rate must be in [0.5, 50] Hz, got {self.status_hz:g}")
+
+
+@dataclasses.dataclass
+class _Pending:
+    name: str
+    request: CommandRequest
+    reply: Future[dict[str, Any]]
+
+
+class _RollingRmse:
+    """RMSE of the estimate against the reference over the last ``window`` ticks."""
+
+    def __init__(self, window: int) -> None:
+        self._sq = np.zeros((window, 3))
+        self._n = 0
+        self._i = 0
+
+    def add(self, error: FloatArray) -> None:
+        self._sq[self._i] = error * error
+        self._i = (self._i + 1) % self._sq.shape[0]
+        self._n = min(self._n + 1, self._sq.shape[0])
+
+    def reset(self) -> None:
+        self._n = 0
+        self._i = 0
+
+    def mm(self) -> tuple[float, float, float]:
+        if self._n == 0:
+            return (0.0, 0.0, 0.0)
+        r = np.sqrt(self._sq[: self._n].mean(axis=0)) * 1e3
+        return (float(r[0]), float(r[1]), float(r[2]))
+
+
+def _spawn_state() -> FloatArray:
+    """Where a sim vehicle starts: on the ground at the origin, level."""
+    return np.zeros(STATE_SIZE)
+
+
+class ControllerNode:
+    """One vehicle's controller process.
+
+    Args:
+        config: How to run.
+        session: An open Zenoh session; None runs without the bus (tests, scenarios).
+        initial_state: Where the sim vehicle starts (default: on the ground at the origin).
+    """
+
+    def __init__(
+        self,
+        config: NodeConfig,
+        *,
+        session: Any = None,
+        initial_state: FloatArray | None = None,
+    ) -> None:
+        self.config = config
+        self.vehicle = config.vehicle_id
+        self.dt = 1.0 / config.rate_hz
+        self.settings = config.settings
+        self.controller = KernelController(
+            config.controller,
+            gains=self.settings.gains,
+            pid_gains=self.settings.pid_gains,
+            options=self.settings.options,
+            rate_hz=config.rate_hz,
+        )
+        gains, pid = self.controller.live_gains()
+        self._ramps = (GainRamp.holding(gains), GainRamp.holding(pid))
+        self.gains_rev = 0
+        self.flight = Flight(config.limits)
+        self.plant = SimPlant(config.plant_model, wind=config.wind)
+        self._state0 = _spawn_state() if initial_state is None else np.array(initial_state)
+        self.plant.reset(self._state0)
+        self._alpha = lowpass_alpha(self.dt, config.mocap.cutoff_hz)
+        self._memory = np.empty(ESTIMATOR_SIZE)
+        self.estimate = np.zeros(STATE_SIZE)
+        self._new_mocap(self._state0)
+        self.command = np.zeros(CMD_SIZE)
+        self.diag = np.zeros(DIAG_SIZE)
+        self.reference = self.flight.reference(0.0)
+        self.trajectory_info: TrajectoryInfo | None = None
+        self.faults: list[str] = []
+        self._inbox: collections.deque[_Pending] = collections.deque()
+        self._outbox: collections.deque[Event] = collections.deque()
+        self._rmse = _RollingRmse(round(RMSE_WINDOW_S * config.rate_hz))
+        self._status_every = max(1, round(config.rate_hz / config.status_hz))
+        self._status_dirty = True
+        self._last_heartbeat_ns: int | None = None
+        self._mocap_tick: int | None = None
+        self.loop = FixedRateLoop(self._tick, rate_hz=config.rate_hz, clock=config.clock)
+        self.t = 0.0
+        self.k = 0
+        self._config_bytes = b""
+        self._session = session
+        self._bus: list[Any] = []
+        self.on_tick: list[Any] = []  # observers for recorders (called with the node)
+        self._warm_up()
+        if session is not None:
+            self._declare(session)
+        self._refresh_config()
+
+    def _warm_up(self) -> None:
+        """Loads (or compiles) every kernel a tick uses before the first tick runs."""
+        state = self.plant.state.copy()
+        scratch = SimPlant(self.config.plant_model, wind=self.config.wind)
+        scratch.reset(state)
+        cmd, _ = KernelController(self.config.controller).step(state, self.reference)
+        scratch.step(cmd, self.dt)
+        memory = self._memory.copy()
+        estimator_update(
+            state[[0, 1, 2, 6, 7, 8]], True, self._alpha, self.dt, memory, np.zeros(STATE_SIZE)
+        )
+
+    # ---- Zenoh (adapter edge) --------------------------------------------------------
+    def _declare(self, session: Any) -> None:
+        v = self.vehicle
+        self._pub_telemetry = session.declare_publisher(keys.telemetry(v))
+        self._pub_status = session.declare_publisher(keys.status(v))
+        self._pub_events = session.declare_publisher(keys.events(v))
+        self._bus += [self._pub_telemetry, self._pub_status, self._pub_events]
+        self._bus.append(session.declare_queryable(keys.cmd_all(v), self._on_query))
+        self._bus.append(session.declare_queryable(keys.config(v), self._on_config))
+        self._bus.append(session.declare_subscriber(keys.heartbeat(v), self._on_heartbeat))
+        self._bus.append(session.liveliness().declare_token(keys.alive(v)))
+
+    def close(self) -> None:
+        """Undeclares everything on the bus (the session itself belongs to the caller)."""
+        for entity in reversed(self._bus):
+            try:
+                entity.undeclare()
+            except Exception:  # an already-closed session: nothing left to undeclare
+                _log.debug("undeclare failed", exc_info=True)
+        self._bus.clear()
+
+    def _on_config(self, query: Any) -> None:
+        query.reply(query.key_expr, self._config_bytes)
+
+    def _on_heartbeat(self, sample: Any) -> None:
+        try:
+            decode_heartbeat(sample.payload)
+        except ValueError:
+            return  # a malformed heartbeat is not a heartbeat
+        self._last_heartbeat_ns = time.monotonic_ns()
+
+    def _on_query(self, query: Any) -> None:
+        try:
+            name = keys.command_of(query.key_expr)
+        except ValueError as exc:
+            query.reply(query.key_expr, encode_reply(ok=False, error=str(exc)))
+            return
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        query.reply(query.key_expr, self.submit(name, payload))
+
+    def submit(self, name: str, payload: bytes) -> bytes:
+        """Decodes a command, has the loop apply it at the next tick, returns the reply.
+
+        Called on a Zenoh thread (or a test's); blocks only that thread.
+        """
+        try:
+            request = decode_request(name, payload)
+        except (BadRequest, ValueError) as exc:
+            error = str(exc).splitlines()[0]
+            self._event("command", name, ok=False, detail=error)
+            return encode_reply(ok=False, error=error)
+        pending = _Pending(name, request, Future())
+        self._inbox.append(pending)
+        try:
+            result = pending.reply.result(timeout=REPLY_TIMEOUT_S)
+        except FutureTimeout:
+            # Withdrawn, so it can never take effect after its requester was told it failed.
+            if pending.reply.cancel():
+                return encode_reply(ok=False, error=f"{name}: the controller loop did not answer")
+            result = pending.reply.result()
+        return encode_reply(**result)
+
+    # ---- commands (on the loop thread, at a tick boundary) ---------------------------
+    def _apply_commands(self) -> None:
+        while self._inbox:
+            pending = self._inbox.popleft()
+            if not pending.reply.set_running_or_notify_cancel():
+                continue  # its requester gave up waiting
+            requester = pending.request.requester
+            try:
+                data = self._apply(pending.name, pending.request)
+            except (Refused, ValueError) as exc:
+                error = str(exc).splitlines()[0]
+                self._event("command", pending.name, ok=False, detail=error, requester=requester)
+                pending.reply.set_result({"ok": False, "error": error})
+                continue
+            self._status_dirty = True
+            detail = data.pop("detail", "accepted")
+            self._event(
+                "command", pending.name, detail=detail, requester=requester, data=dict(data)
+            )
+            pending.reply.set_result({"ok": True, **data})
+
+    def _apply(self, name: str, request: CommandRequest) -> dict[str, Any]:
+        t, est, flight = self.t, self.estimate, self.flight
+        before = flight.state
+        if name == "gains":
+            assert isinstance(request, GainsRequest)
+            return self._apply_gains(request.gains)
+        if name == "trajectory":
+            assert isinstance(request, TrajectoryRequest)
+            return self._apply_trajectory(request)
+        if name == "arm":
+            flight.arm(t, est)
+        elif name == "disarm":
+            flight.disarm(t)
+        elif name == "takeoff":
+            assert isinstance(request, TakeoffRequest)
+            flight.takeoff(t, est, height=request.height)
+        elif name == "land":
+            flight.land(t)
+        elif name == "hold":
+            flight.hold(t)
+        elif name == "start":
+            flight.start(t)
+            self._rmse.reset()
+        elif name == "estop":
+            flight.estop(t)
+        elif name == "plant":
+            assert isinstance(request, PlantRequest)
+            return self._apply_plant(request.plant)
+        elif name == "reset":
+            flight.reset_done(est)  # refuses unless DISARMED or ESTOP
+            self.plant.reset(self._state0)
+            self._new_mocap(self._state0)
+            self.controller.reset()
+            return {"detail": "sim vehicle back on the ground"}
+        if flight.state != before:
+            self._state_event(before)
+        return {"flight_state": flight.state.value}
+
+    def _apply_gains(self, changes: dict[str, float]) -> dict[str, Any]:
+        old = self.settings
+        new = apply_gain_request(old, changes)
+        ramp = self.config.gain_ramp_s if self.flight.state in AIRBORNE else 0.0
+        self.settings = new
+        self._ramps[0].retarget(new.gains.to_array(), self.t, ramp)
+        self._ramps[1].retarget(new.pid_gains.to_array(), self.t, ramp)
+        self.gains_rev += 1
+        before = {**old.gains.as_dict(), **old.pid_gains.as_dict()}
+        self._refresh_config()
+        return {
+            "gains_rev": self.gains_rev,
+            "ramp_s": ramp,
+            "old": {k: before[k] for k in changes},
+            "new": {k: float(v) for k, v in changes.items()},
+        }
+
+    def _apply_trajectory(self, request: TrajectoryRequest) -> dict[str, Any]:
+        traj: Trajectory  # the bus already checked that exactly one of the two is given
+        if request.name is not None:
+            traj = make_trajectory(request.name, **request.params)
+            name, params = request.name, dict(request.params)
+        else:
+            assert request.waypoints is not None
+            wps = request.waypoints
+            if len(wps) < 2:
+                raise ValueError(f"trajectory: waypoints need at least 2, got {len(wps)}")
+            yaws: list[float] = []
+            for w in wps:
+                yaws.append(w.yaw if w.yaw is not None else (yaws[-1] if yaws else 0.0))
+            traj = WaypointSpline(
+                np.array([[w.x, w.y, w.z] for w in wps]),
+                np.array([w.t for w in wps]),
+                np.array(yaws),
+            )
+            name, params = "waypoints", {"count": len(wps)}
+        self.flight.set_trajectory(traj)
+        self.trajectory_info = TrajectoryInfo(
+            name=name, params=params, duration=traj.duration, progress=0.0
+        )
+        return {"duration": traj.duration}
+
+    def _apply_plant(self, plant: str) -> dict[str, Any]:
+        if self.flight.state != FlightState.DISARMED:
+            raise Refused(f"plant: switch only while DISARMED, now {self.flight.state.value}")
+        if plant != "sim":
+            raise Refused(f"plant: {plant!r} is not available in this controller; have: sim")
+        return {"plant": "sim"}
+
+    def place(self, state: FloatArray) -> None:
+        """Puts the sim vehicle at ``state`` and restarts the mocap and estimator there
+        (before the loop runs: scenarios start in the air)."""
+        self._state0 = np.array(state, dtype=np.float64)
+        self.plant.reset(self._state0)
+        self._new_mocap(self._state0)
+        self.controller.reset()
+
+    # ---- per tick --------------------------------------------------------------------
+    def _new_mocap(self, state0: FloatArray) -> None:
+        self._mocap = SimMocap(self.config.mocap, seed=self.config.seed, state0=state0, dt=self.dt)
+        estimator_init(state0, self.dt, self._memory)
+
+    def _tick(self, k: int, t: float) -> None:
+        self.k, self.t = k, t
+        self._apply_commands()
+        truth = self.plant.state
+        pose, valid = self._mocap.sample(truth)
+        estimator_update(pose, valid, self._alpha, self.dt, self._memory, self.estimate)
+        if valid:
+            self._mocap_tick = k
+        changed = self.flight.update(t, self.estimate)
+        if changed is not None:
+            self._state_event_to(changed)
+        self._check_operator(t)
+        self.reference = self.flight.reference(t)
+        self._ramps[0].at(t)
+        self._ramps[1].at(t)
+        if self.flight.motors_on:
+            cmd, diag = self.controller.step(self.estimate, self.reference)
+            self.command[:] = cmd
+            self.diag[:] = diag
+            if diag[16] > 0.5 and "guard" not in self.faults:
+                self._fault("guard", "non-finite command replaced by level hover thrust")
+            if self.flight.state in (FlightState.TRACKING, FlightState.HOVER):
+                self._rmse.add(self.estimate[0:3] - self.reference[0:3])
+        else:
+            self.command[:] = 0.0
+            self.diag[:] = 0.0
+        for observer in self.on_tick:
+            observer(self)
+        self.plant.step(self.command, self.dt)
+        if self._session is not None:
+            self._publish(k, t)
+
+    def _check_operator(self, t: float) -> None:
+        timeout = self.config.operator_timeout_s
+        if timeout <= 0.0 or self.flight.state != FlightState.TRACKING:
+            return
+        age = self._operator_age()
+        if age is not None and age <= timeout:
+            return
+        self._fault("operator_lost", f"no operator heartbeat for {timeout:g} s while tracking")
+        before = self.flight.state
+        if self.config.operator_action == "hold":
+            self.flight.hold(t)
+        elif self.config.operator_action == "land":
+            self.flight.land(t)
+        if self.flight.state != before:
+            self._state_event(before)
+
+    def _operator_age(self) -> float | None:
+        last = self._last_heartbeat_ns
+        return None if last is None else (time.monotonic_ns() - last) / 1e9
+
+    def _fault(self, name: str, detail: str) -> None:
+        if name not in self.faults:
+            self.faults.append(name)
+        self._status_dirty = True
+        self._event("fault", name, ok=False, detail=detail)
+
+    def _state_event(self, before: FlightState) -> None:
+        self._state_event_to(self.flight.state, before)
+
+    def _state_event_to(self, state: FlightState, before: FlightState | None = None) -> None:
+        self._status_dirty = True
+        if state == FlightState.TRACKING:
+            self.faults = [f for f in self.faults if f != "operator_lost"]
+        self._event("state", state.value, data={"from": before.value if before else None})
+
+    def _event(
+        self,
+        kind: Any,
+        name: str,
+        *,
+        ok: bool = True,
+        detail: str = "",
+        requester: str | None = None,
+        data: dict[str, Any] | None = None,
+    ) -> None:
+        self._outbox.append(
+            Event(
+                vehicle=self.vehicle,
+                stamp_ns=time.time_ns(),
+                t=self.t,
+                kind=kind,
+                name=name,
+                ok=ok,
+                detail=detail,
+                requester=requester,
+                data=data or {},
+            )
+        )
+
+    def _publish(self, k: int, t: float) -> None:
+        self._pub_telemetry.put(
+            encode_telemetry(
+                vehicle=self.vehicle,
+                seq=k,
+                t=t,
+                state=self.estimate,
+                ref=self.reference,
+                s=self.diag[0:4],
+                cmd=self.command,
+                flight_state=self.flight.state.value,
+                gains_rev=self.gains_rev,
+            )
+        )
+        while self._outbox:
+            self._pub_events.put(encode(self._outbox.popleft()))
+        if self._status_dirty or k % self._status_every == 0:
+            self._pub_status.put(encode(self.status()))
+            self._status_dirty = False
+
+    # ---- views -----------------------------------------------------------------------
+    def status(self) -> Status:
+        """The current status message."""
+        stats: LoopStats = self.loop.stats()
+        info = self.trajectory_info
+        if info is not None:
+            info = msgspec.structs.replace(info, progress=self.flight.trajectory_progress(self.t))
+        rmse = self._rmse.mm()
+        mocap_age = None if self._mocap_tick is None else (self.k - self._mocap_tick) * self.dt
+        jitter = stats.period_jitter_ms.p99
+        return Status(
+            vehicle=self.vehicle,
+            stamp_ns=time.time_ns(),
+            t=self.t,
+            armed=self.flight.state not in (FlightState.DISARMED, FlightState.ESTOP),
+            flight_state=self.flight.state.value,
+            plant="sim",
+            controller=self.controller.name,
+            gains={**self.settings.gains.as_dict(), **self.settings.pid_gains.as_dict()},
+            gains_rev=self.gains_rev,
+            trajectory=info,
+            loop=LoopMsg(
+                rate_hz=stats.rate_hz if math.isfinite(stats.rate_hz) else 0.0,
+                jitter_p99_ms=jitter if math.isfinite(jitter) else 0.0,
+                overruns=stats.overruns,
+            ),
+            link_age_s=0.0,
+            mocap_age_s=mocap_age,
+            operator_age_s=self._operator_age(),
+            faults=list(self.faults),
+            rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
+        )
+
+    def config_snapshot(self) -> dict[str, Any]:
+        """The whole current configuration (the ``config`` queryable's reply)."""
+        c = self.config
+        return {
+            "schema": 1,
+            "vehicle": self.vehicle,
+            "controller": c.controller,
+            "rate_hz": c.rate_hz,
+            "clock": c.clock,
+            "plant": {"kind": "sim", "model": c.plant_model, "wind_n": list(c.wind)},
+            "mocap": dataclasses.asdict(c.mocap),
+            "seed": c.seed,
+            "gains": {**self.settings.gains.as_dict(), **self.settings.pid_gains.as_dict()},
+            "gain_limits": {k: list(v) for k, v in FLIGHT_GAIN_LIMITS.items()},
+            "options": dataclasses.asdict(self.settings.options),
+            "limits": dataclasses.asdict(c.limits),
+            "gain_ramp_s": c.gain_ramp_s,
+            "operator": {"timeout_s": c.operator_timeout_s, "action": c.operator_action},
+            "status_hz": c.status_hz,
+        }
+
+    def _refresh_config(self) -> None:
+        import json
+
+        self._config_bytes = json.dumps(self.config_snapshot()).encode()
+
+    # ---- running ---------------------------------------------------------------------
+    def run(self, *, ticks: int | None = None, stop: threading.Event | None = None) -> None:
+        """Runs the loop on this thread until ``ticks`` ran, ``stop`` is set or
+        :meth:`stop` is called."""
+        self._event("info", "started", detail=f"{self.controller.name} on the sim plant")
+        self.loop.run(ticks=ticks, stop=stop)
+
+    def stop(self) -> None:
+        """Asks the loop to return after the current tick (thread-safe)."""
+        self.loop.stop()

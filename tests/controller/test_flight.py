@@ -1,0 +1,185 @@
+"""The flight state machine, flown on the sim plant: every leg smooth, every refusal clear."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused
+from gcs.core.controller import KernelController
+from gcs.core.trajectories import Circle, Hover
+from gcs.sim.plant import SimPlant
+
+DT = 1.0 / 120.0
+
+
+class Rig:
+    """Flight + controller + plant, truth used as the estimate (no noise)."""
+
+    def __init__(self) -> None:
+        self.flight = Flight()
+        self.plant = SimPlant("autopilot")
+        self.plant.reset(np.zeros(12))
+        self.ctrl = KernelController("smc")
+        self.t = 0.0
+        self.refs: list[np.ndarray] = []
+        self.states: list[FlightState] = []
+
+    def run(self, seconds: float) -> None:
+        for _ in range(round(seconds / DT)):
+            est = self.plant.state.copy()
+            self.flight.update(self.t, est)
+            ref = self.flight.reference(self.t)
+            self.refs.append(ref)
+            self.states.append(self.flight.state)
+            if self.flight.motors_on:
+                cmd, _ = self.ctrl.step(est, ref)
+            else:
+                cmd = np.zeros(5)
+            self.plant.step(cmd, DT)
+            self.t += DT
+
+    @property
+    def est(self) -> np.ndarray:
+        return self.plant.state.copy()
+
+
+AIRBORNE = {FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING, FlightState.LANDING}
+
+
+def _max_jump(
+    refs: list[np.ndarray], cols: slice, states: list[FlightState] | None = None
+) -> float:
+    """Largest per-tick change of the reference while the motors fly it."""
+    r = np.array(refs)[:, cols]
+    steps = np.abs(np.diff(r, axis=0))
+    if states is not None:
+        flying = np.array([a in AIRBORNE and b in AIRBORNE for a, b in zip(states, states[1:])])
+        steps = steps[flying]
+    return float(np.max(steps))
+
+
+def test_a_whole_flight_is_smooth_and_ends_disarmed() -> None:
+    rig = Rig()
+    f = rig.flight
+    f.arm(rig.t, rig.est)
+    assert f.state == FlightState.ARMED and not f.motors_on
+    f.takeoff(rig.t, rig.est, height=1.0)
+    rig.run(6.0)
+    assert f.state == FlightState.HOVER
+    assert rig.est[2] == pytest.approx(1.0, abs=0.02)
+    f.set_trajectory(Circle(laps=1))
+    f.start(rig.t)
+    assert f.state == FlightState.TRACKING
+    rig.run(3.0)
+    assert f.trajectory_progress(rig.t) > 0.0
+    rig.run(12.0)
+    assert f.state == FlightState.HOVER  # the circle ended, a stop leg brought it to rest
+    f.land(rig.t)
+    rig.run(8.0)
+    assert f.state == FlightState.DISARMED
+    assert rig.est[2] == pytest.approx(0.0, abs=0.01)
+    # No jump anywhere: per tick, position moves < 1 cm and velocity < 2 cm/s.
+    assert _max_jump(rig.refs, slice(0, 3), rig.states) < 0.01
+    assert _max_jump(rig.refs, slice(3, 6), rig.states) < 0.02
+    seen = [s for i, s in enumerate(rig.states) if i == 0 or rig.states[i - 1] != s]
+    assert seen == [
+        FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING, FlightState.HOVER,
+        FlightState.LANDING, FlightState.DISARMED,
+    ]  # fmt: skip
+
+
+def test_approach_reaches_the_trajectorys_start_point_and_speed() -> None:
+    rig = Rig()
+    f = rig.flight
+    f.arm(rig.t, rig.est)
+    f.takeoff(rig.t, rig.est, height=1.0)
+    rig.run(6.0)
+    circle = Circle(laps=1)
+    f.set_trajectory(circle)
+    f.start(rig.t)
+    leg_end = f._legs[1].t0
+    end_row = f.reference(leg_end)
+    np.testing.assert_allclose(end_row, circle.sample(0.0)[0], atol=1e-9)
+    just_before = f.reference(leg_end - 1e-6)
+    np.testing.assert_allclose(just_before[3:6], end_row[3:6], atol=1e-4)
+
+
+def test_hold_mid_circle_stops_smoothly() -> None:
+    rig = Rig()
+    f = rig.flight
+    f.arm(rig.t, rig.est)
+    f.takeoff(rig.t, rig.est, height=1.0)
+    rig.run(6.0)
+    f.set_trajectory(Circle())
+    f.start(rig.t)
+    rig.run(6.0)
+    n = len(rig.refs)
+    f.hold(rig.t)
+    assert f.state == FlightState.HOVER
+    rig.run(4.0)
+    assert _max_jump(rig.refs[n - 5 :], slice(3, 6)) < 0.02
+    assert np.linalg.norm(rig.refs[-1][3:6]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_estop_needs_disarm_and_reset() -> None:
+    rig = Rig()
+    f = rig.flight
+    f.arm(rig.t, rig.est)
+    f.takeoff(rig.t, rig.est, height=1.0)
+    rig.run(2.0)
+    f.estop(rig.t)
+    assert f.state == FlightState.ESTOP and not f.motors_on
+    rig.run(2.0)
+    assert rig.est[2] == 0.0  # fell
+    with pytest.raises(Refused, match="arm: not allowed in ESTOP"):
+        f.arm(rig.t, rig.est)
+    f.disarm(rig.t)
+    with pytest.raises(Refused, match="needs a reset"):
+        f.arm(rig.t, rig.est)
+    f.reset_done(rig.est)
+    f.arm(rig.t, rig.est)
+    assert f.state == FlightState.ARMED
+
+
+@pytest.mark.parametrize(
+    ("setup", "command", "needle"),
+    [
+        ("disarmed", lambda f, r: f.start(r.t), "start: not allowed in DISARMED"),
+        ("disarmed", lambda f, r: f.takeoff(r.t, r.est, height=1.0), "takeoff: not allowed"),
+        ("armed", lambda f, r: f.takeoff(r.t, r.est, height=9.0), "height must be in [0.2, 3]"),
+        ("hover", lambda f, r: f.start(r.t), "start: no trajectory loaded"),
+        ("hover", lambda f, r: f.disarm(r.t), "disarm: vehicle is flying (HOVER)"),
+        ("hover", lambda f, r: f.arm(r.t, r.est), "arm: not allowed in HOVER"),
+        (
+            "hover",
+            lambda f, r: f.set_trajectory(Circle(radius=5.0, period=60.0)),
+            "leaves the fence",
+        ),
+        ("hover", lambda f, r: f.set_trajectory(Circle(radius=2.0, period=2.0)), "speed 6.28 m/s"),
+        ("tracking", lambda f, r: f.set_trajectory(Hover()), "cannot replace"),
+    ],
+)
+def test_refusals_name_the_reason(setup: str, command, needle: str) -> None:  # type: ignore[no-untyped-def]
+    rig = Rig()
+    f = rig.flight
+    if setup != "disarmed":
+        f.arm(rig.t, rig.est)
+    if setup in ("hover", "tracking"):
+        f.takeoff(rig.t, rig.est, height=1.0)
+        rig.run(6.0)
+    if setup == "tracking":
+        f.set_trajectory(Circle())
+        f.start(rig.t)
+    before = f.state
+    with pytest.raises(Refused) as info:
+        command(f, rig)
+    assert needle in str(info.value)
+    assert f.state == before
+
+
+def test_limits_validation() -> None:
+    with pytest.raises(ValueError, match="fence x must span"):
+        FlightLimits(fence_min=(0.0, -3.0, 0.0), fence_max=(0.1, 3.0, 3.0))
+    with pytest.raises(ValueError, match="limit max_speed"):
+        FlightLimits(max_speed=0.0)
