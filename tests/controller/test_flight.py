@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -54,7 +56,7 @@ def _max_jump(
     r = np.array(refs)[:, cols]
     steps = np.abs(np.diff(r, axis=0))
     if states is not None:
-        flying = np.array([a in AIRBORNE and b in AIRBORNE for a, b in zip(states, states[1:])])
+        flying = np.array([a in AIRBORNE and b in AIRBORNE for a, b in itertools.pairwise(states)])
         steps = steps[flying]
     return float(np.max(steps))
 
