@@ -216,19 +216,37 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core",))
+    p.add_argument("what", choices=("core", "loop", "bus"))
     p.add_argument("--json", action="store_true")
-    p.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
+    p.add_argument(
+        "--seconds", type=finite_float, default=None, help="run length: loop 600 (10 min), bus 5"
+    )
     p.add_argument(
         "--no-interpreted",
         action="store_true",
-        help="skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
+        help="core: skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
     )
     args = p.parse_args(argv)
-    from gcs.bench import bench_core, format_core
+    if args.seconds is not None:
+        flag_range("--seconds", args.seconds, 1.0, 86400.0, "s")
+    figures: dict[str, Any]
+    if args.what == "core":
+        from gcs.bench.core import bench_core, format_core
 
-    figures = bench_core(quick=args.quick, interpreted=not args.no_interpreted)
-    print(json.dumps(figures) if args.json else format_core(figures))
+        figures = bench_core(quick=args.quick, interpreted=not args.no_interpreted)
+        text = format_core(figures)
+    elif args.what == "loop":
+        from gcs.bench.loop import bench_loop, format_loop
+
+        figures = bench_loop(seconds=args.seconds or (10.0 if args.quick else 600.0))
+        text = format_loop(figures)
+    else:
+        from gcs.bench.bus import bench_bus, format_bus
+
+        figures = bench_bus(seconds=args.seconds or 5.0, queries=100 if args.quick else 500)
+        text = format_bus(figures)
+    print(json.dumps(figures) if args.json else text)
     return 0
 
 
@@ -244,7 +262,7 @@ USAGE = """usage: gcs {sim,controller,bench} ...
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
   controller --vehicle ID  one vehicle's controller process on Zenoh
-  bench core               controller, plant and simulator speed"""
+  bench core|loop|bus      speed: kernels and simulator; the 120 Hz loop; the bus"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -266,11 +266,13 @@ class Flight:
                 f"{p[2]:.2f}) m; fence {lim.fence_min} to {lim.fence_max} m"
             )
 
-    def set_trajectory(self, traj: Trajectory) -> None:
-        """Loads the trajectory that ``start`` will fly."""
+    def set_trajectory(self, traj: Trajectory, *, checked: bool = False) -> None:
+        """Loads the trajectory that ``start`` will fly (``checked``: the caller already
+        ran :meth:`check_trajectory`)."""
         if self.state == FlightState.TRACKING:
             raise Refused("trajectory: cannot replace the trajectory while TRACKING; hold first")
-        self.check_trajectory(traj)
+        if not checked:
+            self.check_trajectory(traj)
         self.trajectory = traj
 
     def start(self, t: float) -> None:

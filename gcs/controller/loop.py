@@ -186,6 +186,7 @@ class FixedRateLoop:
         clock: ``"real"`` (sleep to wall-clock deadlines) or ``"sim"`` (back to back).
         spin_s: Busy-wait before each deadline, s, in [0, 0.005]; 0 sleeps all the way.
         stats_window: Ticks the rolling stats cover, in [10, 10⁶].
+        idle: Work to run between ticks when :meth:`wake` is called (real clock only).
         rt_priority: If set, the thread that calls ``run`` switches to ``SCHED_FIFO`` at
             this priority, in [1, 99], for the duration of the run (Linux, needs
             CAP_SYS_NICE; if refused, the run goes on at normal priority and
@@ -202,6 +203,7 @@ class FixedRateLoop:
         spin_s: float = DEFAULT_SPIN_S,
         stats_window: int = 1200,
         rt_priority: int | None = None,
+        idle: Callable[[], None] | None = None,
     ) -> None:
         if not callable(tick):
             raise ValueError(f"loop tick must be callable, got {tick!r}")
@@ -231,6 +233,8 @@ class FixedRateLoop:
         self._spin_ns = round(self.spin_s * 1e9)
         self._late_ns = round(LATE_START_S * 1e9)
         self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._idle = idle
         self._lock = threading.Lock()
         self._running = False
         self._start_ns = np.zeros(stats_window, dtype=np.int64)
@@ -255,6 +259,24 @@ class FixedRateLoop:
     def _latest(self, offset_ns: int) -> int:
         """The largest ``k`` whose deadline offset is ≤ ``offset_ns``."""
         return ((offset_ns + 1) * self._num - 1) // self._scale
+
+    def wake(self) -> None:
+        """Runs ``idle`` as soon as the loop is between ticks (thread-safe).
+
+        On the real clock the loop is asleep most of the time; this lets a command take
+        effect within a fraction of a millisecond instead of at the next deadline. On the
+        sim clock ticks run back to back and ``idle`` is not needed.
+        """
+        self._wake.set()
+
+    def _call_idle(self) -> None:
+        assert self._idle is not None
+        try:
+            self._idle()
+        except Exception as exc:  # same policy as a tick: count it, keep the schedule
+            with self._lock:
+                self._errors += 1
+                self._last_error = _error_text(exc)
 
     def stop(self) -> None:
         """Asks ``run`` to return after the current tick (thread-safe).
@@ -349,7 +371,7 @@ class FixedRateLoop:
             k += 1
 
     def _run_real(self, ticks: int | None, stop: threading.Event | None) -> None:
-        clock, cpu_clock, sleep = time.monotonic_ns, time.thread_time_ns, time.sleep
+        clock, cpu_clock = time.monotonic_ns, time.thread_time_ns
         spin_ns, late_ns, rate_hz = self._spin_ns, self._late_ns, self.rate_hz
         start = clock()
         with self._lock:
@@ -359,8 +381,13 @@ class FixedRateLoop:
         while (ticks is None or n < ticks) and not self._stopped(stop):
             deadline = start + self._deadline(k)
             now = clock()
-            if now < deadline - spin_ns:
-                sleep((deadline - spin_ns - now) * 1e-9)
+            while now < deadline - spin_ns:
+                # Sleep until the spin phase, waking early only to run ``idle`` (work
+                # that must happen between ticks, such as applying commands).
+                if self._wake.wait((deadline - spin_ns - now) * 1e-9):
+                    self._wake.clear()
+                    if self._idle is not None:
+                        self._call_idle()
                 now = clock()
             while now < deadline:
                 now = clock()

@@ -127,6 +127,7 @@ class _Pending:
     name: str
     request: CommandRequest
     reply: Future[dict[str, Any]]
+    prepared: Any = None  # work done off the loop (a built and checked trajectory)
 
 
 class _RollingRmse:
@@ -208,7 +209,9 @@ class ControllerNode:
         self._status_dirty = True
         self._last_heartbeat_ns: int | None = None
         self._mocap_tick: int | None = None
-        self.loop = FixedRateLoop(self._tick, rate_hz=config.rate_hz, clock=config.clock)
+        self.loop = FixedRateLoop(
+            self._tick, rate_hz=config.rate_hz, clock=config.clock, idle=self._apply_commands
+        )
         self.t = 0.0
         self.k = 0
         self._config_bytes = b""
@@ -283,8 +286,19 @@ class ControllerNode:
             error = str(exc).splitlines()[0]
             self._event("command", name, ok=False, detail=error)
             return encode_reply(ok=False, error=error)
-        pending = _Pending(name, request, Future())
+        prepared = None
+        if isinstance(request, TrajectoryRequest):
+            # Building and checking a trajectory can take milliseconds: do it here, on
+            # the requester's thread, and leave the loop only the state check.
+            try:
+                prepared = self._prepare_trajectory(request)
+            except (Refused, ValueError) as exc:
+                error = str(exc).splitlines()[0]
+                self._event("command", name, ok=False, detail=error, requester=request.requester)
+                return encode_reply(ok=False, error=error)
+        pending = _Pending(name, request, Future(), prepared)
         self._inbox.append(pending)
+        self.loop.wake()
         try:
             result = pending.reply.result(timeout=REPLY_TIMEOUT_S)
         except FutureTimeout:
@@ -302,7 +316,7 @@ class ControllerNode:
                 continue  # its requester gave up waiting
             requester = pending.request.requester
             try:
-                data = self._apply(pending.name, pending.request)
+                data = self._apply(pending.name, pending.request, pending.prepared)
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 self._event("command", pending.name, ok=False, detail=error, requester=requester)
@@ -315,15 +329,17 @@ class ControllerNode:
             )
             pending.reply.set_result({"ok": True, **data})
 
-    def _apply(self, name: str, request: CommandRequest) -> dict[str, Any]:
+    def _apply(self, name: str, request: CommandRequest, pending_prepared: Any) -> dict[str, Any]:
         t, est, flight = self.t, self.estimate, self.flight
         before = flight.state
         if name == "gains":
             assert isinstance(request, GainsRequest)
             return self._apply_gains(request.gains)
         if name == "trajectory":
-            assert isinstance(request, TrajectoryRequest)
-            return self._apply_trajectory(request)
+            traj, info = pending_prepared
+            self.flight.set_trajectory(traj, checked=True)
+            self.trajectory_info = info
+            return {"duration": traj.duration}
         if name == "arm":
             flight.arm(t, est)
         elif name == "disarm":
@@ -370,7 +386,9 @@ class ControllerNode:
             "new": {k: float(v) for k, v in changes.items()},
         }
 
-    def _apply_trajectory(self, request: TrajectoryRequest) -> dict[str, Any]:
+    def _prepare_trajectory(self, request: TrajectoryRequest) -> tuple[Trajectory, TrajectoryInfo]:
+        """Builds the requested trajectory and checks it against the limits (pure work,
+        safe on any thread)."""
         traj: Trajectory  # the bus already checked that exactly one of the two is given
         if request.name is not None:
             traj = make_trajectory(request.name, **request.params)
@@ -389,11 +407,9 @@ class ControllerNode:
                 np.array(yaws),
             )
             name, params = "waypoints", {"count": len(wps)}
-        self.flight.set_trajectory(traj)
-        self.trajectory_info = TrajectoryInfo(
-            name=name, params=params, duration=traj.duration, progress=0.0
-        )
-        return {"duration": traj.duration}
+        self.flight.check_trajectory(traj)
+        info = TrajectoryInfo(name=name, params=params, duration=traj.duration, progress=0.0)
+        return traj, info
 
     def _apply_plant(self, plant: str) -> dict[str, Any]:
         if self.flight.state != FlightState.DISARMED:

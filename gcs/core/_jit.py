@@ -28,7 +28,7 @@ _configured = False
 
 def _sources_digest() -> str:
     h = hashlib.sha1(numba.__version__.encode())
-    for path in sorted(_PACKAGE.glob("[cs][oi]*/**/*.py")):  # gcs/core, gcs/sim
+    for path in sorted([*_PACKAGE.glob("core/**/*.py"), *_PACKAGE.glob("sim/**/*.py")]):
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 

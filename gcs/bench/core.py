@@ -87,7 +87,7 @@ def _sim_speed(engine: str, repeats: int, duration: float | None = None) -> dict
 
 def _interpreted(quick: bool) -> dict[str, Any]:
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    cmd = [sys.executable, "-m", "gcs.bench", "--interpreted-worker"]
+    cmd = [sys.executable, "-m", "gcs.bench.core", "--interpreted-worker"]
     if quick:
         cmd.append("--quick")
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)

@@ -1,0 +1,164 @@
+"""The controller node without the bus: commands at tick boundaries, ramps, status."""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from gcs.bus.messages import decode_reply
+from gcs.controller import node as node_module
+from gcs.controller.gains import GainRamp
+from gcs.controller.node import ControllerNode, NodeConfig
+
+
+@pytest.fixture
+def running() -> Iterator[ControllerNode]:
+    n = ControllerNode(NodeConfig(clock="sim"))
+    stop = threading.Event()
+    thread = threading.Thread(target=n.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    try:
+        yield n
+    finally:
+        stop.set()
+        thread.join(5)
+
+
+def _cmd(n: ControllerNode, command: str, /, **payload: object) -> dict[str, object]:
+    reply = decode_reply(n.submit(command, json.dumps(payload).encode()))
+    return {"ok": reply.ok, "error": reply.error, **reply.data}
+
+
+def _wait(n: ControllerNode, seconds: float) -> None:
+    """Waits for the (sim-clock) node to fly ``seconds`` of controller time."""
+    t_end = n.t + seconds
+    for _ in range(100_000):
+        if n.t >= t_end:
+            return
+        threading.Event().wait(0.001)
+    raise AssertionError("the loop did not advance")
+
+
+def _hover(n: ControllerNode) -> None:
+    assert _cmd(n, "arm")["ok"]
+    assert _cmd(n, "takeoff", height=1.0)["ok"]
+    _wait(n, 6.0)
+    assert n.flight.state.value == "HOVER"
+
+
+def test_gain_change_ramps_in_while_flying(running: ControllerNode) -> None:
+    n = running
+    _hover(n)
+    reply = _cmd(n, "gains", gains={"lambda_x": 4.0}, requester="tuner")
+    assert reply["ok"] and reply["ramp_s"] == 0.5 and reply["old"] == {"lambda_x": 2.0}
+    gains, _ = n.controller.live_gains()
+    _wait(n, 0.6)
+    assert gains[0] == 4.0
+    status = n.status()
+    assert status.gains["lambda_x"] == 4.0 and status.gains_rev == 1
+
+
+def test_gain_ramp_blends_linearly() -> None:
+    live = np.array([2.0, 1.5])
+    ramp = GainRamp.holding(live)
+    ramp.retarget(np.array([4.0, 0.5]), t=10.0, duration=0.5)
+    ramp.at(10.0)
+    np.testing.assert_allclose(live, [2.0, 1.5])
+    ramp.at(10.25)
+    np.testing.assert_allclose(live, [3.0, 1.0])
+    ramp.retarget(np.array([2.0, 1.5]), t=10.25, duration=0.5)  # a new target mid-ramp
+    ramp.at(10.5)
+    np.testing.assert_allclose(live, [2.5, 1.25])
+    ramp.at(11.0)
+    np.testing.assert_allclose(live, [2.0, 1.5])
+    assert ramp.done
+
+
+def test_gain_change_on_the_ground_is_immediate(running: ControllerNode) -> None:
+    n = running
+    assert _cmd(n, "gains", gains={"sigma_x": 3.0})["ramp_s"] == 0.0
+    assert n.controller.live_gains()[0][4] == 3.0
+
+
+@pytest.mark.parametrize(
+    ("gains", "needle"),
+    [
+        ({"lambda_x": -1.0}, "lambda_x must be in [0.1, 20]"),
+        ({"lambda_x": 3.0, "epsilon": 0.0}, "epsilon must be in [0.0001, 5]"),
+        ({"k1": 1.0}, "unknown gain 'k1'"),
+        ({"tilt_max_deg": 20.0}, "tilt_max_deg is a controller option"),
+        ({}, "at least one gain"),
+    ],
+)
+def test_refused_gains_change_nothing(
+    running: ControllerNode, gains: dict[str, float], needle: str
+) -> None:
+    n = running
+    before = n.controller.live_gains()[0].copy()
+    reply = _cmd(n, "gains", gains=gains)
+    assert reply["ok"] is False and needle in str(reply["error"])
+    np.testing.assert_array_equal(n.controller.live_gains()[0], before)
+    assert n.gains_rev == 0
+
+
+def test_commands_that_do_not_fit_the_state(running: ControllerNode) -> None:
+    n = running
+    assert "start: not allowed in DISARMED" in str(_cmd(n, "start")["error"])
+    assert "plant: 'mavlink' is not available" in str(_cmd(n, "plant", plant="mavlink")["error"])
+    assert _cmd(n, "plant", plant="sim")["ok"]
+    _hover(n)
+    assert "plant: switch only while DISARMED" in str(_cmd(n, "plant", plant="sim")["error"])
+    assert "disarm: vehicle is flying" in str(_cmd(n, "disarm")["error"])
+    bad = _cmd(n, "trajectory", name="circle", params={"radius": 9.0, "period": 60.0})
+    assert "leaves the fence" in str(bad["error"])
+    assert n.flight.trajectory is None
+
+
+def test_events_record_refusals_with_the_requester(running: ControllerNode) -> None:
+    n = running
+    _cmd(n, "start", requester="alice")
+    events = list(n._outbox)
+    refused = [e for e in events if e.kind == "command" and not e.ok]
+    assert refused and refused[-1].requester == "alice" and "DISARMED" in refused[-1].detail
+
+
+def test_a_command_never_lands_after_its_requester_gave_up(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(node_module, "REPLY_TIMEOUT_S", 0.05)
+    n = ControllerNode(NodeConfig(clock="sim"))
+    reply = decode_reply(n.submit("arm", b"{}"))  # the loop is not running
+    assert not reply.ok and "did not answer" in str(reply.error)
+    n.run(ticks=3)
+    assert n.flight.state.value == "DISARMED"
+
+
+def test_estop_then_reset_then_fly_again(running: ControllerNode) -> None:
+    n = running
+    _hover(n)
+    assert _cmd(n, "estop")["ok"]
+    _wait(n, 2.0)
+    assert n.plant.state[2] == 0.0
+    assert "needs a reset" not in str(_cmd(n, "disarm").get("error"))
+    assert "needs a reset" in str(_cmd(n, "arm")["error"])
+    assert _cmd(n, "reset")["ok"]
+    _hover(n)
+
+
+def test_status_reflects_the_flight(running: ControllerNode) -> None:
+    n = running
+    _hover(n)
+    assert _cmd(n, "trajectory", name="circle", params={"laps": 1})["ok"]
+    assert _cmd(n, "start")["ok"]
+    _wait(n, 8.0)  # 1.9 s approach, then 6 s of the 10 s circle
+    s = n.status()
+    assert s.flight_state == "TRACKING" and s.armed
+    assert s.trajectory is not None and 0.5 < s.trajectory.progress < 1.0
+    assert 1.0 < s.rmse_mm.x < 40.0 and s.rmse_mm.z < 5.0
+    assert s.loop.overruns == 0
+    config = json.loads(n._config_bytes)
+    assert config["gain_limits"]["lambda_x"] == [0.1, 20.0]
