@@ -43,6 +43,7 @@ from gcs.bus.messages import (
     encode_reply,
     encode_telemetry,
 )
+from gcs.controller._memory import release_compiler_pages
 from gcs.controller.flight import AIRBORNE, Flight, FlightLimits, FlightState, Refused
 from gcs.controller.gains import FLIGHT_GAIN_LIMITS, GainRamp, apply_gain_request
 from gcs.controller.loop import FixedRateLoop, LoopStats
@@ -234,6 +235,7 @@ class ControllerNode:
         estimator_update(
             state[[0, 1, 2, 6, 7, 8]], True, self._alpha, self.dt, memory, np.zeros(STATE_SIZE)
         )
+        release_compiler_pages()
 
     # ---- Zenoh (adapter edge) --------------------------------------------------------
     def _declare(self, session: Any) -> None:
