@@ -762,8 +762,14 @@ def _explain_json(text: str, data: bytes) -> str:
 def _decode(cls: type[_M], data: bytes, what: str, error: type[BadMessage]) -> _M:
     try:
         msg = _decoder(cls).decode(data)
+    except RecursionError:
+        raise error(f"{what}: payload nests too deep") from None
     except msgspec.ValidationError as exc:
-        raise error(f"{what}: {_explain_validation(str(exc), data)}") from None
+        try:
+            explained = _explain_validation(str(exc), data)
+        except RecursionError:
+            explained = "payload nests too deep"
+        raise error(f"{what}: {explained}") from None
     except msgspec.DecodeError as exc:
         raise error(f"{what}: {_explain_json(str(exc), data)}") from None
     schema = getattr(msg, "schema", SCHEMA)

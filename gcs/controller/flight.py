@@ -62,6 +62,8 @@ class FlightLimits:
         tilt_max_deg: Largest tilt a reference may imply, degrees.
         min_leg_s: Shortest take-off, approach, stop or landing leg, s.
         landed_height: Below this height (m) and nearly still, a landing is done.
+        max_duration_s: Longest trajectory accepted, s (checking one costs time and memory
+            in proportion to its length).
     """
 
     fence_min: tuple[float, float, float] = (-3.0, -3.0, 0.0)
@@ -75,6 +77,7 @@ class FlightLimits:
     tilt_max_deg: float = 30.0
     min_leg_s: float = 1.0
     landed_height: float = 0.03
+    max_duration_s: float = 1800.0
 
     def __post_init__(self) -> None:
         for axis, lo, hi in zip("xyz", self.fence_min, self.fence_max, strict=True):
@@ -88,6 +91,7 @@ class FlightLimits:
         check_range("limit", "max_accel", self.max_accel, lo=0.1, hi=30.0, unit="m/s^2")
         check_range("limit", "tilt_max_deg", self.tilt_max_deg, lo=1.0, hi=80.0)
         check_range("limit", "min_leg_s", self.min_leg_s, lo=0.1, hi=60.0, unit="s")
+        check_range("limit", "max_duration_s", self.max_duration_s, lo=1.0, hi=86400.0, unit="s")
 
     def inside(self, points: FloatArray) -> int | None:
         """Index of the first point (rows of x, y, z) outside the fence, or None."""
@@ -248,11 +252,19 @@ class Flight:
         """Refuses a trajectory that leaves the fence or exceeds a speed, acceleration or
         tilt limit, naming where."""
         lim = self.limits
+        if not traj.duration <= lim.max_duration_s:
+            raise Refused(
+                f"trajectory: duration must be at most {lim.max_duration_s:g} s, "
+                f"got {traj.duration:g} s"
+            )
+        # A bounded number of samples (≥ 20 per second), so any accepted length is cheap.
+        per_second = min(200.0, max(20.0, 100_000.0 / traj.duration))
         violations = check_feasibility(
             traj,
             v_max=lim.max_speed,
             a_max=lim.max_accel,
             tilt_max_rad=math.radians(lim.tilt_max_deg),
+            samples_per_second=per_second,
         )
         if violations:
             raise Refused(f"trajectory: {violations[0].message}")

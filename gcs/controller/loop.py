@@ -3,7 +3,10 @@
 Real clock. Deadlines are absolute, ``deadline_k = start + floor(k·10⁹/rate)`` ns on
 ``time.monotonic_ns()``, computed in exact integer arithmetic from the rate as a fraction,
 so there is no drift: a late tick delays that tick only, never the schedule. The loop sleeps
-(``time.sleep``) until ``spin_s`` before the deadline, then busy-waits the rest.
+until ``spin_s`` before the deadline, then busy-waits the rest. It sleeps on an event rather
+than in ``time.sleep`` so that :meth:`FixedRateLoop.wake` can run ``idle`` work (commands)
+between ticks. Here an 8 ms ``Event.wait`` overshoots by 170–200 µs at the median against
+140–165 µs for ``time.sleep`` (VM timer, 50 µs slack); the spin absorbs either.
 
 No catch-up burst. A tick that ends after the next deadline makes the loop skip every
 deadline that has already passed and wait for the first one still ahead. Each skipped
@@ -24,16 +27,32 @@ commands would stop and nothing would be left to run the failsafe. Deciding that
 mean a fault (and what to do about it) is the flight state machine's job, which reads the
 count. ``KeyboardInterrupt`` and other ``BaseException`` still propagate.
 
-Measured (``compare_spin(8)``, 120 Hz, empty tick, 2-core shared VM, Python 3.11;
-jitter is ``|period − 8.333 ms|``, CPU is the loop thread's share of one core):
+Measured with :func:`compare_spin` (120 Hz, empty tick, 2-core shared Firecracker VM,
+Python 3.11, kernel 6.18; 5–8 s per setting, 8 rounds for the normal-priority rows, the
+other tenants' usual load, load average 0.3–1.0). Jitter is ``|period − 8.333 ms|``; CPU
+is the loop thread's share of one core. The p99 spread between rounds is larger than
+between settings:
 
-====== ============ ============ =========== ======== ========
-spin_s jitter p50   jitter p99   jitter max  CPU      overruns
-====== ============ ============ =========== ======== ========
-0      ...          ...          ...         ...      ...
-====== ============ ============ =========== ======== ========
+============= ============= ==================== ============== ============ ========
+spin_s        jitter p50    jitter p99 (median)  jitter max     CPU          overruns
+============= ============= ==================== ============== ============ ========
+0             0.017–0.044   0.20–2.8 (0.76)      0.9–6.9 ms     1.3–1.8 %    0
+0.0002        0–0.031       0.10–2.8 (0.67)      0.5–3.9 ms     1.9–2.1 %    0
+0.0005        0             0.01–3.1 (1.4)       0.7–6.8 ms     4.7–5.6 %    0–1
+0.001         0             0.00–3.1 (1.9)       0.006–7.7 ms   9.9–11.6 %   0
+============= ============= ==================== ============== ============ ========
 
-See the table's notes in ``DEFAULT_SPIN_S``.
+- The spin removes the sleep's own overshoot (timer slack plus wake-up, 0.14–0.2 ms at
+  the median), which is what the p50 shows. It does not help with the large events,
+  which come from other processes on the same cores and from the host: longer spins even
+  did worse at p99 (a guess: the scheduler favours less a thread that burns its share)
+  and cost 2.5–5× the CPU. ``DEFAULT_SPIN_S`` = 0.2 ms is therefore the choice: p50 at
+  0, the best median p99, +0.4 % of a core over no spin.
+- With two CPU hogs on the two cores, every setting misses the target at normal
+  priority (p99 2.9–7.9 ms, up to 31 overruns in 8 s). With ``rt_priority=10``
+  (SCHED_FIFO) under the same hogs: p99 0.02–0.56 ms at 0.2 ms spin, zero overruns,
+  2.5–2.8 % CPU. Bursts of host steal time (up to 1 s of 8 s in /proc/stat) still
+  give p99 of 2–2.5 ms even under SCHED_FIFO: nothing inside the VM can fix those.
 """
 
 from __future__ import annotations
@@ -68,8 +87,8 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-DEFAULT_SPIN_S: Final = 0.0005
-"""Busy-wait before each deadline, s (chosen from the measurements in the module docstring)."""
+DEFAULT_SPIN_S: Final = 0.0002
+"""Busy-wait before each deadline, s (chosen by measurement: see the module docstring)."""
 LATE_START_S: Final = 0.0005
 """A tick that starts more than this after its deadline is a late start, s."""
 SPIN_SETTINGS: Final = (0.0, 0.0002, 0.0005, 0.001)
@@ -77,7 +96,6 @@ SPIN_SETTINGS: Final = (0.0, 0.0002, 0.0005, 0.001)
 _ERROR_TEXT_MAX = 200
 
 Tick = Callable[[int, float], None]
-IntArray = npt.NDArray[np.int64]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -118,7 +136,7 @@ class LoopStats:
         overruns: Deadlines skipped because the loop was still busy (or not yet awake)
             after them, since ``run`` started.
         late_starts: Ticks that started more than ``LATE_START_S`` after their deadline.
-        tick_errors: Exceptions raised by ``tick``.
+        tick_errors: Exceptions raised by ``tick`` (and by ``idle``).
         last_error: ``"Type: message"`` of the last one (one line), or None.
         cpu_share: CPU time of the loop thread (``time.thread_time_ns``) over wall time,
             from the start of ``run`` to the end of the last tick, as a share of one core.
@@ -477,7 +495,8 @@ def measure(
         while clock() < until:
             pass
 
-    ticks = max(2, round(seconds * check_range("measure", "rate_hz", rate_hz, lo=1, hi=1000)))
+    rate = check_range("measure", "rate_hz", rate_hz, lo=1, hi=1000, unit="Hz")
+    ticks = max(2, round(seconds * rate))
     window = min(1_000_000, max(10, ticks))
     loop = FixedRateLoop(
         busy, rate_hz=rate_hz, spin_s=spin_s, stats_window=window, rt_priority=rt_priority

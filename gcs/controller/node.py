@@ -16,7 +16,7 @@ import logging
 import math
 import threading
 import time
-from concurrent.futures import Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any, Literal
 
@@ -218,6 +218,7 @@ class ControllerNode:
         self._config_bytes = b""
         self._session = session
         self._bus: list[Any] = []
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"gcs-{self.vehicle}")
         self.on_tick: list[Any] = []  # observers for recorders (called with the node)
         self._warm_up()
         if session is not None:
@@ -251,6 +252,7 @@ class ControllerNode:
 
     def close(self) -> None:
         """Undeclares everything on the bus (the session itself belongs to the caller)."""
+        self._worker.shutdown(wait=False, cancel_futures=True)
         for entity in reversed(self._bus):
             try:
                 entity.undeclare()
@@ -275,7 +277,23 @@ class ControllerNode:
             query.reply(query.key_expr, encode_reply(ok=False, error=str(exc)))
             return
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        query.reply(query.key_expr, self.submit(name, payload))
+        if name == "trajectory":
+            # Building and checking a trajectory takes milliseconds; on its own worker it
+            # cannot hold up the queries behind it (an estop among them).
+            self._worker.submit(self._answer, query, name, payload)
+        else:
+            self._answer(query, name, payload)
+
+    def _answer(self, query: Any, name: str, payload: bytes) -> None:
+        try:
+            reply = self.submit(name, payload)
+        except Exception as exc:  # every query gets its one reply, whatever went wrong
+            _log.exception("command %s failed", name)
+            reply = encode_reply(ok=False, error=f"{name}: internal error ({type(exc).__name__})")
+        try:
+            query.reply(query.key_expr, reply)
+        finally:
+            query.drop()
 
     def submit(self, name: str, payload: bytes) -> bytes:
         """Decodes a command, has the loop apply it at the next tick, returns the reply.
@@ -441,9 +459,10 @@ class ControllerNode:
         estimator_update(pose, valid, self._alpha, self.dt, self._memory, self.estimate)
         if valid:
             self._mocap_tick = k
+        before = self.flight.state
         changed = self.flight.update(t, self.estimate)
         if changed is not None:
-            self._state_event_to(changed)
+            self._state_event_to(changed, before)
         self._check_operator(t)
         self.reference = self.flight.reference(t)
         self._ramps[0].at(t)

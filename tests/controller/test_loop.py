@@ -302,6 +302,30 @@ def test_rt_priority_is_restored_after_the_run() -> None:
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
 
 
+def test_wake_runs_idle_between_ticks_without_extra_ticks() -> None:
+    rec = Recorder()
+    idle_calls: list[int] = []
+
+    def idle() -> None:
+        idle_calls.append(len(rec.k))
+        raise RuntimeError("idle failed")
+
+    loop = FixedRateLoop(rec, rate_hz=50.0, idle=idle)
+    runner = threading.Thread(target=loop.run, kwargs={"ticks": 15}, daemon=True)
+    runner.start()
+    for _ in range(5):
+        time.sleep(0.03)
+        loop.wake()
+    runner.join(timeout=5.0)
+    assert not runner.is_alive()
+    assert 1 <= len(idle_calls) <= 5
+    assert rec.k == list(range(15)) or loop.stats().overruns > 0
+    s = loop.stats()
+    assert s.ticks == 15
+    assert s.tick_errors == len(idle_calls)  # idle errors follow the tick policy
+    assert s.last_error == "RuntimeError: idle failed"
+
+
 def test_measure_and_compare_spin() -> None:
     s = measure(RATE, 0.1, spin_s=0.0002, work_us=300.0)
     assert s.ticks == 12
@@ -329,7 +353,8 @@ def test_window_stats_on_a_synthetic_sequence() -> None:
     assert jitter.p99 == pytest.approx(np.percentile(expected, 99), abs=1e-6)
     assert jitter.max == pytest.approx(0.250, abs=1e-6)
     assert rate == pytest.approx(4 / ((starts[-1] - starts[0]) / 1e9))
-    assert (dur.p50, dur.p99, dur.max) == (3.0, pytest.approx(4.96), 5.0)
+    assert dur.p50 == 3.0 and dur.max == 5.0
+    assert dur.p99 == pytest.approx(np.percentile([1.0, 2.0, 3.0, 4.0, 5.0], 99))
 
 
 @given(st.lists(st.integers(1, 4), min_size=1, max_size=50), st.floats(1.0, 1000.0))
@@ -337,7 +362,7 @@ def test_window_stats_perfect_grid_has_no_jitter(steps: list[int], rate: float) 
     ks = np.concatenate(([0], np.cumsum(steps)))
     starts = (5_000_000 + ks * (1e9 / rate)).astype(np.int64)
     r, jitter, _ = window_stats(starts, ks, np.zeros(ks.size), rate_hz=rate)
-    assert jitter.max < 1e-6  # below 1 ns: integer truncation only
+    assert jitter.max <= 1.001e-6  # 1 ns at most: integer truncation only
     assert r == pytest.approx(len(steps) * rate / ks[-1], rel=1e-6)
 
 

@@ -7,6 +7,7 @@ session closed by whoever started it, also when a test fails.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import signal
@@ -150,13 +151,7 @@ class ControllerProcess:
     def stop(self) -> int | None:
         """Terminates (then kills) the process; returns its exit code."""
         try:
-            if self.proc.poll() is None:
-                self.proc.terminate()
-                try:
-                    self.proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait(timeout=5.0)
+            stop_process(self.proc)
         finally:
             self._out.close()
             self._err.close()
@@ -205,12 +200,16 @@ class BusClient:
             fn()
             self._cond.notify_all()
 
+    def _bad(self, exc: Exception) -> None:
+        text = str(exc)
+        self._store(lambda: self.decode_errors.append(text))
+
     def _on_telemetry(self, sample: Any) -> None:
         now = time.time_ns()
         try:
             tel = decode_telemetry(sample.payload.to_bytes())
         except ValueError as exc:
-            self._store(lambda: self.decode_errors.append(str(exc)))
+            self._bad(exc)
             return
         self._store(lambda: self.telemetry.append((now, tel)))
 
@@ -218,7 +217,7 @@ class BusClient:
         try:
             st = decode_status(sample.payload.to_bytes())
         except ValueError as exc:
-            self._store(lambda: self.decode_errors.append(str(exc)))
+            self._bad(exc)
             return
 
         def add() -> None:
@@ -231,7 +230,7 @@ class BusClient:
         try:
             ev = decode_event(sample.payload.to_bytes())
         except ValueError as exc:
-            self._store(lambda: self.decode_errors.append(str(exc)))
+            self._bad(exc)
             return
         self._store(lambda: self.events.append(ev))
 
@@ -387,10 +386,8 @@ class BusClient:
     def close(self) -> None:
         self.stop_heartbeats()
         for entity in reversed(self._entities):
-            try:
+            with contextlib.suppress(Exception):
                 entity.undeclare()
-            except Exception:
-                pass
         self._entities.clear()
         self.session.close()
 
@@ -445,6 +442,27 @@ def fly_to_hover(bus: BusClient, height: float = 1.0, timeout: float = 20.0) -> 
     if state == "ARMED":
         bus.ok("takeoff", {"height": height})
     return bus.wait_state("HOVER", timeout)
+
+
+def stop_process(proc: subprocess.Popen[Any]) -> None:
+    """Terminate, wait 5 s, kill."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5.0)
+
+
+@pytest.fixture
+def reap() -> Iterator[list[subprocess.Popen[Any]]]:
+    """A list to put child processes in: each one still running at the end of the test is
+    terminated (then killed)."""
+    procs: list[subprocess.Popen[Any]] = []
+    yield procs
+    for proc in procs:
+        stop_process(proc)
 
 
 @pytest.fixture(scope="module")
