@@ -223,6 +223,18 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         "--seconds", type=finite_float, default=None, help="run length: loop 600 (10 min), bus 5"
     )
     p.add_argument(
+        "--rt-priority",
+        type=whole(1, 99),
+        default=None,
+        metavar="N",
+        help="loop: run under SCHED_FIFO at priority N",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="loop: the normal scheduler, then SCHED_FIFO (priority 10), each for --seconds",
+    )
+    p.add_argument(
         "--no-interpreted",
         action="store_true",
         help="core: skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
@@ -239,8 +251,14 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     elif args.what == "loop":
         from gcs.bench.loop import bench_loop, format_loop
 
-        figures = bench_loop(seconds=args.seconds or (10.0 if args.quick else 600.0))
-        text = format_loop(figures)
+        seconds = args.seconds or (10.0 if args.quick else 600.0)
+        if args.compare:
+            runs = [bench_loop(seconds=seconds), bench_loop(seconds=seconds, rt_priority=10)]
+            figures = {"normal": runs[0], "sched_fifo": runs[1]}
+            text = "\n\n".join(format_loop(r) for r in runs)
+        else:
+            figures = bench_loop(seconds=seconds, rt_priority=args.rt_priority)
+            text = format_loop(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 

@@ -26,7 +26,7 @@ def _rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def bench_loop(*, seconds: float = 60.0) -> dict[str, Any]:
+def bench_loop(*, seconds: float = 60.0, rt_priority: int | None = None) -> dict[str, Any]:
     """Runs the loop benchmark for ``seconds``; returns its figures."""
     import zenoh
 
@@ -46,7 +46,9 @@ def bench_loop(*, seconds: float = 60.0) -> dict[str, Any]:
         text=True,
     )
     try:
-        node = ControllerNode(NodeConfig(vehicle_id="bench", clock="real"), session=session)
+        sys.setswitchinterval(0.001)  # as gcs controller does
+        config = NodeConfig(vehicle_id="bench", clock="real", rt_priority=rt_priority)
+        node = ControllerNode(config, session=session)
         laps = int(seconds // 10) + 2
         circle = Circle(laps=laps)
         node.place(circle.initial_state())
@@ -78,6 +80,8 @@ def bench_loop(*, seconds: float = 60.0) -> dict[str, Any]:
     settled = [m for t, m in rss if t > min(10.0, seconds / 3)] or [m for _, m in rss]
     return {
         "seconds": seconds,
+        "rt_priority": rt_priority,
+        "realtime": stats.realtime,
         "ticks": stats.ticks,
         "rate_hz": stats.rate_hz,
         "period_jitter_ms": vars(stats.period_jitter_ms),
@@ -100,7 +104,8 @@ def format_loop(f: dict[str, Any]) -> str:
     j, d = f["period_jitter_ms"], f["tick_duration_ms"]
     return "\n".join(
         [
-            f"controller loop, real clock, {f['seconds']:g} s, sim plant + Zenoh subscriber:",
+            f"controller loop, real clock, {f['seconds']:g} s, sim plant + Zenoh subscriber, "
+            + (f"SCHED_FIFO {f['rt_priority']}:" if f["realtime"] else "normal scheduler:"),
             f"  rate                {f['rate_hz']:.3f} Hz               (target 120.0)",
             f"  period jitter       p50 {j['p50']:.3f}  p99 {j['p99']:.3f}  max {j['max']:.3f} ms"
             "   (target p99 ≤ 0.5)",

@@ -42,6 +42,14 @@ def _parser() -> Parser:
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--no-bus", action="store_true", help="run without Zenoh (scenarios)")
     p.add_argument("--clock", choices=("real", "sim"), default="real")
+    p.add_argument(
+        "--rt-priority",
+        type=whole(1, 99),
+        default=None,
+        metavar="N",
+        help="run the loop under SCHED_FIFO at priority N (needs root or "
+        "CAP_SYS_NICE; falls back to normal with a warning)",
+    )
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--gains", metavar="FILE.toml")
     p.add_argument("--gain-ramp", type=finite_float, default=0.5, help="s")
@@ -135,6 +143,7 @@ def _node_config(args: Any) -> Any:
         gain_ramp_s=args.gain_ramp,
         operator_timeout_s=timeout,
         operator_action=args.operator_action,
+        rt_priority=args.rt_priority,
     )
 
 
@@ -144,6 +153,9 @@ def main(argv: Sequence[str]) -> int:
     config = _node_config(args)
     from gcs.controller.node import ControllerNode
 
+    # Zenoh's callback threads take the GIL; a short switch interval hands it back to the
+    # loop within a millisecond of its deadline instead of Python's default 5 ms.
+    sys.setswitchinterval(0.001)
     session = None if args.no_bus else _open_session(args)
     stop = threading.Event()
 

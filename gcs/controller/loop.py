@@ -53,6 +53,12 @@ spin_s        jitter p50    jitter p99 (median)  jitter max     CPU          ove
   (SCHED_FIFO) under the same hogs: p99 0.02–0.56 ms at 0.2 ms spin, zero overruns,
   2.5–2.8 % CPU. Bursts of host steal time (up to 1 s of 8 s in /proc/stat) still
   give p99 of 2–2.5 ms even under SCHED_FIFO: nothing inside the VM can fix those.
+- Long runs at 0.2 ms spin: 10 min at normal priority, 72 000 ticks, 119.983 Hz, p99
+  1.97 ms, max 8.1 ms, 10 overruns, 2.0 % CPU (6.8 s of host steal in that time); 5 min
+  with ``rt_priority=10``: 120.000 Hz, p99 1.2 ms, max 4.8 ms, 0 overruns, 2.5 % CPU.
+- Most rounds above used ``time.sleep``; one round with the ``Event.wait`` sleep on a
+  quiet machine (load 0.13): p99 0.135 / 0.107 / 0.066 / 0.33 ms for the four settings,
+  p50 0.016 / 0.006 / 0 / 0 ms, the same CPU.
 """
 
 from __future__ import annotations
@@ -300,8 +306,10 @@ class FixedRateLoop:
         """Asks ``run`` to return after the current tick (thread-safe).
 
         A stop asked for while no run is in progress makes the next ``run`` return at once.
+        It also ends the sleep between ticks, so a stop takes effect within microseconds.
         """
         self._stop.set()
+        self._wake.set()
 
     def run(self, *, ticks: int | None = None, stop: threading.Event | None = None) -> None:
         """Runs ticks until ``ticks`` have run, ``stop`` is set, or :meth:`stop` is called.
@@ -401,9 +409,11 @@ class FixedRateLoop:
             now = clock()
             while now < deadline - spin_ns:
                 # Sleep until the spin phase, waking early only to run ``idle`` (work
-                # that must happen between ticks, such as applying commands).
+                # that must happen between ticks, such as applying commands) or to stop.
                 if self._wake.wait((deadline - spin_ns - now) * 1e-9):
                     self._wake.clear()
+                    if self._stopped(stop):
+                        break
                     if self._idle is not None:
                         self._call_idle()
                 now = clock()

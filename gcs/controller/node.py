@@ -90,6 +90,9 @@ class NodeConfig:
             s; 0 disables the check.
         operator_action: What operator loss does: ``hold`` (default), ``land`` or ``none``.
         status_hz: Status rate, Hz (and at once on any change).
+        rt_priority: Run the loop thread under SCHED_FIFO at this priority (1–99), or
+            None for the normal scheduler. Measured to hold the jitter target when other
+            processes load both cores (see :mod:`gcs.controller.loop`).
     """
 
     vehicle_id: str = "v1"
@@ -106,6 +109,7 @@ class NodeConfig:
     operator_timeout_s: float = 0.0
     operator_action: OperatorLossAction = "hold"
     status_hz: float = 2.0
+    rt_priority: int | None = None
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)
@@ -211,7 +215,11 @@ class ControllerNode:
         self._last_heartbeat_ns: int | None = None
         self._mocap_tick: int | None = None
         self.loop = FixedRateLoop(
-            self._tick, rate_hz=config.rate_hz, clock=config.clock, idle=self._apply_commands
+            self._tick,
+            rate_hz=config.rate_hz,
+            clock=config.clock,
+            idle=self._apply_commands,
+            rt_priority=config.rt_priority,
         )
         self.t = 0.0
         self.k = 0
