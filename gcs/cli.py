@@ -16,8 +16,15 @@ from gcs._cliutil import (
     finite_float,
     flag_range,
     read_text,
-    vector3,
     whole,
+)
+from gcs._simargs import (
+    add_controller_arguments,
+    add_sim_arguments,
+    add_trajectory_arguments,
+    mocap_from_args,
+    settings_from_args,
+    trajectory_args,
 )
 
 __all__ = ["main"]
@@ -28,38 +35,11 @@ def _sim_parser() -> Parser:
 
     p = Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
     p.add_argument("scenario", choices=SCENARIO_NAMES)
-    p.add_argument("--duration", type=finite_float, help="run length, s")
-    p.add_argument("--radius", type=finite_float, default=0.5, help="circle radius, m")
-    p.add_argument("--period", type=finite_float, default=10.0, help="time per lap, s")
-    p.add_argument("--height", type=finite_float, default=1.0, help="hover height, m")
-    p.add_argument("--laps", type=whole(1, 1000), default=3)
-    p.add_argument("--step-x", type=finite_float, default=0.5, help="step offset, m")
-    p.add_argument("--step-y", type=finite_float, default=0.5, help="step offset, m")
-    p.add_argument("--step-z", type=finite_float, default=0.0, help="step offset, m")
+    add_trajectory_arguments(p)
     p.add_argument("--waypoints", help="waypoint file (.toml, .json or .csv)")
-    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
     p.add_argument("--plant", choices=("autopilot", "identified", "full"), default="autopilot")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="a gain (lambda_x ... epsilon, kp_xy ...) or option (xy_drag, z_drag, "
-        "tilt_max_deg, thrust_min, thrust_max)",
-    )
-    p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
-    p.add_argument("--noise-mm", type=finite_float, default=0.3)
-    p.add_argument("--noise-mrad", type=finite_float, default=0.3)
-    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
-    p.add_argument("--latency-ticks", type=whole(0, 120), default=0)
-    p.add_argument("--dropout", type=finite_float, default=0.0, help="mocap drop probability")
-    p.add_argument(
-        "--wind",
-        type=vector3,
-        default=(0.0, 0.0, 0.0),
-        metavar="X,Y,Z",
-        help="constant world-frame force, N",
-    )
+    add_controller_arguments(p)
+    add_sim_arguments(p)
     p.add_argument(
         "--eval-from",
         type=finite_float,
@@ -116,16 +96,12 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     if argv and argv[0] == "compare":
         return _cmd_compare(argv[1:])
     args = _sim_parser().parse_args(argv)
-    from gcs.core.estimator import MocapNoise
     from gcs.sim.report import summary_table, write_csv, write_plot
     from gcs.sim.runner import Scenario, simulate
-    from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
-    from gcs.sim.settings import ControllerSettings, parse_assignments, settings_from_toml
+    from gcs.sim.scenarios import build_trajectory
 
-    settings = ControllerSettings()
-    if args.gains:
-        settings = settings_from_toml(read_text(args.gains, "--gains"))
-    settings = settings.apply(parse_assignments(args.set))
+    settings = settings_from_args(args)
+    knobs = trajectory_args(args)
     if args.scenario == "waypoints":
         if not args.waypoints:
             raise UsageError("gcs sim waypoints: needs --waypoints FILE")
@@ -133,29 +109,11 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     else:
         if args.waypoints:
             raise UsageError("--waypoints only goes with the waypoints scenario")
-        trajectory = build_trajectory(
-            args.scenario,
-            TrajectoryArgs(
-                duration=args.duration,
-                radius=args.radius,
-                period=args.period,
-                height=args.height,
-                laps=args.laps,
-                step=(args.step_x, args.step_y, args.step_z),
-            ),
-        )
-    flag_range("--height", args.height, 0.0, 1000.0, "m (z is up; the ground is z = 0)")
-    flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
-    flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
-    flag_range("--dropout", args.dropout, 0.0, 0.9, "")
+        trajectory = build_trajectory(args.scenario, knobs)
+    mocap = mocap_from_args(args)
     _check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
-    if args.duration is not None and not 0.0 < args.duration <= 86400.0:
-        raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
     if not 0.0 <= args.eval_from < 1.0:
         raise UsageError(f"--eval-from must be in [0, 1), got {args.eval_from:g}")
-    from gcs.sim.plant import parse_wind
-
-    parse_wind(args.wind)
     scenario = Scenario(
         name=args.scenario,
         trajectory=trajectory,
@@ -165,12 +123,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
         pid_gains=settings.pid_gains,
         options=settings.options,
         plant=args.plant,
-        mocap=MocapNoise(
-            position_mm=args.noise_mm,
-            angle_mrad=args.noise_mrad,
-            latency_ticks=args.latency_ticks,
-            dropout=args.dropout,
-        ),
+        mocap=mocap,
         wind=args.wind,
         seed=args.seed,
         eval_from=args.eval_from,

@@ -10,7 +10,15 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-from gcs._cliutil import Parser, UsageError, finite_float, flag_range, read_text, vector3, whole
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, whole
+from gcs._simargs import (
+    add_controller_arguments,
+    add_sim_arguments,
+    add_trajectory_arguments,
+    mocap_from_args,
+    settings_from_args,
+    trajectory_args,
+)
 
 __all__ = ["DEFAULT_ENDPOINT", "main"]
 
@@ -30,7 +38,7 @@ def _parser() -> Parser:
         help="model of the sim plant",
     )
     p.add_argument("--rate", type=finite_float, default=120.0, help="loop rate, Hz")
-    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    add_controller_arguments(p)
     p.add_argument("--zenoh", metavar="FILE.json5", help="a full Zenoh configuration")
     p.add_argument(
         "--listen",
@@ -50,8 +58,6 @@ def _parser() -> Parser:
         help="run the loop under SCHED_FIFO at priority N (needs root or "
         "CAP_SYS_NICE; falls back to normal with a warning)",
     )
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
-    p.add_argument("--gains", metavar="FILE.toml")
     p.add_argument("--gain-ramp", type=finite_float, default=0.5, help="s")
     p.add_argument(
         "--operator-timeout",
@@ -61,22 +67,13 @@ def _parser() -> Parser:
         "3 on the real clock, off on the sim clock)",
     )
     p.add_argument("--operator-action", choices=("hold", "land", "none"), default="hold")
-    p.add_argument("--noise-mm", type=finite_float, default=0.3)
-    p.add_argument("--noise-mrad", type=finite_float, default=0.3)
-    p.add_argument("--latency-ticks", type=whole(0, 120), default=0)
-    p.add_argument("--dropout", type=finite_float, default=0.0)
-    p.add_argument("--wind", type=vector3, default=(0.0, 0.0, 0.0), metavar="X,Y,Z")
-    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
-    p.add_argument("--duration", type=finite_float, help="stop after this long, s")
+    add_sim_arguments(p)
     p.add_argument(
         "--scenario",
         choices=[n for n in SCENARIO_NAMES if n != "waypoints"],
         help="fly a gcs sim scenario from its start state, then exit",
     )
-    p.add_argument("--radius", type=finite_float, default=0.5)
-    p.add_argument("--period", type=finite_float, default=10.0)
-    p.add_argument("--height", type=finite_float, default=1.0)
-    p.add_argument("--laps", type=whole(1, 1000), default=3)
+    add_trajectory_arguments(p)  # --duration: the scenario's length, or when to stop
     p.add_argument("--json", action="store_true", help="scenario summary as one JSON object")
     return p
 
@@ -103,40 +100,25 @@ def _open_session(args: Any) -> Any:
 
 def _node_config(args: Any) -> Any:
     from gcs.controller.node import NodeConfig
-    from gcs.core.estimator import MocapNoise
-    from gcs.sim.plant import parse_wind
-    from gcs.sim.settings import ControllerSettings, parse_assignments, settings_from_toml
 
     if args.plant == "mavlink":
         raise UsageError("--plant mavlink is not available yet in this build; use --plant sim")
     flag_range("--rate", args.rate, 1.0, 1000.0, "Hz")
     flag_range("--gain-ramp", args.gain_ramp, 0.0, 10.0, "s")
-    flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
-    flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
-    flag_range("--dropout", args.dropout, 0.0, 0.9, "")
-    if args.duration is not None:
-        flag_range("--duration", args.duration, 0.0, 86400.0, "s")
+    trajectory_args(args)  # checks --height and --duration
+    mocap = mocap_from_args(args)
     timeout = args.operator_timeout
     if timeout is None:
         timeout = 3.0 if args.clock == "real" and not args.scenario else 0.0
     flag_range("--operator-timeout", timeout, 0.0, 3600.0, "s")
-    settings = ControllerSettings()
-    if args.gains:
-        settings = settings_from_toml(read_text(args.gains, "--gains"))
-    settings = settings.apply(parse_assignments(args.set))
-    parse_wind(args.wind)
+    settings = settings_from_args(args)
     return NodeConfig(
         vehicle_id=args.vehicle,
         controller=args.controller,
         rate_hz=args.rate,
         clock=args.clock,
         plant_model=args.plant_model,
-        mocap=MocapNoise(
-            position_mm=args.noise_mm,
-            angle_mrad=args.noise_mrad,
-            latency_ticks=args.latency_ticks,
-            dropout=args.dropout,
-        ),
+        mocap=mocap,
         seed=args.seed,
         wind=args.wind,
         settings=settings,
@@ -186,18 +168,9 @@ def main(argv: Sequence[str]) -> int:
 def _fly_scenario(node: Any, args: Any, stop: threading.Event) -> int:
     from gcs.controller.scenario import fly_scenario
     from gcs.sim.report import summary_table
-    from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
+    from gcs.sim.scenarios import build_trajectory
 
-    trajectory = build_trajectory(
-        args.scenario,
-        TrajectoryArgs(
-            duration=args.duration,
-            radius=args.radius,
-            period=args.period,
-            height=args.height,
-            laps=args.laps,
-        ),
-    )
+    trajectory = build_trajectory(args.scenario, trajectory_args(args))
     result = fly_scenario(node, args.scenario, trajectory, duration=args.duration, stop=stop)
     summary = result.summary()
     summary["settings"] = result.scenario.settings()

@@ -26,6 +26,8 @@ import pytest
 from gcs.bus import keys
 from gcs.bus.messages import Telemetry, decode_reply
 from gcs.bus.session import free_tcp_port
+from gcs.core.pid import PID_GAIN_NAMES
+from gcs.core.smc import GAIN_NAMES as SMC_GAIN_NAMES
 
 from .conftest import (
     REPO,
@@ -41,27 +43,7 @@ from .conftest import (
 )
 
 RATE_HZ = 120.0
-GAIN_NAMES = (
-    "lambda_x",
-    "lambda_y",
-    "lambda_z",
-    "lambda_psi",
-    "sigma_x",
-    "sigma_y",
-    "sigma_z",
-    "sigma_psi",
-    "epsilon",
-    "kp_xy",
-    "ki_xy",
-    "kd_xy",
-    "kp_z",
-    "ki_z",
-    "kd_z",
-    "kp_psi",
-    "ki_psi",
-    "kd_psi",
-    "integral_limit",
-)
+GAIN_NAMES = SMC_GAIN_NAMES + PID_GAIN_NAMES
 
 
 def pause(seconds: float) -> None:

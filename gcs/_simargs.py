@@ -1,0 +1,112 @@
+"""Command-line options shared by ``gcs sim`` and ``gcs controller``.
+
+Both fly the same core with the same simulated plant, so they take the controller, the
+mocap noise, the wind and the scenario knobs under the same names and with the same checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING, Any
+
+from gcs._cliutil import UsageError, finite_float, flag_range, read_text, vector3, whole
+
+if TYPE_CHECKING:
+    from gcs.core.estimator import MocapNoise
+    from gcs.sim.scenarios import TrajectoryArgs
+    from gcs.sim.settings import ControllerSettings
+
+__all__ = [
+    "add_controller_arguments",
+    "add_sim_arguments",
+    "add_trajectory_arguments",
+    "mocap_from_args",
+    "settings_from_args",
+    "trajectory_args",
+]
+
+
+def add_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """``--controller``, ``--set NAME=VALUE`` (repeatable) and ``--gains FILE.toml``."""
+    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a gain (lambda_x ... epsilon, kp_xy ...) or option (xy_drag, z_drag, "
+        "tilt_max_deg, thrust_min, thrust_max)",
+    )
+    p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
+
+
+def add_sim_arguments(p: argparse.ArgumentParser) -> None:
+    """The simulated mocap's noise, latency and dropouts, the seed and the wind."""
+    p.add_argument("--noise-mm", type=finite_float, default=0.3, help="position noise σ, mm")
+    p.add_argument("--noise-mrad", type=finite_float, default=0.3, help="angle noise σ, mrad")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
+    p.add_argument("--latency-ticks", type=whole(0, 120), default=0)
+    p.add_argument("--dropout", type=finite_float, default=0.0, help="mocap drop probability")
+    p.add_argument(
+        "--wind",
+        type=vector3,
+        default=(0.0, 0.0, 0.0),
+        metavar="X,Y,Z",
+        help="constant world-frame force, N",
+    )
+
+
+def add_trajectory_arguments(p: argparse.ArgumentParser) -> None:
+    """The knobs of the named scenarios (``--duration``, ``--radius`` …)."""
+    p.add_argument("--duration", type=finite_float, help="run length, s")
+    p.add_argument("--radius", type=finite_float, default=0.5, help="circle radius, m")
+    p.add_argument("--period", type=finite_float, default=10.0, help="time per lap, s")
+    p.add_argument("--height", type=finite_float, default=1.0, help="hover height, m")
+    p.add_argument("--laps", type=whole(1, 1000), default=3)
+    p.add_argument("--step-x", type=finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-y", type=finite_float, default=0.5, help="step offset, m")
+    p.add_argument("--step-z", type=finite_float, default=0.0, help="step offset, m")
+
+
+def settings_from_args(args: Any) -> ControllerSettings:
+    """Table I, then ``--gains``, then every ``--set``, each validated."""
+    from gcs.sim.settings import ControllerSettings, parse_assignments, settings_from_toml
+
+    settings = ControllerSettings()
+    if args.gains:
+        settings = settings_from_toml(read_text(args.gains, "--gains"))
+    return settings.apply(parse_assignments(args.set))
+
+
+def mocap_from_args(args: Any) -> MocapNoise:
+    """The simulated mocap, with each flag's range named in its error (and the wind checked)."""
+    from gcs.core.estimator import MocapNoise
+    from gcs.sim.plant import parse_wind
+
+    flag_range("--noise-mm", args.noise_mm, 0.0, 1000.0, "mm")
+    flag_range("--noise-mrad", args.noise_mrad, 0.0, 1000.0, "mrad")
+    flag_range("--dropout", args.dropout, 0.0, 0.9, "")
+    parse_wind(args.wind)
+    return MocapNoise(
+        position_mm=args.noise_mm,
+        angle_mrad=args.noise_mrad,
+        latency_ticks=args.latency_ticks,
+        dropout=args.dropout,
+    )
+
+
+def trajectory_args(args: Any) -> TrajectoryArgs:
+    """The scenario knobs, with ``--height`` and ``--duration`` checked."""
+    from gcs.sim.scenarios import TrajectoryArgs
+
+    flag_range("--height", args.height, 0.0, 1000.0, "m (z is up; the ground is z = 0)")
+    if args.duration is not None and not 0.0 < args.duration <= 86400.0:
+        raise UsageError(f"--duration must be in (0, 86400] s, got {args.duration:g}")
+    return TrajectoryArgs(
+        duration=args.duration,
+        radius=args.radius,
+        period=args.period,
+        height=args.height,
+        laps=args.laps,
+        step=(args.step_x, args.step_y, args.step_z),
+    )
