@@ -123,9 +123,10 @@ def format_core(f: dict[str, Any]) -> str:
         lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}")
     lines.append("default circle (smc, autopilot plant, 30 s), simulated s per wall s:")
     for name, v in f["sim_circle"].items():
+        target = "   (target ≥ 1000x)" if name == "compiled_loop" else ""
         lines.append(
             f"  {name:<14} median {v['median_x_real_time']:8.0f}x  min "
-            f"{v['min_x_real_time']:8.0f}x  over {v['repeats']} runs   (target ≥ 1000x)"
+            f"{v['min_x_real_time']:8.0f}x  over {v['repeats']} runs{target}"
         )
     interp = f.get("interpreted")
     if interp:
