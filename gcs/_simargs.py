@@ -7,6 +7,8 @@ mocap noise, the wind and the scenario knobs under the same names and with the s
 from __future__ import annotations
 
 import argparse
+import math
+import sys
 from typing import TYPE_CHECKING, Any
 
 from gcs._cliutil import UsageError, finite_float, flag_range, read_text, vector3, whole
@@ -20,6 +22,7 @@ __all__ = [
     "add_controller_arguments",
     "add_sim_arguments",
     "add_trajectory_arguments",
+    "check_feasible",
     "mocap_from_args",
     "settings_from_args",
     "trajectory_args",
@@ -66,6 +69,19 @@ def add_trajectory_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step-x", type=finite_float, default=0.5, help="step offset, m")
     p.add_argument("--step-y", type=finite_float, default=0.5, help="step offset, m")
     p.add_argument("--step-z", type=finite_float, default=0.0, help="step offset, m")
+
+
+def check_feasible(trajectory: Any, tilt_max_deg: float, *, force: bool) -> None:
+    """Refuses a reference the vehicle cannot fly (speed, acceleration, implied tilt)."""
+    from gcs.core.trajectories import check_feasibility
+
+    violations = check_feasibility(trajectory, tilt_max_rad=math.radians(tilt_max_deg))
+    if not violations:
+        return
+    if not force:
+        raise UsageError(f"infeasible trajectory: {violations[0].message} (--force flies it)")
+    for v in violations[:3]:
+        print(f"gcs: warning: {v.message}", file=sys.stderr)
 
 
 def settings_from_args(args: Any) -> ControllerSettings:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,6 +21,7 @@ from gcs._simargs import (
     add_controller_arguments,
     add_sim_arguments,
     add_trajectory_arguments,
+    check_feasible,
     mocap_from_args,
     settings_from_args,
     trajectory_args,
@@ -66,19 +66,6 @@ def _waypoint_trajectory(path: str) -> Any:
     return parse_waypoints(read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
 
 
-def _check_feasible(trajectory: Any, tilt_max_deg: float, *, force: bool) -> None:
-    """Refuses a reference the vehicle cannot fly (speed, acceleration, implied tilt)."""
-    from gcs.core.trajectories import check_feasibility
-
-    violations = check_feasibility(trajectory, tilt_max_rad=math.radians(tilt_max_deg))
-    if not violations:
-        return
-    if not force:
-        raise UsageError(f"infeasible trajectory: {violations[0].message} (--force flies it)")
-    for v in violations[:3]:
-        print(f"gcs: warning: {v.message}", file=sys.stderr)
-
-
 def _progress_printer() -> Any:
     if not sys.stderr.isatty():
         return None
@@ -111,7 +98,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
             raise UsageError("--waypoints only goes with the waypoints scenario")
         trajectory = build_trajectory(args.scenario, knobs)
     mocap = mocap_from_args(args)
-    _check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
+    check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
     if not 0.0 <= args.eval_from < 1.0:
         raise UsageError(f"--eval-from must be in [0, 1), got {args.eval_from:g}")
     scenario = Scenario(
@@ -251,6 +238,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         print(f"gcs: error: {message}", file=sys.stderr)
         return EXIT_USAGE
+    except RuntimeError as exc:  # a benchmark's child process that did not come up, say
+        print(f"gcs: error: {str(exc).splitlines()[0] if str(exc) else exc!r}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("gcs: interrupted", file=sys.stderr)
         return 130

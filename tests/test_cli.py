@@ -447,6 +447,31 @@ BAD_INPUTS: list[Any] = [
     pytest.param(["sim", "hover", "--gains", "{tmp}/text.toml"], ["lambda_x"], id="gains-text"),
     pytest.param(["sim", "hover", "--gains", "{tmp}/list.toml"], ["xy_drag"], id="gains-list"),
     pytest.param(
+        ["sim", "hover", "--gains", "{tmp}/huge.toml"], ["lambda_x", "too large"], id="gains-huge"
+    ),
+    pytest.param(["sim", "hover", "--gains", "{tmp}/deep.toml"], ["nests"], id="gains-deep"),
+    pytest.param(
+        ["sim", "waypoints", "--waypoints", "{tmp}/deep.json"], ["nests"], id="waypoints-deep"
+    ),
+    pytest.param(
+        [
+            "controller",
+            "--vehicle",
+            "c1",
+            "--no-bus",
+            "--clock",
+            "sim",
+            "--scenario",
+            "circle",
+            "--radius",
+            "3",
+            "--period",
+            "1",
+        ],
+        ["infeasible", "--force"],
+        id="controller-scenario-infeasible",
+    ),
+    pytest.param(
         ["sim", "waypoints", "--waypoints", "{tmp}/missing.toml"],
         ["--waypoints", "missing"],
         id="waypoints-missing",
@@ -483,6 +508,9 @@ def bad_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
         "unknown.toml": "[gains]\nnosuch = 1.0\n",
         "text.toml": '[gains]\nlambda_x = "fast"\n',
         "list.toml": "[options]\nxy_drag = [1]\n",
+        "huge.toml": "lambda_x = " + "9" * 400 + "\n",
+        "deep.toml": "a = " + "[" * 5000 + "]" * 5000 + "\n",
+        "deep.json": '{"waypoints": ' + "[" * 5000 + "]" * 5000 + "}",
         "decreasing.toml": DECREASING_TOML,
         "route.toml": WAYPOINTS_TOML,
         "route.txt": WAYPOINTS_TOML,

@@ -368,7 +368,7 @@ class TakeoffRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_f
     """Take off and hover.
 
     Attributes:
-        height: Hover height above the take-off point, m.
+        height: Hover height, m: the z of the hover point (the ground is z = 0).
     """
 
     height: float = 1.0

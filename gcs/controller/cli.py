@@ -6,6 +6,7 @@ import json
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from types import FrameType
 from typing import Any
@@ -15,6 +16,7 @@ from gcs._simargs import (
     add_controller_arguments,
     add_sim_arguments,
     add_trajectory_arguments,
+    check_feasible,
     mocap_from_args,
     settings_from_args,
     trajectory_args,
@@ -75,6 +77,7 @@ def _parser() -> Parser:
     )
     add_trajectory_arguments(p)  # --duration: the scenario's length, or when to stop
     p.add_argument("--json", action="store_true", help="scenario summary as one JSON object")
+    p.add_argument("--force", action="store_true", help="fly an infeasible --scenario")
     return p
 
 
@@ -96,6 +99,25 @@ def _open_session(args: Any) -> Any:
     except BusError as exc:
         endpoints = ", ".join(args.listen or [DEFAULT_ENDPOINT])
         raise UsageError(f"zenoh: cannot open a session on {endpoints} ({exc})") from None
+
+
+def _refuse_duplicate(session: Any, vehicle: str, *, wait: bool) -> None:
+    """Two controllers with one id would both apply every command: refuse to be the second."""
+    from gcs.bus import keys
+
+    try:
+        # A fresh session may not have met its peers yet: give it up to a second.
+        for _ in range(20 if wait else 0):
+            if list(session.info.peers_zid()) or list(session.info.routers_zid()):
+                break
+            time.sleep(0.05)
+        replies = list(session.liveliness().get(keys.alive(vehicle), timeout=0.5))
+    except Exception:  # no answer is no duplicate
+        return
+    if any(r.ok is not None for r in replies):
+        raise UsageError(
+            f"--vehicle {vehicle}: a controller with this id is already on the Zenoh network"
+        )
 
 
 def _node_config(args: Any) -> Any:
@@ -147,6 +169,8 @@ def main(argv: Sequence[str]) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
+        if session is not None:
+            _refuse_duplicate(session, config.vehicle_id, wait=bool(args.connect or args.zenoh))
         node = ControllerNode(config, session=session)
         if args.scenario:
             return _fly_scenario(node, args, stop)
@@ -171,6 +195,7 @@ def _fly_scenario(node: Any, args: Any, stop: threading.Event) -> int:
     from gcs.sim.scenarios import build_trajectory
 
     trajectory = build_trajectory(args.scenario, trajectory_args(args))
+    check_feasible(trajectory, node.settings.options.tilt_max_deg, force=args.force)
     result = fly_scenario(node, args.scenario, trajectory, duration=args.duration, stop=stop)
     summary = result.summary()
     summary["settings"] = result.scenario.settings()

@@ -417,6 +417,8 @@ class FixedRateLoop:
                     if self._idle is not None:
                         self._call_idle()
                 now = clock()
+            if self._stopped(stop):
+                break
             while now < deadline:
                 now = clock()
             if self._stopped(stop):

@@ -4,7 +4,8 @@ state machine and the public Zenoh interface.
 Threads. The loop runs on the thread that calls :meth:`ControllerNode.run`. Zenoh delivers
 queries and heartbeats on its own threads; a query is decoded and checked there, then handed
 to the loop through a queue and applied at the next tick boundary, where it either takes
-effect whole or not at all. The Zenoh thread waits for that verdict and replies; the loop
+effect whole or not at all. The Zenoh thread waits for that verdict and replies. The loop
+hands what it publishes to a publishing thread (:mod:`gcs.controller._publisher`), so it
 never waits for Zenoh, a lock held by another thread, the disk or the UI.
 """
 
@@ -44,6 +45,7 @@ from gcs.bus.messages import (
     encode_telemetry,
 )
 from gcs.controller._memory import release_compiler_pages
+from gcs.controller._publisher import BackgroundPublisher
 from gcs.controller.flight import AIRBORNE, Flight, FlightLimits, FlightState, Refused
 from gcs.controller.gains import FLIGHT_GAIN_LIMITS, GainRamp, apply_gain_request
 from gcs.controller.loop import FixedRateLoop, LoopStats
@@ -67,6 +69,8 @@ _log = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
 OperatorLossAction = Literal["hold", "land", "none"]
 REPLY_TIMEOUT_S = 2.0
+MAX_WAYPOINTS = 500  # a spline through them builds and checks in a few milliseconds
+MAX_TRAJECTORY_JOBS = 2  # trajectory requests being checked or waiting, at most
 RMSE_WINDOW_S = 10.0
 
 
@@ -208,11 +212,13 @@ class ControllerNode:
         self.trajectory_info: TrajectoryInfo | None = None
         self.faults: list[str] = []
         self._inbox: collections.deque[_Pending] = collections.deque()
-        self._outbox: collections.deque[Event] = collections.deque()
+        # Bounded: without a bus nothing drains it, and a flood of refusals must not grow it.
+        self._outbox: collections.deque[Event] = collections.deque(maxlen=1000)
         self._rmse = _RollingRmse(round(RMSE_WINDOW_S * config.rate_hz))
         self._status_every = max(1, round(config.rate_hz / config.status_hz))
         self._status_dirty = True
         self._last_heartbeat_ns: int | None = None
+        self._tracking_since_ns: int | None = None
         self._mocap_tick: int | None = None
         self.loop = FixedRateLoop(
             self._tick,
@@ -227,6 +233,8 @@ class ControllerNode:
         self._session = session
         self._bus: list[Any] = []
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"gcs-{self.vehicle}")
+        self._jobs_lock = threading.Lock()  # never taken by the loop thread
+        self._trajectory_jobs = 0
         self.on_tick: list[Any] = []  # observers for recorders (called with the node)
         self._warm_up()
         if session is not None:
@@ -249,6 +257,7 @@ class ControllerNode:
     # ---- Zenoh (adapter edge) --------------------------------------------------------
     def _declare(self, session: Any) -> None:
         v = self.vehicle
+        self._publisher = BackgroundPublisher()
         self._pub_telemetry = session.declare_publisher(keys.telemetry(v))
         self._pub_status = session.declare_publisher(keys.status(v))
         self._pub_events = session.declare_publisher(keys.events(v))
@@ -261,6 +270,8 @@ class ControllerNode:
     def close(self) -> None:
         """Undeclares everything on the bus (the session itself belongs to the caller)."""
         self._worker.shutdown(wait=False, cancel_futures=True)
+        if self._session is not None:
+            self._publisher.close()
         for entity in reversed(self._bus):
             try:
                 entity.undeclare()
@@ -288,9 +299,25 @@ class ControllerNode:
         if name == "trajectory":
             # Building and checking a trajectory takes milliseconds; on its own worker it
             # cannot hold up the queries behind it (an estop among them).
-            self._worker.submit(self._answer, query, name, payload)
+            with self._jobs_lock:
+                busy = self._trajectory_jobs >= MAX_TRAJECTORY_JOBS
+                if not busy:
+                    self._trajectory_jobs += 1
+            if busy:
+                error = "trajectory: still checking earlier trajectories; try again"
+                query.reply(query.key_expr, encode_reply(ok=False, error=error))
+                query.drop()
+                return
+            self._worker.submit(self._answer_trajectory, query, name, payload)
         else:
             self._answer(query, name, payload)
+
+    def _answer_trajectory(self, query: Any, name: str, payload: bytes) -> None:
+        try:
+            self._answer(query, name, payload)
+        finally:
+            with self._jobs_lock:
+                self._trajectory_jobs -= 1
 
     def _answer(self, query: Any, name: str, payload: bytes) -> None:
         try:
@@ -333,7 +360,10 @@ class ControllerNode:
             # Withdrawn, so it can never take effect after its requester was told it failed.
             if pending.reply.cancel():
                 return encode_reply(ok=False, error=f"{name}: the controller loop did not answer")
-            result = pending.reply.result()
+            try:
+                result = pending.reply.result(timeout=REPLY_TIMEOUT_S)
+            except FutureTimeout:
+                return encode_reply(ok=False, error=f"{name}: the controller loop did not answer")
         return encode_reply(**result)
 
     # ---- commands (on the loop thread, at a tick boundary) ---------------------------
@@ -348,6 +378,12 @@ class ControllerNode:
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 self._event("command", pending.name, ok=False, detail=error, requester=requester)
+                pending.reply.set_result({"ok": False, "error": error})
+                continue
+            except Exception as exc:  # a bug must not hang the reply or skip the tick
+                _log.exception("command %s raised", pending.name)
+                error = f"{pending.name}: internal error ({type(exc).__name__}); nothing changed"
+                self._fault("command_error", error)
                 pending.reply.set_result({"ok": False, "error": error})
                 continue
             self._status_dirty = True
@@ -370,6 +406,7 @@ class ControllerNode:
             return {"duration": traj.duration}
         if name == "arm":
             flight.arm(t, est)
+            self.controller.reset()  # no integrator carries over from the last flight
         elif name == "disarm":
             flight.disarm(t)
         elif name == "takeoff":
@@ -424,8 +461,16 @@ class ControllerNode:
         else:
             assert request.waypoints is not None
             wps = request.waypoints
-            if len(wps) < 2:
-                raise ValueError(f"trajectory: waypoints need at least 2, got {len(wps)}")
+            if not 2 <= len(wps) <= MAX_WAYPOINTS:
+                raise ValueError(
+                    f"trajectory: waypoints must number 2 to {MAX_WAYPOINTS}, got {len(wps)}"
+                )
+            longest = self.flight.limits.max_duration_s
+            if not wps[-1].t <= longest:  # before any work: a long spline is costly to build
+                raise ValueError(
+                    f"trajectory: the last waypoint's t must be at most {longest:g} s, "
+                    f"got {wps[-1].t:g}"
+                )
             yaws: list[float] = []
             for w in wps:
                 yaws.append(w.yaw if w.yaw is not None else (yaws[-1] if yaws else 0.0))
@@ -494,11 +539,25 @@ class ControllerNode:
 
     def _check_operator(self, t: float) -> None:
         timeout = self.config.operator_timeout_s
-        if timeout <= 0.0 or self.flight.state != FlightState.TRACKING:
+        if timeout <= 0.0 or self.config.clock == "sim":
+            return  # heartbeats are wall-clock; a sim-clock flight has no operator to lose
+        if self.flight.state != FlightState.TRACKING:
+            self._tracking_since_ns = None
             return
-        age = self._operator_age()
-        if age is not None and age <= timeout:
+        now = time.monotonic_ns()
+        if self._tracking_since_ns is None:
+            self._tracking_since_ns = now
+        last = self._last_heartbeat_ns
+        # Silence counts from the later of the last heartbeat and the start of tracking.
+        since = self._tracking_since_ns if last is None else max(last, self._tracking_since_ns)
+        if (now - since) / 1e9 <= timeout:
+            if "operator_lost" in self.faults:  # heartbeats are back (action "none")
+                self.faults.remove("operator_lost")
+                self._status_dirty = True
+                self._event("info", "operator_back", detail="operator heartbeats resumed")
             return
+        if "operator_lost" in self.faults:
+            return  # raised once, on the edge
         self._fault("operator_lost", f"no operator heartbeat for {timeout:g} s while tracking")
         before = self.flight.state
         if self.config.operator_action == "hold":
@@ -552,7 +611,9 @@ class ControllerNode:
         )
 
     def _publish(self, k: int, t: float) -> None:
-        self._pub_telemetry.put(
+        out = self._publisher
+        out.put(
+            self._pub_telemetry,
             encode_telemetry(
                 vehicle=self.vehicle,
                 seq=k,
@@ -563,12 +624,13 @@ class ControllerNode:
                 cmd=self.command,
                 flight_state=self.flight.state.value,
                 gains_rev=self.gains_rev,
-            )
+            ),
+            droppable=True,
         )
         while self._outbox:
-            self._pub_events.put(encode(self._outbox.popleft()))
+            out.put(self._pub_events, encode(self._outbox.popleft()), droppable=False)
         if self._status_dirty or k % self._status_every == 0:
-            self._pub_status.put(encode(self.status()))
+            out.put(self._pub_status, encode(self.status()), droppable=False)
             self._status_dirty = False
 
     # ---- views -----------------------------------------------------------------------
@@ -597,7 +659,7 @@ class ControllerNode:
                 jitter_p99_ms=jitter if math.isfinite(jitter) else 0.0,
                 overruns=stats.overruns,
             ),
-            link_age_s=0.0,
+            link_age_s=None,  # the sim plant has no link; MAVLink fills this
             mocap_age_s=mocap_age,
             operator_age_s=self._operator_age(),
             faults=list(self.faults),

@@ -36,7 +36,10 @@ def check_range(
     interval = _interval(lo, hi, lo_open, hi_open) + (f" {unit}" if unit else "")
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"{owner} {name} must be a number in {interval}, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer too large for any float
+        raise ValueError(f"{owner} {name} must be in {interval}, got a number too large") from None
     ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
     if not ok:
         raise ValueError(f"{owner} {name} must be in {interval}, got {value!r}")

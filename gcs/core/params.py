@@ -95,6 +95,8 @@ class VehicleParams:
         """Parses TOML text; the parameters may sit at top level or under ``[vehicle]``."""
         try:
             doc = tomllib.loads(text)
+        except RecursionError:
+            raise ValueError("vehicle: TOML nests too deep") from None
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"vehicle: not valid TOML ({exc})") from None
         table = doc.get("vehicle", doc)

@@ -132,6 +132,8 @@ def _pid_z_and_yaw(
     mass, g = vp[0], vp[1]
     ez, ez_dot = est[2] - ref[2], est[5] - ref[5]
     acc_z = _pid_axis(ez, ez_dot, ref[8], pid[3], pid[4], pid[5], integral, 2, pid[9], dt)
+    if options[1] == 1.0:
+        acc_z += vp[8] * est[5] / mass  # the z_drag option, as for the SMC
     u1 = thrust_from_acceleration(acc_z, est[6], est[7], mass, g, options[3], options[4])
     e_psi, e_psi_dot = wrap_angle(est[8] - ref[9]), est[11] - ref[10]
     acc_psi = _pid_axis(e_psi, e_psi_dot, ref[11], pid[6], pid[7], pid[8], integral, 3, pid[9], dt)

@@ -84,6 +84,8 @@ def settings_from_toml(text: str, *, base: ControllerSettings | None = None) -> 
     ``[gains]``, ``[pid_gains]`` and ``[options]``."""
     try:
         doc = tomllib.loads(text)
+    except RecursionError:
+        raise ValueError("gains file: TOML nests too deep") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"gains file: not valid TOML ({exc})") from None
     flat: dict[str, Any] = {}

@@ -13,6 +13,7 @@ from gcs.bus.messages import decode_reply
 from gcs.controller import node as node_module
 from gcs.controller.gains import GainRamp
 from gcs.controller.node import ControllerNode, NodeConfig
+from gcs.core.trajectories import Hover
 
 
 @pytest.fixture
@@ -162,3 +163,69 @@ def test_status_reflects_the_flight(running: ControllerNode) -> None:
     assert s.loop.overruns == 0
     config = json.loads(n._config_bytes)
     assert config["gain_limits"]["lambda_x"] == [0.1, 20.0]
+
+
+def _tracking_on_the_real_clock(action: str) -> ControllerNode:
+    """A vehicle already TRACKING a circle (placed on it), operator timeout 0.3 s."""
+    from gcs.core.trajectories import Circle
+
+    n = ControllerNode(
+        NodeConfig(clock="real", operator_timeout_s=0.3, operator_action=action)  # type: ignore[arg-type]
+    )
+    circle = Circle()
+    n.place(circle.initial_state())
+    n.flight.begin_scenario(0.0, circle)
+    return n
+
+
+@pytest.mark.parametrize(("action", "state"), [("hold", "HOVER"), ("land", "LANDING")])
+def test_operator_loss_acts_once_after_the_timeout(action: str, state: str) -> None:
+    n = _tracking_on_the_real_clock(action)
+    n.run(ticks=24)  # 0.2 s: within the timeout, no heartbeat yet
+    assert n.flight.state.value == "TRACKING" and "operator_lost" not in n.faults
+    n.run(ticks=36)  # 0.5 s in all
+    assert n.flight.state.value == state
+    faults = [e for e in n._outbox if e.kind == "fault" and e.name == "operator_lost"]
+    assert len(faults) == 1
+
+
+def test_operator_loss_with_action_none_raises_one_fault_and_clears_it() -> None:
+    n = _tracking_on_the_real_clock("none")
+    n.run(ticks=72)  # 0.6 s without a heartbeat
+    assert n.flight.state.value == "TRACKING" and n.faults == ["operator_lost"]
+    n._on_heartbeat(type("Sample", (), {"payload": b'{"operator": "t", "stamp_ns": 1}'})())
+    n.run(ticks=2)
+    assert "operator_lost" not in n.faults
+    faults = [e for e in n._outbox if e.kind == "fault" and e.name == "operator_lost"]
+    assert len(faults) == 1
+    assert any(e.name == "operator_back" for e in n._outbox)
+
+
+def test_heartbeats_keep_tracking_and_the_sim_clock_has_no_operator() -> None:
+    n = _tracking_on_the_real_clock("hold")
+    beat = type("Sample", (), {"payload": b'{"operator": "t", "stamp_ns": 1}'})()
+    for _ in range(12):
+        n._on_heartbeat(beat)
+        n.run(ticks=6)  # 50 ms per beat, 0.6 s in all
+    assert n.flight.state.value == "TRACKING" and not n.faults
+    sim = ControllerNode(NodeConfig(clock="sim", operator_timeout_s=0.01))
+    sim.place(Hover().initial_state())
+    sim.flight.begin_scenario(0.0, Hover())
+    sim.run(ticks=240)
+    assert sim.flight.state.value == "TRACKING" and not sim.faults
+
+
+def test_an_unexpected_error_in_a_command_replies_and_keeps_ticking(
+    running: ControllerNode, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    n = running
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(n.flight, "arm", broken)
+    reply = _cmd(n, "arm")
+    assert reply["ok"] is False and "internal error (RuntimeError)" in str(reply["error"])
+    t = n.t
+    _wait(n, 0.5)
+    assert n.t > t and "command_error" in n.faults

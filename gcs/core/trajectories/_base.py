@@ -116,7 +116,10 @@ def show(value: object) -> str:
     if isinstance(value, bool):
         return repr(value)
     if isinstance(value, int | float | np.integer | np.floating):
-        return f"{float(value):g}"
+        try:
+            return f"{float(value):g}"
+        except OverflowError:  # an integer too large for any float
+            return "a number too large"
     if isinstance(value, tuple | list):
         return "(" + ", ".join(show(v) for v in value) + ")"
     return repr(value)
@@ -163,7 +166,10 @@ def check_number(
     suffix = f" {unit}" if unit else ""
     if not _is_number(value):
         raise ValueError(f"{what} must be a number in {range_text}{suffix}, got {show(value)}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf  # refused just below, as any non-finite value
     ok = (
         math.isfinite(x)
         and (x > low if low_open else x >= low)

@@ -57,6 +57,8 @@ def _fail(index: int, detail: str) -> ValueError:
 def _records_from_toml(text: str) -> list[object]:
     try:
         data = tomllib.loads(text)
+    except RecursionError:
+        raise ValueError("waypoints: TOML nests too deep") from None
     except tomllib.TOMLDecodeError as error:
         # tomllib puts the position at the end: "Invalid value (at line 3, column 5)".
         match = re.fullmatch(r"(.*) \(at line (\d+), column \d+\)", str(error))
@@ -76,6 +78,8 @@ def _records_from_json(text: str) -> list[object]:
         data = json.loads(text)
     except json.JSONDecodeError as error:
         raise ValueError(f"waypoints: not valid JSON (line {error.lineno}: {error.msg})") from None
+    except RecursionError:
+        raise ValueError("waypoints: JSON nests too deep") from None
     if not isinstance(data, dict) or set(data) != {"waypoints"}:
         raise ValueError('waypoints: JSON must be an object {"waypoints": [...]}')
     items = data["waypoints"]
