@@ -57,7 +57,7 @@ from gcs.core.estimator import (
     estimator_update,
     lowpass_alpha,
 )
-from gcs.core.layout import CMD_SIZE, DIAG_SIZE, STATE_SIZE
+from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, STATE_SIZE
 from gcs.core.trajectories import Trajectory, WaypointSpline, make_trajectory
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
@@ -250,7 +250,7 @@ class ControllerNode:
         scratch.step(cmd, self.dt)
         memory = self._memory.copy()
         estimator_update(
-            state[[0, 1, 2, 6, 7, 8]], True, self._alpha, self.dt, memory, np.zeros(STATE_SIZE)
+            state[list(POSE_COLUMNS)], True, self._alpha, self.dt, memory, np.zeros(STATE_SIZE)
         )
         release_compiler_pages()
 

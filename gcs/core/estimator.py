@@ -19,6 +19,8 @@ import numpy.typing as npt
 
 from gcs.core._jit import kernel
 from gcs.core._validate import check_range
+from gcs.core.angles import wrap_angle
+from gcs.core.layout import POSE_COLUMNS
 
 __all__ = [
     "ESTIMATOR_SIZE",
@@ -30,7 +32,6 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 ESTIMATOR_SIZE = 13
-_POSE = (0, 1, 2, 6, 7, 8)  # state columns mocap measures
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -102,17 +103,12 @@ def lowpass_alpha(dt: float, cutoff_hz: float) -> float:
 
 
 @kernel
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@kernel
 def estimator_init(state0: FloatArray, dt: float, memory: FloatArray) -> None:
     """Warm start: as if the estimator had been running before t = 0 along the initial
     velocity, so the first difference reproduces it and the filter has nothing to settle.
     """
     for j in range(6):
-        c = _POSE[j]
+        c = POSE_COLUMNS[j]
         memory[j] = state0[c] - state0[c + 3] * dt
         memory[6 + j] = state0[c + 3]
     memory[12] = 1.0
@@ -137,20 +133,20 @@ def estimator_update(
         for j in range(6):
             delta = pose[j] - memory[j]
             if j >= 3:
-                delta = _wrap(delta)
+                delta = wrap_angle(delta)
             rate = delta / (n * dt)
             memory[6 + j] += alpha * (rate - memory[6 + j])
             memory[j] = pose[j]
         memory[12] = 1.0
         for j in range(6):
-            c = _POSE[j]
+            c = POSE_COLUMNS[j]
             est[c] = memory[j]
             est[c + 3] = memory[6 + j]
     else:
         # Dead reckoning from the last sample; the filter state is kept as it was.
         for j in range(6):
-            c = _POSE[j]
+            c = POSE_COLUMNS[j]
             est[c] = memory[j] + memory[6 + j] * n * dt
             est[c + 3] = memory[6 + j]
-        est[8] = _wrap(est[8])
+        est[8] = wrap_angle(est[8])
         memory[12] = n + 1.0

@@ -43,6 +43,9 @@ PHI_DOT: Final = 9
 THETA_DOT: Final = 10
 PSI_DOT: Final = 11
 STATE_SIZE: Final = 12
+# What motion capture measures (x, y, z, φ, θ, ψ) and the rates of those same quantities.
+POSE_COLUMNS: Final = (X, Y, Z, PHI, THETA, PSI)
+RATE_COLUMNS: Final = (VX, VY, VZ, PHI_DOT, THETA_DOT, PSI_DOT)
 
 # Reference
 REF_POS: Final = slice(0, 3)

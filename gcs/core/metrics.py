@@ -11,6 +11,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core.angles import wrap_angles
+
 __all__ = [
     "chatter_deg_per_tick",
     "eval_window",
@@ -41,7 +43,7 @@ def rmse_mm(truth: FloatArray, refs: FloatArray) -> dict[str, float]:
 
 def yaw_rmse_deg(truth: FloatArray, refs: FloatArray) -> float:
     """RMSE of the wrapped yaw error, degrees."""
-    e = (truth[:, 8] - refs[:, 9] + math.pi) % (2.0 * math.pi) - math.pi
+    e = wrap_angles(truth[:, 8] - refs[:, 9])
     return float(np.degrees(np.sqrt(np.mean(e * e))))
 
 

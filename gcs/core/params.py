@@ -105,7 +105,7 @@ class VehicleParams:
         return cls.from_mapping(table)
 
     def to_array(self) -> npt.NDArray[np.float64]:
-        """Packs the parameters for the compiled kernels (order: see ``PARAM_*`` in models)."""
+        """Packs the parameters for the kernels (order: ``P_*`` in :mod:`gcs.core.models`)."""
         return np.array(
             [
                 self.mass,

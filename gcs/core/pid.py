@@ -17,11 +17,12 @@ import numpy.typing as npt
 
 from gcs.core._jit import kernel
 from gcs.core._validate import check_range
+from gcs.core.models import P_G, P_MASS
 from gcs.core.smc import (
     attitude_from_acceleration,
     drag_compensation,
     guard_command,
-    sliding_axis,
+    sliding_xy,
     thrust_from_acceleration,
     wrap_angle,
 )
@@ -220,22 +221,6 @@ def smc_pid_step(
 ) -> None:
     """One tick of the paper's hardware arrangement: SMC (eqs 14, 17, 18) for x and y,
     PID for thrust and yaw."""
-    mass = vp[0]
-    eps = gains[8]
     u1 = _pid_z_and_yaw(est, ref, pid, options, vp, integral, dt, cmd, diag)
-    s_x, sat_x, eq_x, sw_x = sliding_axis(
-        est[0] - ref[0], est[3] - ref[3], ref[6], gains[0], gains[4], eps
-    )
-    eq_x += drag_compensation(options[0], vp[6], est[3], mass)
-    s_y, sat_y, eq_y, sw_y = sliding_axis(
-        est[1] - ref[1], est[4] - ref[4], ref[7], gains[1], gains[5], eps
-    )
-    eq_y += drag_compensation(options[0], vp[7], est[4], mass)
-    cmd[0], cmd[1] = attitude_from_acceleration(
-        eq_x + sw_x, eq_y + sw_y, u1, est[8], mass, options[2]
-    )
-    diag[0], diag[1] = s_x, s_y
-    diag[4], diag[5] = sat_x, sat_y
-    diag[8], diag[9] = eq_x, eq_y
-    diag[12], diag[13] = sw_x, sw_y
-    guard_command(cmd, diag, mass * vp[1])
+    sliding_xy(est, ref, gains, options, vp, u1, cmd, diag)
+    guard_command(cmd, diag, vp[P_MASS] * vp[P_G])

@@ -25,6 +25,9 @@ import numpy.typing as npt
 
 from gcs.core._jit import kernel
 from gcs.core._validate import check_range
+from gcs.core.angles import wrap_angle
+from gcs.core.layout import PHI, PSI, PSI_DOT, THETA, VX, VY, VZ, X, Y, Z
+from gcs.core.models import P_G, P_IZ, P_KFAZ, P_KFTX, P_KFTY, P_KFTZ, P_MASS
 
 __all__ = [
     "XY_DRAG_MODES",
@@ -39,6 +42,12 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+
+# Packed gains (SlidingModeGains.to_array) and options (SmcOptions.to_array).
+G_LAMBDA_X, G_LAMBDA_Y, G_LAMBDA_Z, G_LAMBDA_PSI = 0, 1, 2, 3
+G_SIGMA_X, G_SIGMA_Y, G_SIGMA_Z, G_SIGMA_PSI = 4, 5, 6, 7
+G_EPSILON = 8
+O_XY_DRAG, O_Z_DRAG, O_TILT_MAX, O_THRUST_MIN, O_THRUST_MAX = 0, 1, 2, 3, 4
 
 GAIN_NAMES = (
     "lambda_x",
@@ -165,12 +174,6 @@ COS_TILT_FLOOR = 0.25
 
 
 @kernel
-def wrap_angle(a: float) -> float:
-    """Wraps an angle to [−π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@kernel
 def sat(s: float, epsilon: float) -> float:
     """The paper's smoothed sign: sign(s) ≈ s/(|s| + ε)."""
     return s / (abs(s) + epsilon)
@@ -261,6 +264,37 @@ def guard_command(cmd: FloatArray, diag: FloatArray, hover_thrust: float) -> Non
 
 
 @kernel
+def sliding_xy(
+    est: FloatArray,
+    ref: FloatArray,
+    gains: FloatArray,
+    options: FloatArray,
+    vp: FloatArray,
+    u1: float,
+    cmd: FloatArray,
+    diag: FloatArray,
+) -> None:
+    """Eqs 14, 17 and 18 for x and y with the clipped thrust ``u1``: writes φd and θd into
+    ``cmd`` and the x, y columns of ``diag`` (shared by ``smc`` and ``smc-pid``)."""
+    mass, eps = vp[P_MASS], gains[G_EPSILON]
+    s_x, sat_x, eq_x, sw_x = sliding_axis(
+        est[X] - ref[0], est[VX] - ref[3], ref[6], gains[G_LAMBDA_X], gains[G_SIGMA_X], eps
+    )
+    eq_x += drag_compensation(options[O_XY_DRAG], vp[P_KFTX], est[VX], mass)
+    s_y, sat_y, eq_y, sw_y = sliding_axis(
+        est[Y] - ref[1], est[VY] - ref[4], ref[7], gains[G_LAMBDA_Y], gains[G_SIGMA_Y], eps
+    )
+    eq_y += drag_compensation(options[O_XY_DRAG], vp[P_KFTY], est[VY], mass)
+    cmd[0], cmd[1] = attitude_from_acceleration(
+        eq_x + sw_x, eq_y + sw_y, u1, est[PSI], mass, options[O_TILT_MAX]
+    )
+    diag[0], diag[1] = s_x, s_y
+    diag[4], diag[5] = sat_x, sat_y
+    diag[8], diag[9] = eq_x, eq_y
+    diag[12], diag[13] = sw_x, sw_y
+
+
+@kernel
 def smc_step(
     est: FloatArray,
     ref: FloatArray,
@@ -281,41 +315,27 @@ def smc_step(
         cmd: Output command (layout CMD).
         diag: Output diagnostics (layout DIAG).
     """
-    mass, g = vp[0], vp[1]
-    eps = gains[8]
-    psi = est[8]
-
+    mass, g, eps = vp[P_MASS], vp[P_G], gains[G_EPSILON]
     s_z, sat_z, eq_z, sw_z = sliding_axis(
-        est[2] - ref[2], est[5] - ref[5], ref[8], gains[2], gains[6], eps
+        est[Z] - ref[2], est[VZ] - ref[5], ref[8], gains[G_LAMBDA_Z], gains[G_SIGMA_Z], eps
     )
-    if options[1] == 1.0:
-        eq_z += vp[8] * est[5] / mass  # erratum 4: the Kftz·ż/m term, as an option
-    u1 = thrust_from_acceleration(eq_z + sw_z, est[6], est[7], mass, g, options[3], options[4])
+    if options[O_Z_DRAG] == 1.0:
+        eq_z += vp[P_KFTZ] * est[VZ] / mass  # erratum 4: the Kftz·ż/m term, as an option
+    u1 = thrust_from_acceleration(
+        eq_z + sw_z, est[PHI], est[THETA], mass, g, options[O_THRUST_MIN], options[O_THRUST_MAX]
+    )
+    sliding_xy(est, ref, gains, options, vp, u1, cmd, diag)
 
-    s_x, sat_x, eq_x, sw_x = sliding_axis(
-        est[0] - ref[0], est[3] - ref[3], ref[6], gains[0], gains[4], eps
-    )
-    eq_x += drag_compensation(options[0], vp[6], est[3], mass)
-    s_y, sat_y, eq_y, sw_y = sliding_axis(
-        est[1] - ref[1], est[4] - ref[4], ref[7], gains[1], gains[5], eps
-    )
-    eq_y += drag_compensation(options[0], vp[7], est[4], mass)
-    phi_d, theta_d = attitude_from_acceleration(eq_x + sw_x, eq_y + sw_y, u1, psi, mass, options[2])
-
-    psi_err = wrap_angle(psi - ref[9])
+    psi_err = wrap_angle(est[PSI] - ref[9])
     s_p, sat_p, eq_p, sw_p = sliding_axis(
-        psi_err, est[11] - ref[10], ref[11], gains[3], gains[7], eps
+        psi_err, est[PSI_DOT] - ref[10], ref[11], gains[G_LAMBDA_PSI], gains[G_SIGMA_PSI], eps
     )
-    eq_p += vp[11] / vp[5] * est[11]  # eq 16's Kfaz/Iz·ψ̇
-    u4 = vp[5] * (eq_p + sw_p)
-
-    cmd[0] = phi_d
-    cmd[1] = theta_d
-    cmd[2] = ref[10] - gains[3] * psi_err
+    eq_p += vp[P_KFAZ] / vp[P_IZ] * est[PSI_DOT]  # eq 16's Kfaz/Iz·ψ̇
+    cmd[2] = ref[10] - gains[G_LAMBDA_PSI] * psi_err
     cmd[3] = u1
-    cmd[4] = u4
-    diag[0], diag[1], diag[2], diag[3] = s_x, s_y, s_z, s_p
-    diag[4], diag[5], diag[6], diag[7] = sat_x, sat_y, sat_z, sat_p
-    diag[8], diag[9], diag[10], diag[11] = eq_x, eq_y, eq_z, eq_p
-    diag[12], diag[13], diag[14], diag[15] = sw_x, sw_y, sw_z, sw_p
+    cmd[4] = vp[P_IZ] * (eq_p + sw_p)
+    diag[2], diag[3] = s_z, s_p
+    diag[6], diag[7] = sat_z, sat_p
+    diag[10], diag[11] = eq_z, eq_p
+    diag[14], diag[15] = sw_z, sw_p
     guard_command(cmd, diag, mass * g)

@@ -6,18 +6,17 @@ beforehand with numpy, so the loop itself only runs the core's kernels.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import numpy.typing as npt
 
 from gcs.core._jit import kernel
+from gcs.core.angles import wrap_angle
 from gcs.core.controller import controller_step
 from gcs.core.estimator import estimator_update
+from gcs.core.layout import POSE_COLUMNS
 from gcs.sim._integrator import rk4_tick
 
 FloatArray = npt.NDArray[np.float64]
-_POSE = (0, 1, 2, 6, 7, 8)
 
 
 @kernel
@@ -25,10 +24,10 @@ def _pose_at(history: FloatArray, k: int, state0: FloatArray, dt: float, out: Fl
     """True pose at tick k; before t = 0, the initial state extrapolated backwards."""
     if k >= 0:
         for j in range(6):
-            out[j] = history[k, _POSE[j]]
+            out[j] = history[k, POSE_COLUMNS[j]]
     else:
         for j in range(6):
-            c = _POSE[j]
+            c = POSE_COLUMNS[j]
             out[j] = state0[c] + state0[c + 3] * k * dt
 
 
@@ -77,7 +76,7 @@ def run_closed_loop(
         _pose_at(truth, k - latency, state0, dt, pose)
         for j in range(6):
             pose[j] += noise[k, j]
-        pose[5] = (pose[5] + math.pi) % (2.0 * math.pi) - math.pi
+        pose[5] = wrap_angle(pose[5])
         estimator_update(pose, not dropped[k], alpha, dt, memory, est[k])
         controller_step(
             ctrl_kind,

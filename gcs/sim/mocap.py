@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core.angles import wrap_angle
 from gcs.core.estimator import MocapNoise
+from gcs.core.layout import POSE_COLUMNS, RATE_COLUMNS
 
 __all__ = ["SimMocap"]
 
 FloatArray = npt.NDArray[np.float64]
-POSE_COLUMNS = [0, 1, 2, 6, 7, 8]
-RATE_COLUMNS = [3, 4, 5, 9, 10, 11]
+POSE = list(POSE_COLUMNS)
+RATES = list(RATE_COLUMNS)
 BLOCK = 1200  # ticks of noise drawn at once: ten seconds at 120 Hz
 
 
@@ -46,14 +47,14 @@ class SimMocap:
         if self._i >= self._block_noise.shape[0]:
             self._block_noise, self._block_drop = self._streams.draw(BLOCK)
             self._i = 0
-        self._history.append(truth[POSE_COLUMNS].copy())
+        self._history.append(truth[POSE].copy())
         j = self._k - self.noise.latency_ticks
         if j >= 0:
             pose = self._history[0].copy()
         else:
-            pose = self._state0[POSE_COLUMNS] + self._state0[RATE_COLUMNS] * (j * self._dt)
+            pose = self._state0[POSE] + self._state0[RATES] * (j * self._dt)
         pose += self._block_noise[self._i]
-        pose[5] = (pose[5] + math.pi) % (2.0 * math.pi) - math.pi
+        pose[5] = wrap_angle(pose[5])
         valid = not bool(self._block_drop[self._i])
         self._i += 1
         self._k += 1
