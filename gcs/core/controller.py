@@ -134,7 +134,9 @@ class KernelController:
         """The packed sliding-mode and PID gain arrays the kernel reads each step.
 
         Writing into them changes the next step's gains; an in-flight ramp does this
-        rather than rebuilding (and revalidating) gain objects every tick.
+        rather than rebuilding (and revalidating) gain objects every tick. The ``gains``
+        and ``pid_gains`` attributes then keep the last values given to :meth:`set_gains`;
+        the caller that writes the arrays owns the truth.
         """
         return self._gains, self._pid
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from collections.abc import Mapping
 from typing import Any
@@ -11,21 +10,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core._validate import check_range
+
 __all__ = ["FullModelParams", "VehicleParams"]
 
 
 def _check_positive(owner: str, name: str, value: float, unit: str, *, upper: float) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool):
-        raise ValueError(f"{owner} {name} must be a number in (0, {upper:g}] {unit}, got {value!r}")
-    if not math.isfinite(value) or value <= 0.0 or value > upper:
-        raise ValueError(f"{owner} {name} must be in (0, {upper:g}] {unit}, got {value!r}")
+    check_range(owner, name, value, lo=0.0, hi=upper, lo_open=True, unit=unit)
 
 
 def _check_nonnegative(owner: str, name: str, value: float, unit: str, *, upper: float) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool):
-        raise ValueError(f"{owner} {name} must be a number in [0, {upper:g}] {unit}, got {value!r}")
-    if not math.isfinite(value) or value < 0.0 or value > upper:
-        raise ValueError(f"{owner} {name} must be in [0, {upper:g}] {unit}, got {value!r}")
+    check_range(owner, name, value, lo=0.0, hi=upper, unit=unit)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
