@@ -47,7 +47,13 @@ def bench_loop(*, seconds: float = 60.0, rt_priority: int | None = None) -> dict
     )
     try:
         sys.setswitchinterval(0.001)  # as gcs controller does
-        config = NodeConfig(vehicle_id="bench", clock="real", rt_priority=rt_priority)
+        ticks = round(seconds * 120.0)
+        config = NodeConfig(
+            vehicle_id="bench",
+            clock="real",
+            rt_priority=rt_priority,
+            loop_stats_window=max(ticks, 10),  # percentiles over the whole run
+        )
         node = ControllerNode(config, session=session)
         laps = int(seconds // 10) + 2
         circle = Circle(laps=laps)
@@ -63,7 +69,6 @@ def bench_loop(*, seconds: float = 60.0, rt_priority: int | None = None) -> dict
 
         node.on_tick.append(sample_rss)
         time.sleep(1.0)  # let the subscriber connect
-        ticks = round(seconds * node.config.rate_hz)
         node.run(ticks=ticks)
         wall = time.perf_counter() - start_wall - 0.0
         cpu = time.process_time() - start_cpu
@@ -104,7 +109,8 @@ def format_loop(f: dict[str, Any]) -> str:
     j, d = f["period_jitter_ms"], f["tick_duration_ms"]
     return "\n".join(
         [
-            f"controller loop, real clock, {f['seconds']:g} s, sim plant + Zenoh subscriber, "
+            f"controller loop, real clock, {f['seconds']:g} s (figures over the whole run), "
+            "sim plant + Zenoh subscriber, "
             + (f"SCHED_FIFO {f['rt_priority']}:" if f["realtime"] else "normal scheduler:"),
             f"  rate                {f['rate_hz']:.3f} Hz               (target 120.0)",
             f"  period jitter       p50 {j['p50']:.3f}  p99 {j['p99']:.3f}  max {j['max']:.3f} ms"

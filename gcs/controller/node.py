@@ -97,6 +97,8 @@ class NodeConfig:
         rt_priority: Run the loop thread under SCHED_FIFO at this priority (1–99), or
             None for the normal scheduler. Measured to hold the jitter target when other
             processes load both cores (see :mod:`gcs.controller.loop`).
+        loop_stats_window: Ticks the loop's jitter percentiles cover (status reports the
+            last 10 s; a benchmark asks for its whole run).
     """
 
     vehicle_id: str = "v1"
@@ -114,6 +116,7 @@ class NodeConfig:
     operator_action: OperatorLossAction = "hold"
     status_hz: float = 2.0
     rt_priority: int | None = None
+    loop_stats_window: int = 1200
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)
@@ -226,6 +229,7 @@ class ControllerNode:
             clock=config.clock,
             idle=self._apply_commands,
             rt_priority=config.rt_priority,
+            stats_window=config.loop_stats_window,
         )
         self.t = 0.0
         self.k = 0
