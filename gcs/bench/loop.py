@@ -31,6 +31,7 @@ def bench_loop(*, seconds: float = 60.0, rt_priority: int | None = None) -> dict
     import zenoh
 
     from gcs.bus.session import default_config, free_tcp_port
+    from gcs.controller._memory import freeze_startup_objects
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.core.trajectories import Circle
 
@@ -55,6 +56,7 @@ def bench_loop(*, seconds: float = 60.0, rt_priority: int | None = None) -> dict
             loop_stats_window=max(ticks, 10),  # percentiles over the whole run
         )
         node = ControllerNode(config, session=session)
+        freeze_startup_objects()  # as gcs controller does
         laps = int(seconds // 10) + 2
         circle = Circle(laps=laps)
         node.place(circle.initial_state())

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import logging
 
-__all__ = ["release_compiler_pages"]
+__all__ = ["freeze_startup_objects", "release_compiler_pages"]
 
 _log = logging.getLogger(__name__)
 MADV_DONTNEED = 4
@@ -42,3 +43,15 @@ def release_compiler_pages() -> int:
         else:
             _log.debug("madvise failed: errno %d", ctypes.get_errno())
     return released
+
+
+def freeze_startup_objects() -> None:
+    """Moves every object alive now out of the cyclic garbage collector's reach.
+
+    numba and its LLVM bindings leave ~100 000 long-lived objects; a full collection walks
+    them all and was measured at ~50 ms, several ticks, at a random moment in flight. After
+    ``gc.freeze()`` a full collection walks only what the process made since (< 1 ms).
+    A process-wide choice, so the command line makes it, not the library.
+    """
+    gc.collect()
+    gc.freeze()

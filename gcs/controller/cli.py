@@ -155,6 +155,7 @@ def main(argv: Sequence[str]) -> int:
     """Runs ``gcs controller``; returns the exit status."""
     args = _parser().parse_args(argv)
     config = _node_config(args)
+    from gcs.controller._memory import freeze_startup_objects
     from gcs.controller.node import ControllerNode
 
     # Zenoh's callback threads take the GIL; a short switch interval hands it back to the
@@ -172,6 +173,7 @@ def main(argv: Sequence[str]) -> int:
         if session is not None:
             _refuse_duplicate(session, config.vehicle_id, wait=bool(args.connect or args.zenoh))
         node = ControllerNode(config, session=session)
+        freeze_startup_objects()
         if args.scenario:
             return _fly_scenario(node, args, stop)
         if session is not None and not args.json:
