@@ -214,8 +214,29 @@ def _cmd_controller(argv: Sequence[str]) -> int:
     return controller_main(argv)
 
 
-COMMANDS = {"sim": _cmd_sim, "controller": _cmd_controller, "bench": _cmd_bench}
-USAGE = """usage: gcs {sim,controller,bench} ...
+def _cmd_ui(argv: Sequence[str]) -> int:
+    from gcs.ui.cli import main_ui
+
+    return main_ui(argv)
+
+
+def _cmd_demo(argv: Sequence[str]) -> int:
+    from gcs.ui.cli import main_demo
+
+    return main_demo(argv)
+
+
+COMMANDS = {
+    "sim": _cmd_sim,
+    "controller": _cmd_controller,
+    "bench": _cmd_bench,
+    "ui": _cmd_ui,
+    "demo": _cmd_demo,
+}
+USAGE = """usage: gcs {demo,ui,sim,controller,bench} ...
+
+  demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
+  ui                       the browser ground station for the vehicles on the bus
 
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller

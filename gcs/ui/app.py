@@ -1,0 +1,351 @@
+"""The ground station: a viser server bound to the Zenoh bus.
+
+The UI only reads the bus and sends commands; it is never in the control path. One render
+thread draws at :attr:`UiConfig.render_hz` from what the bus threads stored; viser's own
+workers run the browser callbacks, which send commands and wait for their acks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import socket
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from gcs.core.trajectories import Trajectory, make_trajectory
+from gcs.ui._buffer import COL
+from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui._rmse import error_units
+from gcs.ui.editor import TrajectoryEditor, sample_curve
+from gcs.ui.gains import GainPanel, default_preset_dir
+from gcs.ui.panels import CommandBar, RmsePanel, StatusPanel
+from gcs.ui.plots import LivePlots
+from gcs.ui.scene import Stage, VehicleView, load_vehicle_model
+
+__all__ = ["GroundStation", "PortBusy", "UiConfig", "check_port_free"]
+
+_log = logging.getLogger(__name__)
+REFERENCE_COLOUR = (120, 120, 255)
+
+
+class PortBusy(RuntimeError):
+    """The UI's port is taken (viser would silently move to the next one)."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class UiConfig:
+    """How the UI runs.
+
+    Attributes:
+        host: Interface to serve on (loopback unless told otherwise).
+        port: HTTP/websocket port.
+        preset_dir: Folder of named gain presets.
+        operator: Name the UI signs commands and heartbeats with.
+        render_hz: Scene and plot refresh rate, Hz.
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8080
+    preset_dir: Path = dataclasses.field(default_factory=default_preset_dir)
+    operator: str = dataclasses.field(default_factory=lambda: f"ui-{os.getpid()}")
+    render_hz: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.port <= 65535:
+            raise ValueError(f"--port must be in [1, 65535], got {self.port}")
+        if not 1.0 <= self.render_hz <= 60.0:
+            raise ValueError(f"render rate must be in [1, 60] Hz, got {self.render_hz:g}")
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raises :class:`PortBusy` if ``host:port`` cannot be bound."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise PortBusy(f"--port {port}: {host}:{port} is in use ({exc.strerror})") from None
+
+
+class GroundStation:
+    """The browser UI of every vehicle on the bus.
+
+    Args:
+        session: An open Zenoh session (the caller closes it after :meth:`close`).
+        config: How to run.
+    """
+
+    def __init__(self, session: Any, *, config: UiConfig) -> None:
+        self.config = config
+        check_port_free(config.host, config.port)
+        self.server = viser.ViserServer(host=config.host, port=config.port, verbose=False)
+        if self.server.get_port() != config.port:
+            self.server.stop()
+            raise PortBusy(f"--port {config.port}: in use (taken while the UI started)")
+        self.url = f"http://{config.host}:{config.port}"
+        self._changed = threading.Event()
+        self.bus = BusClient(session, operator=config.operator, on_change=self._changed.set)
+        self._parts = load_vehicle_model()
+        self.views: dict[str, VehicleView] = {}
+        self._references: dict[str, Trajectory] = {}
+        self._reference_key: dict[str, Any] = {}
+        self._rmse_seq: dict[str, float] = {}
+        self._lap_origin: dict[str, tuple[float, float]] = {}  # vehicle -> (t0, period)
+        self._last_state: dict[str, str] = {}
+        self._stop = threading.Event()
+        self.frames = 0
+        self.render_s: list[float] = []
+        self._build()
+        self._thread = threading.Thread(target=self._render_loop, name="gcs-ui-render", daemon=True)
+
+    # ---- layout -----------------------------------------------------------------------
+    def _build(self) -> None:
+        server = self.server
+        gui = server.gui
+        gui.configure_theme(control_width="large", show_share_button=False, dark_mode=False)
+        server.scene.add_light_hemisphere("/light/sky")
+        self.stage = Stage(server)
+        server.initial_camera.position = (-4.0, -5.0, 3.5)
+        server.initial_camera.look_at = (0.0, 0.0, 1.0)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
+        self.commands = CommandBar(gui, self.bus, vehicle=self.selected, notify=self.notify)
+        self.status = StatusPanel(gui)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("RMSE"):
+            self.rmse = RmsePanel(gui)
+            self.events = gui.add_markdown("")
+        with tabs.add_tab("Gains"):
+            self.gains = GainPanel(
+                gui, self.bus, vehicle=self.selected, notify=self.notify,
+                preset_dir=self.config.preset_dir,
+            )  # fmt: skip
+        with tabs.add_tab("Trajectory"):
+            self.editor = TrajectoryEditor(
+                server, gui, self.bus, vehicle=self.selected, notify=self.notify,
+                on_uploaded=self._uploaded,
+            )  # fmt: skip
+        panel = gui.add_panel()
+        with panel.add_tab("Live plots"):
+            self.plots = LivePlots(gui)
+        panel.dock_left()
+        panel.set_width(420)
+        server.on_client_connect(self._client_connected)
+
+    def _client_connected(self, client: Any) -> None:
+        feed = self.selected_feed()
+        if feed is not None and feed.status is not None:
+            self.gains.remember_page_open(client.client_id, dict(feed.status.gains))
+
+    def notify(self, client: Any, text: str, ok: bool) -> None:
+        """One line to the browser that acted (every browser sees the panels change)."""
+        if client is None:
+            return
+        try:
+            client.add_notification(
+                "Done" if ok else "Refused", text, auto_close_seconds=4.0 if ok else 8.0,
+                color="green" if ok else "red",
+            )  # fmt: skip
+        except Exception:  # the browser went away meanwhile
+            _log.debug("notification failed", exc_info=True)
+
+    # ---- selection --------------------------------------------------------------------
+    def selected(self) -> str | None:
+        value = str(self.vehicle_select.value)
+        return None if value == "(none)" else value
+
+    def selected_feed(self) -> VehicleFeed | None:
+        v = self.selected()
+        return None if v is None else self.bus.vehicles.get(v)
+
+    def _uploaded(self, vehicle: str, traj: Trajectory) -> None:
+        self._references[vehicle] = traj
+        self._reference_key[vehicle] = ("local", id(traj))
+        view = self.views.get(vehicle)
+        if view is not None:
+            view.show_reference(sample_curve(traj)[1], color=REFERENCE_COLOUR)
+
+    # ---- running ----------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=3.0)
+        self.bus.close()
+        self.server.stop()
+
+    def _render_loop(self) -> None:
+        period = 1.0 / self.config.render_hz
+        next_t = time.monotonic()
+        slow_every = max(1, round(self.config.render_hz / 5.0))
+        k = 0
+        while not self._stop.is_set():
+            start = time.monotonic()
+            try:
+                self.render_frame(slow=k % slow_every == 0 or self._changed.is_set())
+            except Exception:  # a drawing bug must not end the UI
+                _log.exception("render frame failed")
+            self.render_s.append(time.monotonic() - start)
+            del self.render_s[:-1000]
+            k += 1
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                next_t = time.monotonic()  # late: skip, never burst
+                delay = 0.0
+            self._stop.wait(delay)
+
+    def render_frame(self, *, slow: bool = True) -> None:
+        """Draws one frame: vehicles, plots; panels too when ``slow`` (about 5 Hz)."""
+        self._changed.clear()
+        feeds = self.bus.feeds()
+        if slow:
+            self._sync_vehicles(feeds)
+        selected = self.selected()
+        for feed in feeds:
+            view = self.views.get(feed.vehicle)
+            if view is None:
+                continue
+            view.set_lost(not feed.alive)
+            rows = feed.ring.snapshot()
+            if feed.alive:
+                view.update(rows)
+            if feed.vehicle == selected:
+                self._track_rmse(feed, rows)
+                if self.plots.update(rows):
+                    self.frames += 1
+            if slow:
+                self._sync_reference(feed, view)
+        if slow:
+            chosen = self.selected_feed()
+            self.status.update(chosen)
+            self.commands.update(chosen)
+            self.rmse.update()
+            if chosen is not None:
+                if chosen.status is not None:
+                    self.gains.sync(dict(chosen.status.gains))
+                self._show_events(chosen)
+
+    def _sync_vehicles(self, feeds: list[VehicleFeed]) -> None:
+        names = sorted(f.vehicle for f in feeds)
+        for feed in feeds:
+            if feed.vehicle not in self.views:
+                self.views[feed.vehicle] = VehicleView(self.server, feed.vehicle, self._parts)
+        options = tuple(names) if names else ("(none)",)
+        if tuple(self.vehicle_select.options) != options:
+            current = self.vehicle_select.value
+            self.vehicle_select.options = options
+            self.vehicle_select.value = current if current in options else options[0]  # type: ignore[misc]
+        chosen = self.selected_feed()
+        if chosen is not None and chosen.config is not None:
+            cfg = chosen.config
+            key = ("limits", id(cfg))
+            if self._reference_key.get("__cfg__") != key:
+                self._reference_key["__cfg__"] = key
+                self._apply_config(cfg)
+
+    def _apply_config(self, cfg: dict[str, Any]) -> None:
+        limits = cfg.get("limits", {})
+        lo, hi = limits.get("fence_min"), limits.get("fence_max")
+        if isinstance(lo, list) and isinstance(hi, list) and len(lo) == len(hi) == 3:
+            lo_t = (float(lo[0]), float(lo[1]), float(lo[2]))
+            hi_t = (float(hi[0]), float(hi[1]), float(hi[2]))
+            self.stage.set_fence(lo_t, hi_t)
+            self.editor.set_fence(lo_t, hi_t)
+        for key, name in (
+            ("max_speed", "v_max"),
+            ("max_accel", "a_max"),
+            ("tilt_max_deg", "tilt_max_deg"),
+        ):
+            if isinstance(limits.get(key), int | float):
+                self.editor.limits[name] = float(limits[key])
+        gain_limits = cfg.get("gain_limits")
+        if isinstance(gain_limits, dict):
+            self.gains.set_limits(gain_limits)
+
+    def _sync_reference(self, feed: VehicleFeed, view: VehicleView) -> None:
+        """Draws the vehicle's loaded trajectory: ours if we uploaded it, otherwise the
+        named one its status reports (a CLI or another UI loaded it)."""
+        info = feed.status.trajectory if feed.status else None
+        if info is None:
+            return
+        key = ("status", info.name, repr(sorted(info.params.items())), info.duration)
+        local = self._references.get(feed.vehicle)
+        if local is not None and abs(local.duration - info.duration) < 1e-9:
+            return
+        if self._reference_key.get(feed.vehicle) == key or info.name == "waypoints":
+            return
+        self._reference_key[feed.vehicle] = key
+        try:
+            traj = make_trajectory(info.name, **info.params)
+        except (ValueError, TypeError):
+            return
+        self._references[feed.vehicle] = traj
+        view.show_reference(sample_curve(traj)[1], color=REFERENCE_COLOUR)
+
+    def _track_rmse(self, feed: VehicleFeed, rows: Any) -> None:
+        if len(rows) == 0:
+            return
+        v = feed.vehicle
+        last_seq = self._rmse_seq.get(v, -1.0)
+        new = rows[rows[:, COL["seq"]] > last_seq]
+        if len(new) == 0:
+            return
+        self._rmse_seq[v] = float(new[-1, COL["seq"]])
+        status = feed.status
+        state = status.flight_state if status else None
+        if state == "TRACKING" and self._last_state.get(v) != "TRACKING":
+            self.rmse.reset()  # a new run of the trajectory: count from its start
+            self._lap_origin.pop(v, None)
+        self._last_state[v] = state or ""
+        info = status.trajectory if status else None
+        self.rmse.trajectory = info.name if info else None
+        if state == "HOVER":
+            for r in new:  # holding a point: every sample counts, there are no laps
+                self.rmse.add(float(r[COL["t"]]), _row_error(r), None)
+            return
+        if state != "TRACKING" or info is None:
+            return
+        period = info.params.get("period") if isinstance(info.params, dict) else None
+        if v not in self._lap_origin and 0.0 < info.progress < 1.0:
+            # The trajectory proper began progress × duration before the status was sent.
+            self._lap_origin[v] = (status.t - info.progress * info.duration, float(period or 0.0))  # type: ignore[union-attr]
+        origin = self._lap_origin.get(v)
+        for r in new:
+            lap = None
+            if origin is not None:
+                tau = r[COL["t"]] - origin[0]
+                if tau < 0.0:
+                    continue  # still on the approach leg
+                if origin[1] > 0.0:
+                    lap = int(tau // origin[1])
+            elif info.progress <= 0.0:
+                continue
+            self.rmse.add(float(r[COL["t"]]), _row_error(r), lap)
+
+    def _show_events(self, feed: VehicleFeed) -> None:
+        lines = []
+        for ev in list(feed.events)[-8:][::-1]:
+            mark = "✔" if ev.ok else "✖"
+            detail = f": {ev.detail}" if ev.detail and ev.detail != "accepted" else ""
+            lines.append(f"{mark} t={ev.t:.1f} s {ev.kind} **{ev.name}**{detail}")
+        text = "**Events**  \n" + "  \n".join(lines) if lines else ""
+        if self.events.content != text:
+            self.events.content = text
+
+
+def _row_error(r: Any) -> Any:
+    return error_units(
+        r[[COL["x"], COL["y"], COL["z"]]],
+        r[[COL["xd"], COL["yd"], COL["zd"]]],
+        float(r[COL["psi"]]),
+        float(r[COL["psid"]]),
+    )

@@ -1,0 +1,221 @@
+"""``gcs ui`` (the browser ground station) and ``gcs demo`` (sim controllers plus the UI)."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from gcs._cliutil import Parser, UsageError, whole
+
+__all__ = ["main_demo", "main_ui"]
+
+DEFAULT_CONTROLLER = "tcp/127.0.0.1:7447"
+CONTROLLER_START_S = 90.0  # a first start compiles the kernels (about 20 s here)
+
+
+def _ui_arguments(p: Parser) -> None:
+    p.add_argument("--host", default="127.0.0.1", help="interface to serve on (default loopback)")
+    p.add_argument("--port", type=whole(1, 65535), default=8080, help="HTTP port (default 8080)")
+    p.add_argument("--presets", metavar="DIR", help="folder of gain presets")
+
+
+def _ui_parser() -> Parser:
+    p = Parser(
+        prog="gcs ui", description="The browser ground station for every vehicle on the bus."
+    )
+    _ui_arguments(p)
+    p.add_argument("--zenoh", metavar="FILE.json5", help="a full Zenoh configuration")
+    p.add_argument(
+        "--connect", action="append", default=[], metavar="ENDPOINT",
+        help=f"Zenoh endpoint of a controller or router (default {DEFAULT_CONTROLLER})",
+    )  # fmt: skip
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    return p
+
+
+def _stop_on_signals(stop: threading.Event) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _open_session(*, zenoh_file: str | None, listen: list[str], connect: list[str]) -> Any:
+    from gcs.bus.session import BusError, default_config, load_config, open_session
+
+    if zenoh_file and (listen or connect):
+        raise UsageError("--zenoh takes the whole configuration; drop --listen/--connect")
+    try:
+        if zenoh_file:
+            config = load_config(zenoh_file)
+        else:
+            config = default_config(listen=listen, connect=connect)
+            # A controller may start after the UI, or restart: keep trying to reach it.
+            config.insert_json5("connect/exit_on_failure", '{"peer": false, "client": false}')
+            config.insert_json5("connect/timeout_ms", '{"peer": -1, "client": -1}')
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        return open_session(config)
+    except BusError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> int:
+    from gcs.ui.app import GroundStation, PortBusy, UiConfig
+    from gcs.ui.gains import default_preset_dir
+
+    try:
+        config = UiConfig(
+            host=args.host,
+            port=args.port,
+            preset_dir=Path(args.presets) if args.presets else default_preset_dir(),
+        )
+        station = GroundStation(session, config=config)
+    except (PortBusy, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        station.start()
+        print(f"{banner}: open {station.url}", file=sys.stderr, flush=True)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        station.close()
+    return 0
+
+
+def main_ui(argv: Sequence[str]) -> int:
+    args = _ui_parser().parse_args(argv)
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    connect = args.connect or ([] if args.zenoh or args.listen else [DEFAULT_CONTROLLER])
+    session = _open_session(zenoh_file=args.zenoh, listen=args.listen, connect=connect)
+    try:
+        return _serve(session, args, stop, banner="gcs ui")
+    finally:
+        session.close()
+
+
+# ---- demo -------------------------------------------------------------------------------
+def _demo_parser() -> Parser:
+    p = Parser(prog="gcs demo", description="Sim vehicles and the browser UI, on this machine.")
+    _ui_arguments(p)
+    p.add_argument("--vehicles", type=whole(1, 8), default=1, help="sim vehicles, 1 to 8")
+    p.add_argument(
+        "--autostart", action="store_true",
+        help="arm, take off and fly the circle at once (for a lecture hall)",
+    )  # fmt: skip
+    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    return p
+
+
+def _free_port() -> int:
+    from gcs.bus.session import free_tcp_port
+
+    return int(free_tcp_port())
+
+
+def _wait_port(port: int, proc: subprocess.Popen[bytes], deadline: float) -> None:
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise UsageError(f"gcs demo: a controller exited at start (code {proc.returncode})")
+        with socket.socket() as s:
+            s.settimeout(0.2)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise UsageError(f"gcs demo: a controller did not listen on port {port} in time")
+
+
+def _autostart(session: Any, vehicles: list[str], stop: threading.Event) -> None:
+    """Arm → takeoff → circle → start on each vehicle (each step waits for its state)."""
+    from gcs.ui._bus import BusClient
+
+    bus = BusClient(session, operator="demo-autostart")
+    try:
+        for i, v in enumerate(vehicles):
+            centre = [1.2 * (i % 3) - 1.2 * min(2, len(vehicles) - 1) / 2, 1.2 * (i // 3), 1.0]
+            steps: list[tuple[str, dict[str, Any], str | None]] = [
+                ("trajectory", {"name": "circle", "params": {"center": centre, "laps": 170}}, None),
+                ("arm", {}, None),
+                ("takeoff", {"height": 1.0}, "HOVER"),
+                ("start", {}, None),
+            ]
+            for name, body, wait_for in steps:
+                reply = bus.command(v, name, body)
+                if not reply.ok:
+                    print(f"gcs demo: autostart {v} {name}: {reply.error}", file=sys.stderr)
+                    break
+                deadline = time.monotonic() + 20.0
+                while wait_for and not stop.is_set() and time.monotonic() < deadline:
+                    feed = bus.vehicles.get(v)
+                    if feed and feed.status and feed.status.flight_state == wait_for:
+                        break
+                    time.sleep(0.05)
+    finally:
+        bus.close()
+
+
+def main_demo(argv: Sequence[str]) -> int:
+    args = _demo_parser().parse_args(argv)
+    stop = threading.Event()
+    _stop_on_signals(stop)
+    from gcs.ui.app import PortBusy, check_port_free
+
+    try:
+        check_port_free(args.host, args.port)
+    except PortBusy as exc:
+        raise UsageError(str(exc)) from None
+    hub_port = _free_port()
+    hub = f"tcp/127.0.0.1:{hub_port}"
+    session = _open_session(zenoh_file=None, listen=[hub], connect=[])
+    procs: list[subprocess.Popen[bytes]] = []
+    vehicles = [f"sim{i + 1}" for i in range(args.vehicles)]
+    try:
+        for v in vehicles:
+            cmd = [sys.executable, "-m", "gcs.cli", "controller", "--vehicle", v,
+                   "--connect", hub, "--controller", args.controller]  # fmt: skip
+            procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+        print(
+            f"gcs demo: starting {len(vehicles)} sim vehicle(s): {', '.join(vehicles)}",
+            file=sys.stderr,
+        )
+        if args.autostart:
+            threading.Thread(
+                target=_autostart_when_up, args=(session, vehicles, stop), daemon=True
+            ).start()
+        return _serve(session, args, stop, banner="gcs demo")
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5.0)
+        session.close()
+        print("gcs demo: stopped", file=sys.stderr)
+
+
+def _autostart_when_up(session: Any, vehicles: list[str], stop: threading.Event) -> None:
+    from gcs.bus import keys
+
+    deadline = time.monotonic() + CONTROLLER_START_S
+    while not stop.is_set() and time.monotonic() < deadline:
+        up = [v for v in vehicles if list(session.liveliness().get(keys.alive(v), timeout=0.5))]
+        if len(up) == len(vehicles):
+            _autostart(session, vehicles, stop)
+            return
+        stop.wait(0.5)
+    print("gcs demo: autostart gave up: not every vehicle came up in time", file=sys.stderr)

@@ -1,0 +1,336 @@
+"""The gain panel: one slider (with its number box) per sliding-mode gain, in the paper's
+symbols, live or staged, with presets and resets.
+
+The controller is the authority: every change goes out as a ``gains`` command and the
+panel shows its ack or its refusal. Sliders follow the controller's status, so every
+browser shows the gains that are flying.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import threading
+import time
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from gcs.core.smc import GAIN_NAMES, SlidingModeGains
+from gcs.ui._bus import BusClient
+
+__all__ = ["GAIN_SYMBOLS", "GainPanel", "default_preset_dir", "format_preset", "parse_preset"]
+
+GAIN_SYMBOLS: dict[str, str] = {
+    "lambda_x": "λx",
+    "lambda_y": "λy",
+    "lambda_z": "λz",
+    "lambda_psi": "λψ",
+    "sigma_x": "σx",
+    "sigma_y": "σy",
+    "sigma_z": "σz",
+    "sigma_psi": "σψ",
+    "epsilon": "ε",
+}
+"""Slider labels: the paper's symbols for the names on the bus."""
+
+DEFAULT_LIMITS: dict[str, tuple[float, float]] = {
+    **{f"lambda_{a}": (0.1, 20.0) for a in ("x", "y", "psi")},
+    "lambda_z": (0.1, 40.0),
+    **{f"sigma_{a}": (0.0, 10.0) for a in ("x", "y", "z", "psi")},
+    "epsilon": (1e-4, 5.0),
+}
+LIVE_MIN_INTERVAL_S = 0.05  # at most 20 gain commands a second while dragging
+_PRESET_NAME = re.compile(r"[A-Za-z0-9_-]{1,40}")
+
+
+def default_preset_dir() -> Path:
+    return Path.home() / ".config" / "smc-gcs" / "gain-presets"
+
+
+def format_preset(gains: dict[str, float]) -> str:
+    lines = ["# Sliding-mode gains (paper names; λ in 1/s, σ and ε as in eqs 15-18)", "[gains]"]
+    lines += [f"{name} = {float(gains[name])!r}" for name in GAIN_NAMES if name in gains]
+    return "\n".join(lines) + "\n"
+
+
+def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str, float]:
+    """Gains from a preset file's text.
+
+    Raises:
+        ValueError: One line naming the gain and its allowed range.
+    """
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"preset: not valid TOML ({exc})") from None
+    table = doc.get("gains")
+    if not isinstance(table, dict) or not table:
+        raise ValueError("preset: needs a [gains] table with at least one gain")
+    out: dict[str, float] = {}
+    for name, value in table.items():
+        if name not in GAIN_SYMBOLS:
+            raise ValueError(f"preset: unknown gain {name!r}; allowed: {', '.join(GAIN_NAMES)}")
+        lo, hi = limits.get(name, DEFAULT_LIMITS[name])
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"preset: {name} must be a number in [{lo:g}, {hi:g}]")
+        v = float(value)
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"preset: {name} must be in [{lo:g}, {hi:g}], got {v:g}")
+        out[name] = v
+    return out
+
+
+class GainPanel:
+    """The gains folder of the GUI, bound to whichever vehicle is selected.
+
+    Args:
+        gui: Where to build (``server.gui``).
+        bus: The UI's bus client.
+        vehicle: Returns the selected vehicle id (or None).
+        notify: Shows a one-line result to the client that acted (or to everyone).
+        preset_dir: Folder of the named presets (``NAME.toml``).
+        on_applied: Called with (vehicle, changes, telemetry time) after an accepted change
+            (the plots mark it).
+    """
+
+    def __init__(
+        self,
+        gui: Any,
+        bus: BusClient,
+        *,
+        vehicle: Callable[[], str | None],
+        notify: Callable[[Any, str, bool], None],
+        preset_dir: Path,
+    ) -> None:
+        self.gui = gui
+        self.bus = bus
+        self.vehicle = vehicle
+        self.notify = notify
+        self.preset_dir = preset_dir
+        self.sliders: dict[str, Any] = {}
+        self._syncing = False
+        self._staged: dict[str, float] = {}
+        self._pending: dict[str, float] = {}
+        self._pending_client: Any = None
+        self._send_lock = threading.Lock()
+        self._last_send = 0.0
+        self._timer: threading.Timer | None = None
+        self._page_open: dict[int, dict[str, float]] = {}
+        self.applied: list[tuple[str, dict[str, float], bool, str]] = []
+        self.last_result = ""
+
+        self.mode = gui.add_dropdown(
+            "Mode",
+            ("live", "apply"),
+            initial_value="live",
+            hint="live: sent as you drag (throttled); apply: staged, then sent together",
+        )
+        for name in GAIN_NAMES:
+            lo, hi = DEFAULT_LIMITS[name]
+            step = 1e-4 if name == "epsilon" else 0.01
+            slider = gui.add_slider(
+                GAIN_SYMBOLS[name],
+                min=lo,
+                max=hi,
+                step=step,
+                initial_value=getattr(SlidingModeGains(), name),
+                hint=f"{name}, allowed [{lo:g}, {hi:g}]",
+            )
+            slider.on_update(self._changed(name))
+            self.sliders[name] = slider
+        self.apply_button = gui.add_button("Apply staged", disabled=True)
+        self.apply_button.on_click(lambda e: self._apply_staged(e.client))
+        self.discard_button = gui.add_button("Discard staged", disabled=True)
+        self.discard_button.on_click(lambda e: self._discard())
+        reset = gui.add_button_group("Reset to", ("Table I", "page open"))
+        reset.on_click(self._reset)
+        self.result = gui.add_markdown("")
+        with gui.add_folder("Presets", expand_by_default=False):
+            self.preset_name = gui.add_text("Name", initial_value="my-gains")
+            save = gui.add_button("Save current as preset")
+            save.on_click(lambda e: self._save_preset(e.client))
+            self.preset_list = gui.add_dropdown("Preset", self._preset_names() or ("(none)",))
+            load = gui.add_button("Load preset")
+            load.on_click(lambda e: self._load_preset(e.client))
+
+    # ---- limits and sync from the controller ----------------------------------------
+    def set_limits(self, limits: dict[str, Any]) -> None:
+        """Slider ranges from the controller's ``gain_limits``."""
+        for name, slider in self.sliders.items():
+            lo_hi = limits.get(name)
+            if isinstance(lo_hi, list) and len(lo_hi) == 2:
+                slider.min, slider.max = float(lo_hi[0]), float(lo_hi[1])
+
+    def limits(self) -> dict[str, tuple[float, float]]:
+        return {n: (float(s.min), float(s.max)) for n, s in self.sliders.items()}
+
+    def sync(self, gains: dict[str, float]) -> None:
+        """Moves the sliders to the flying gains (not those staged or being sent)."""
+        busy = set(self._staged) | set(self._pending)
+        self._syncing = True
+        try:
+            for name, slider in self.sliders.items():
+                value = gains.get(name)
+                if value is None or name in busy:
+                    continue
+                if abs(float(slider.value) - value) > 1e-12:
+                    slider.value = value
+        finally:
+            self._syncing = False
+
+    def remember_page_open(self, client_id: int, gains: dict[str, float]) -> None:
+        self._page_open.setdefault(client_id, {k: gains[k] for k in GAIN_NAMES if k in gains})
+
+    # ---- edits -------------------------------------------------------------------------
+    def _changed(self, name: str) -> Callable[[Any], None]:
+        def on_update(event: Any) -> None:
+            if self._syncing or event.client is None:
+                return  # our own sync, not a person's edit
+            value = float(self.sliders[name].value)
+            if self.mode.value == "apply":
+                self._staged[name] = value
+                self.apply_button.disabled = self.discard_button.disabled = False
+                self.result.content = f"staged: {self._describe(self._staged)}"
+                return
+            with self._send_lock:
+                self._pending[name] = value
+                self._pending_client = event.client
+            self._schedule()
+
+        return on_update
+
+    def _schedule(self) -> None:
+        # Throttle: send now if the last send is old enough, else once the interval ends
+        # (the newest value wins; the release value is never lost).
+        wait = self._last_send + LIVE_MIN_INTERVAL_S - time.monotonic()
+        if wait <= 0:
+            self._flush()
+            return
+        with self._send_lock:
+            if self._timer is None:
+                self._timer = threading.Timer(wait, self._flush)
+                self._timer.daemon = True
+                self._timer.start()
+
+    def _flush(self) -> None:
+        with self._send_lock:
+            self._timer = None
+            changes, client = self._pending, self._pending_client
+            self._pending = {}
+            self._last_send = time.monotonic()
+        if changes:
+            self.send(changes, client)
+
+    def send(self, changes: dict[str, float], client: Any) -> bool:
+        """Sends one gains command; shows the ack or the refusal."""
+        vehicle = self.vehicle()
+        if vehicle is None:
+            self._show(client, "gains: no vehicle selected", False)
+            return False
+        reply = self.bus.command(vehicle, "gains", {"gains": changes})
+        if reply.ok:
+            ramp = reply.data.get("ramp_s", 0.0)
+            rev = reply.data.get("gains_rev")
+            text = f"applied {self._describe(changes)} (rev {rev}, ramp {ramp:g} s)"
+        else:
+            text = f"refused: {reply.error}"
+            status = self._status_gains(vehicle)
+            if status:
+                self.sync(status)  # back to what is flying
+        self.applied.append((vehicle, dict(changes), reply.ok, text))
+        self._show(client, text, reply.ok)
+        return reply.ok
+
+    def _status_gains(self, vehicle: str) -> dict[str, float] | None:
+        feed = self.bus.vehicles.get(vehicle)
+        return dict(feed.status.gains) if feed and feed.status else None
+
+    def _apply_staged(self, client: Any) -> None:
+        staged, self._staged = self._staged, {}
+        self.apply_button.disabled = self.discard_button.disabled = True
+        if staged:
+            self.send(staged, client)
+
+    def _discard(self) -> None:
+        self._staged = {}
+        self.apply_button.disabled = self.discard_button.disabled = True
+        vehicle = self.vehicle()
+        gains = self._status_gains(vehicle) if vehicle else None
+        if gains:
+            self.sync(gains)
+        self.result.content = "staged changes discarded"
+
+    def _reset(self, event: Any) -> None:
+        which = event.target.value
+        if which == "Table I":
+            table = SlidingModeGains()
+            target = {name: float(getattr(table, name)) for name in GAIN_NAMES}
+        else:
+            cid = event.client.client_id if event.client is not None else -1
+            target = self._page_open.get(cid, {})
+            if not target:
+                self._show(event.client, "reset: no gains recorded at page open", False)
+                return
+        self._stage_or_send(target, event.client)
+
+    def _stage_or_send(self, gains: dict[str, float], client: Any) -> None:
+        if self.mode.value == "apply":
+            self._syncing = True
+            try:
+                for name, value in gains.items():
+                    self.sliders[name].value = value
+            finally:
+                self._syncing = False
+            self._staged.update(gains)
+            self.apply_button.disabled = self.discard_button.disabled = False
+            self.result.content = f"staged: {self._describe(self._staged)}"
+        else:
+            self.send(gains, client)
+
+    # ---- presets -----------------------------------------------------------------------
+    def _preset_names(self) -> tuple[str, ...]:
+        try:
+            return tuple(sorted(p.stem for p in self.preset_dir.glob("*.toml")))
+        except OSError:
+            return ()
+
+    def _save_preset(self, client: Any) -> None:
+        name = str(self.preset_name.value).strip()
+        if not _PRESET_NAME.fullmatch(name):
+            self._show(client, "preset name: 1-40 characters from A-Z a-z 0-9 _ -", False)
+            return
+        gains = {n: float(s.value) for n, s in self.sliders.items()}
+        try:
+            self.preset_dir.mkdir(parents=True, exist_ok=True)
+            (self.preset_dir / f"{name}.toml").write_text(format_preset(gains))
+        except OSError as exc:
+            self._show(client, f"preset: cannot write {self.preset_dir}: {exc.strerror}", False)
+            return
+        self.preset_list.options = self._preset_names()
+        self.preset_list.value = name
+        self._show(client, f"preset {name!r} saved", True)
+
+    def _load_preset(self, client: Any) -> None:
+        name = str(self.preset_list.value)
+        path = self.preset_dir / f"{name}.toml"
+        try:
+            gains = parse_preset(path.read_text(), self.limits())
+        except OSError:
+            self._show(client, f"preset {name!r}: not found in {self.preset_dir}", False)
+            return
+        except ValueError as exc:
+            self._show(client, f"{name}.toml: {exc}", False)
+            return
+        self._stage_or_send(gains, client)
+
+    # ---- output ------------------------------------------------------------------------
+    @staticmethod
+    def _describe(changes: dict[str, float]) -> str:
+        return ", ".join(f"{GAIN_SYMBOLS.get(k, k)} = {v:.4g}" for k, v in changes.items())
+
+    def _show(self, client: Any, text: str, ok: bool) -> None:
+        self.last_result = text
+        self.result.content = ("✔ " if ok else "✖ ") + text
+        self.notify(client, text, ok)

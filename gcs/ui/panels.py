@@ -1,0 +1,253 @@
+"""Status, flight commands and the RMSE panel."""
+
+from __future__ import annotations
+
+import html
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from gcs.bus.messages import Status
+from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui._commands import allowed
+from gcs.ui._rmse import PAPER_FIGURES_MM, RmseTracker
+
+__all__ = ["CommandBar", "RmsePanel", "StatusPanel"]
+
+
+def _age(value: float | None) -> str:
+    if value is None:
+        return "–"
+    return f"{value * 1e3:.0f} ms" if value < 10 else f"{value:.0f} s"
+
+
+class StatusPanel:
+    """Vehicle, plant, armed, flight state, loop, link ages, faults."""
+
+    def __init__(self, gui: Any) -> None:
+        self.html = gui.add_html("<i>waiting for a vehicle…</i>")
+        self.text = ""
+
+    def update(self, feed: VehicleFeed | None) -> None:
+        if feed is None:
+            body = "<i>no vehicle on the bus yet (start one with <code>gcs controller</code>)</i>"
+        elif feed.status is None:
+            body = f"<b>{html.escape(feed.vehicle)}</b>: waiting for status…"
+        else:
+            body = self._body(feed, feed.status)
+        if body != self.text:
+            self.text = body
+            self.html.content = body
+
+    @staticmethod
+    def _body(feed: VehicleFeed, s: Status) -> str:
+        state_colour = {
+            "DISARMED": "#666", "ARMED": "#c80", "TAKEOFF": "#08c", "HOVER": "#080",
+            "TRACKING": "#060", "LANDING": "#08c", "ESTOP": "#d00",
+        }.get(s.flight_state, "#000")  # fmt: skip
+        alive = "LOST" if not feed.alive else "live"
+        faults = ", ".join(html.escape(f) for f in s.faults) or "none"
+        traj = "none"
+        if s.trajectory is not None:
+            info = s.trajectory
+            traj = f"{html.escape(info.name)} {info.duration:.1f} s, {100 * info.progress:.0f} %"
+        rows = [
+            ("Vehicle", f"<b>{html.escape(s.vehicle)}</b> ({alive})"),
+            ("Plant", f"<b>{html.escape(s.plant.upper())}</b>"),
+            ("Armed", "<b style='color:#c00'>ARMED</b>" if s.armed else "disarmed"),
+            (
+                "Flight state",
+                f"<b style='color:{state_colour}' data-testid='flight-state'>{s.flight_state}</b>",
+            ),
+            ("Controller", html.escape(s.controller)),
+            (
+                "Loop",
+                f"{s.loop.rate_hz:.1f} Hz, jitter p99 {s.loop.jitter_p99_ms:.2f} ms, "
+                f"{s.loop.overruns} overruns",
+            ),
+            (
+                "Link / mocap / operator age",
+                f"{_age(s.link_age_s)} / {_age(s.mocap_age_s)} / {_age(s.operator_age_s)}",
+            ),
+            ("Trajectory", traj),
+            ("Gains rev", str(s.gains_rev)),
+            ("Faults", f"<span style='color:{'#d00' if s.faults else '#080'}'>{faults}</span>"),
+        ]
+        cells = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows)
+        return f"<table style='font-size:0.8em;width:100%' data-testid='status'>{cells}</table>"
+
+
+class CommandBar:
+    """E-STOP (always on), Arm with confirmation, Takeoff, Start, Hold, Land, and the plant."""
+
+    def __init__(
+        self,
+        gui: Any,
+        bus: BusClient,
+        *,
+        vehicle: Callable[[], str | None],
+        notify: Callable[[Any, str, bool], None],
+    ) -> None:
+        self.gui = gui
+        self.bus = bus
+        self.vehicle = vehicle
+        self.notify = notify
+        self.results: list[tuple[str, bool, str]] = []
+        self.estop = gui.add_button("E-STOP", color="red", icon=None)
+        self.estop.on_click(lambda e: self._send("estop", {}, e.client))
+        self.buttons: dict[str, Any] = {}
+        for name, label in (
+            ("arm", "Arm…"),
+            ("takeoff", "Takeoff"),
+            ("start", "Start trajectory"),
+            ("hold", "Hold"),
+            ("land", "Land"),
+            ("disarm", "Disarm"),
+            ("reset", "Reset sim vehicle"),
+        ):
+            button = gui.add_button(label, disabled=True)
+            self.buttons[name] = button
+        self.buttons["arm"].on_click(lambda e: self._confirm_arm(e.client))
+        self.height = gui.add_number(
+            "Takeoff height (m)", initial_value=1.0, min=0.2, max=3.0, step=0.1
+        )
+        self.buttons["takeoff"].on_click(
+            lambda e: self._send("takeoff", {"height": float(self.height.value)}, e.client)
+        )
+        for name in ("start", "hold", "land", "disarm", "reset"):
+            self.buttons[name].on_click(self._sender(name))
+        self.plant = gui.add_dropdown("Plant", ("sim", "mavlink"), visible=False)
+        self.plant_button = gui.add_button("Switch plant", visible=False)
+        self.plant_button.on_click(
+            lambda e: self._send("plant", {"plant": str(self.plant.value)}, e.client)
+        )
+        self.result = gui.add_markdown("")
+        self._state: str | None = "?"
+
+    def _sender(self, name: str) -> Callable[[Any], None]:
+        return lambda e: self._send(name, {}, e.client)
+
+    def _confirm_arm(self, client: Any) -> None:
+        if client is None:
+            return
+        with client.gui.add_modal("Arm the vehicle?") as modal:
+            client.gui.add_markdown(
+                f"Arming **{html.escape(self.vehicle() or '?')}** lets it take off. "
+                "Clear the flight volume first."
+            )
+            yes = client.gui.add_button("Arm now", color="red")
+            no = client.gui.add_button("Cancel")
+
+            def do_arm(event: Any) -> None:
+                modal.close()
+                self._send("arm", {}, event.client)
+
+            yes.on_click(do_arm)
+            no.on_click(lambda e: modal.close())
+
+    def _send(self, name: str, body: dict[str, Any], client: Any) -> None:
+        vehicle = self.vehicle()
+        if vehicle is None:
+            self._show(client, f"{name}: no vehicle selected", False)
+            return
+        if name == "estop":
+            # E-STOP goes at once and to nothing else first; its answer comes after.
+            threading.Thread(
+                target=self._send_now, args=(vehicle, name, body, client), daemon=True
+            ).start()
+            return
+        self._send_now(vehicle, name, body, client)
+
+    def _send_now(self, vehicle: str, name: str, body: dict[str, Any], client: Any) -> None:
+        reply = self.bus.command(vehicle, name, body)
+        if reply.ok:
+            state = reply.data.get("flight_state")
+            text = f"{name}: accepted" + (f" → {state}" if state else "")
+        else:
+            text = f"{name}: {reply.error}"
+        self.results.append((name, reply.ok, text))
+        self._show(client, text, reply.ok)
+
+    def _show(self, client: Any, text: str, ok: bool) -> None:
+        self.result.content = ("✔ " if ok else "✖ ") + text
+        self.notify(client, text, ok)
+
+    def update(self, feed: VehicleFeed | None) -> None:
+        """Enables what fits the vehicle's state; the plant switch shows only while DISARMED."""
+        state = None
+        if feed is not None and feed.status is not None and feed.alive:
+            state = feed.status.flight_state
+        if state == self._state:
+            return
+        self._state = state
+        for name, button in self.buttons.items():
+            button.disabled = not allowed(name, state)
+        show_plant = state == "DISARMED"
+        self.plant.visible = self.plant_button.visible = show_plant
+        if feed is not None and feed.status is not None:
+            current = feed.status.plant
+            if current in self.plant.options:
+                self.plant.value = current
+
+
+class RmsePanel:
+    """Per-axis RMSE over a rolling window, since the start and per lap, with the paper's
+    figures beside them."""
+
+    def __init__(self, gui: Any) -> None:
+        self.tracker = RmseTracker(window_s=10.0)
+        self.html = gui.add_html("")
+        reset = gui.add_button("Reset RMSE")
+        reset.on_click(lambda e: self.reset())
+        self.trajectory: str | None = None
+        self.text = ""
+        self._lock = threading.Lock()
+
+    def reset(self) -> None:
+        with self._lock:
+            self.tracker.reset()
+
+    def add(self, t: float, error: Any, lap: int | None) -> None:
+        with self._lock:
+            self.tracker.add(t, error, lap=lap)
+
+    def render(self) -> str:
+        with self._lock:
+            rows = [self.tracker.window(), self.tracker.total(), *self.tracker.laps()[-5:]]
+            total = self.tracker.total()
+        paper = PAPER_FIGURES_MM.get(self.trajectory or "", {})
+
+        def fmt(v: float) -> str:
+            return f"{v:.2f}" if math.isfinite(v) else "–"
+
+        head = "<tr><th></th><th>x mm</th><th>y mm</th><th>z mm</th><th>ψ °</th><th>n</th></tr>"
+        body = "".join(
+            f"<tr data-testid='rmse-{r.label.replace(' ', '-')}'><td>{r.label}</td>"
+            + "".join(f"<td>{fmt(v)}</td>" for v in r.rmse)
+            + f"<td>{r.samples}</td></tr>"
+            for r in rows
+        )
+        body += (
+            "<tr><td>max |e|</td>"
+            + "".join(f"<td>{fmt(v)}</td>" for v in total.max_abs)
+            + "<td></td></tr>"
+        )
+        if paper:
+            body += (
+                "<tr style='color:#666'><td>paper "
+                f"({html.escape(self.trajectory or '')}, hardware)</td>"
+                + "".join(f"<td>{paper.get(a, '')}</td>" for a in ("x", "y", "z"))
+                + "<td></td><td></td></tr>"
+            )
+        return (
+            "<table style='font-size:0.8em;width:100%;text-align:right' data-testid='rmse'>"
+            f"{head}{body}</table><div style='font-size:0.7em;color:#666'>estimate vs reference, "
+            "from telemetry; since start counts from Start</div>"
+        )
+
+    def update(self) -> None:
+        text = self.render()
+        if text != self.text:
+            self.text = text
+            self.html.content = text

@@ -1,0 +1,139 @@
+"""Live plots (viser's uPlot), timed by the telemetry's own timestamps.
+
+The time axis is "seconds before the newest sample", pinned to [-window, 0]: an
+auto-ranged time axis can freeze uPlot's window (design.md), and a pinned one keeps the
+newest sample at the right edge however late a frame is drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.ui._buffer import COL
+
+__all__ = ["PLOT_SPECS", "LivePlots"]
+
+FloatArray = npt.NDArray[np.float64]
+WINDOW_S = 15.0
+POINTS_PER_S = 40.0  # decimated from 120 Hz: 600 points a series, smooth at any zoom
+
+# (title, [(label, column, scale, colour)]) ; scale converts SI to what a person reads.
+PLOT_SPECS: tuple[tuple[str, tuple[tuple[str, str, float, str], ...]], ...] = (
+    ("x / xd (m)", (("x", "x", 1.0, "#d62728"), ("xd", "xd", 1.0, "#1f77b4"))),
+    ("y / yd (m)", (("y", "y", 1.0, "#d62728"), ("yd", "yd", 1.0, "#1f77b4"))),
+    ("z / zd (m)", (("z", "z", 1.0, "#d62728"), ("zd", "zd", 1.0, "#1f77b4"))),
+    (
+        "sliding variables s",
+        (
+            ("s_x", "s_x", 1.0, "#d62728"),
+            ("s_y", "s_y", 1.0, "#2ca02c"),
+            ("s_z", "s_z", 1.0, "#1f77b4"),
+            ("s_ψ", "s_psi", 1.0, "#9467bd"),
+        ),
+    ),
+    (
+        "commanded roll φd / pitch θd (deg)",
+        (
+            ("φd", "roll_d", 180.0 / math.pi, "#d62728"),
+            ("θd", "pitch_d", 180.0 / math.pi, "#1f77b4"),
+        ),
+    ),
+    ("thrust u1 (N)", (("u1", "thrust", 1.0, "#ff7f0e"),)),
+)
+
+
+def fit_range(
+    current: tuple[float, float] | None, lo: float, hi: float, *, min_span: float = 0.02
+) -> tuple[float, float] | None:
+    """The y range to show for data in [lo, hi]: the current one while it fits and is not
+    more than four times too wide, else a new one with 10 % margins (None: keep)."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return None
+    span = max(hi - lo, min_span)
+    if current is not None:
+        c_lo, c_hi = current
+        if c_lo <= lo and hi <= c_hi and (c_hi - c_lo) <= 4.0 * span:
+            return None
+    return (lo - 0.1 * span, hi + 0.1 * span)
+
+
+MIN_SPANS = (0.02, 0.02, 0.02, 0.02, 0.5, 0.2)  # m, m, m, s, deg, N: flat data stays legible
+
+
+class LivePlots:
+    """The plot panel of the selected vehicle."""
+
+    def __init__(self, gui: Any, *, window_s: float = WINDOW_S) -> None:
+        self.window_s = window_s
+        self.handles: list[Any] = []
+        empty = np.array([-window_s, 0.0])
+        for title, series in PLOT_SPECS:
+            cfg: list[dict[str, Any]] = [{"label": "s ago"}]
+            cfg += [
+                {"label": label, "stroke": colour, "width": 1.5} for label, _, _, colour in series
+            ]
+            # Gain changes: points only, at the first series' value when the revision moved.
+            cfg.append(
+                {
+                    "label": "gain change",
+                    "stroke": "#000000",
+                    "width": 0,
+                    "points": {"show": True, "size": 9, "fill": "#ffcc00", "stroke": "#000000"},
+                }
+            )
+            data = (empty, *(np.full(2, np.nan) for _ in range(len(series) + 1)))
+            self.handles.append(
+                gui.add_uplot(
+                    data,
+                    tuple(cfg),
+                    title=title,
+                    scales={"x": {"time": False, "range": [-window_s, 0.0]}},
+                    aspect=2.2,
+                )
+            )
+        self.frames = 0
+        self._ranges: list[tuple[float, float] | None] = [None] * len(self.handles)
+
+    def update(self, rows: FloatArray) -> bool:
+        """Redraws from ring rows (oldest first); False when there was nothing to draw."""
+        if len(rows) < 2:
+            return False
+        t = rows[:, COL["t"]]
+        recent = rows[t >= t[-1] - self.window_s]
+        step = max(1, round(len(recent) / (self.window_s * POINTS_PER_S)))
+        # Keep the newest sample whatever the stride.
+        pick = recent[::-1][::step][::-1]
+        ago = pick[:, COL["t"]] - recent[-1, COL["t"]]
+        rev = recent[:, COL["gains_rev"]]
+        changed_t = recent[1:, COL["t"]][np.diff(rev) != 0]
+        mark_idx = np.searchsorted(pick[:, COL["t"]], changed_t).clip(0, len(pick) - 1)
+        for k, (handle, (_, series)) in enumerate(zip(self.handles, PLOT_SPECS, strict=True)):
+            cols = [pick[:, COL[col]] * scale for _, col, scale, _ in series]
+            marks = np.full(len(pick), np.nan)
+            marks[mark_idx] = cols[0][mark_idx]
+            self._fit(k, handle, cols)
+            handle.data = (ago, *cols, marks)
+        self.frames += 1
+        return True
+
+    def _fit(self, k: int, handle: Any, cols: list[FloatArray]) -> None:
+        # The y range is set here rather than by uPlot: its auto-range turns to NaN on a
+        # series with no finite value (the gain-change markers, most of the time), and a
+        # range that only moves when the data leaves it keeps the traces from breathing.
+        stacked = np.concatenate(cols)
+        stacked = stacked[np.isfinite(stacked)]
+        if len(stacked) == 0:
+            return
+        new = fit_range(
+            self._ranges[k], float(stacked.min()), float(stacked.max()), min_span=MIN_SPANS[k]
+        )
+        if new is not None:
+            self._ranges[k] = new
+            handle.scales = {
+                "x": {"time": False, "range": [-self.window_s, 0.0]},
+                "y": {"auto": False, "range": [new[0], new[1]]},
+            }
