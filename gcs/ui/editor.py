@@ -99,6 +99,7 @@ class TrajectoryEditor:
         self._segments: Any = None
         self._last_redraw = 0.0
         self._dragging: int | None = None
+        self._drag_pushed = False
         self.violations: list[Any] = []
         self.last_result = ""
         self.uploads: list[tuple[str, bool, str]] = []
@@ -349,24 +350,30 @@ class TrajectoryEditor:
         self._show_selected()
         self._redraw(force=True)
 
-    def _dragged(self, i: int) -> Callable[[Any], None]:
-        def on_update(event: Any) -> None:
+    def _dragged(self, i: int) -> Callable[[Any], Any]:
+        # async: viser then runs the phases of one gesture in order (start, updates, end).
+        async def on_update(event: Any) -> None:
             pos = tuple(float(v) for v in event.target.position)
+            phase = getattr(event, "phase", "update")
             with self._lock:
                 if i >= self.history.plan.count:
                     return  # a gizmo removed while its drag was in flight
+                if phase == "start" or self._dragging != i:
+                    self._dragging, self._drag_pushed = i, False
                 try:
                     plan = self.history.plan.move(i, pos, self.fence)
                 except EditRefused as exc:
                     self._gizmos[i].position = self.history.plan.points[i]
                     self._say(event.client, str(exc), False)
                     return
-                phase = getattr(event, "phase", "update")
-                if phase == "start" or self._dragging != i:
-                    self._dragging = i
-                    self.history.push(plan)
-                else:
-                    self.history.replace(plan)
+                # One undo step per gesture: the first frame that moves pushes, the rest
+                # of the drag replaces it.
+                if plan != self.history.plan:
+                    if self._drag_pushed:
+                        self.history.replace(plan)
+                    else:
+                        self.history.push(plan)
+                        self._drag_pushed = True
                 if phase == "end":
                     self._dragging = None
             if int(self.selected.value) != i:

@@ -1,0 +1,327 @@
+"""The ground station in a real browser (Debian chromium, Playwright) against a real
+controller over loopback Zenoh. Screenshots go to ``test-output/ui/`` for people to look at.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from .ui_harness import (
+    UiStack,
+    browser,
+    nonblank,
+    open_page,
+    save,
+    slider_number_box,
+    slider_root,
+    wait_until,
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UiStack]:
+    s = UiStack(tmp_path_factory.mktemp("ui"))
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def chrome() -> Iterator[Any]:
+    with browser() as b:
+        yield b
+
+
+@pytest.fixture
+def page(chrome: Any, stack: UiStack) -> Iterator[Any]:
+    p = open_page(chrome, stack.url)
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def _tab(page: Any, name: str) -> None:
+    page.get_by_role("tab", name=name).first.click()
+
+
+def _choose(page: Any, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).first.click()
+
+
+def _ground(stack: UiStack) -> None:
+    """Back to DISARMED on the ground, whatever the last test left."""
+    state = stack.state()
+    if state not in ("DISARMED", None):
+        stack.probe.ok("estop")
+        stack.probe.ok("disarm")
+    wait_until(lambda: stack.state() == "DISARMED", 10.0, "DISARMED")
+    stack.probe.command("reset")
+
+
+def test_page_renders_the_scene(page: Any, stack: UiStack) -> None:
+    wait_until(lambda: page.locator("canvas").count() > 0, 10.0, "the 3D canvas")
+    time.sleep(2.0)  # a few frames of the scene, plots and panels
+    shot = save(page, "01-overview")
+    assert nonblank(shot) > 0.15, "the page looks blank"
+    assert page.get_by_text("Flight state").count() >= 1
+    status = page.get_by_test_id("status")
+    assert stack.vehicle in status.inner_text()
+    # Buttons that do not fit DISARMED are disabled; E-STOP never is.
+    assert page.get_by_role("button", name="Takeoff").is_disabled()
+    assert page.get_by_role("button", name="Arm…").is_enabled()
+    assert page.get_by_role("button", name="E-STOP").is_enabled()
+
+
+def test_moving_lambda_x_slider_changes_the_controller(page: Any, stack: UiStack) -> None:
+    _tab(page, "Gains")
+    before = stack.probe.latest_status()
+    assert before is not None
+    track = slider_root(page, "λx")
+    box = track.bounding_box()
+    assert box is not None
+    # A real drag: press on the thumb's side of the track, move, release at 40 %.
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + 0.10 * box["width"], y)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 0.25 * box["width"], y, steps=5)
+    page.mouse.move(box["x"] + 0.40 * box["width"], y, steps=5)
+    page.mouse.up()
+    lo, hi = 0.1, 20.0
+    expected = lo + 0.40 * (hi - lo)
+
+    def changed() -> Any:
+        st = stack.probe.latest_status()
+        return st if st and abs(st.gains["lambda_x"] - before.gains["lambda_x"]) > 0.5 else None
+
+    st = wait_until(changed, 5.0, "lambda_x to change in the controller's status")
+    assert st.gains["lambda_x"] == pytest.approx(expected, abs=0.6)
+    assert st.gains_rev > before.gains_rev
+    events = [e for e in stack.probe.snapshot_events() if e.kind == "command" and e.name == "gains"]
+    assert events and events[-1].requester == "ui-test" and events[-1].ok
+    wait_until(
+        lambda: "applied" in page.get_by_text(re.compile("applied λx")).first.inner_text(),
+        5.0,
+        "the ack",
+    )
+    save(page, "02-gains-applied")
+    # Back to Table I through the panel's own reset.
+    page.get_by_role("button", name="Table I").click()
+    wait_until(
+        lambda: (s := stack.probe.latest_status()) and s.gains["lambda_x"] == pytest.approx(2.0),
+        5.0,
+        "reset to Table I",
+    )
+
+
+def test_out_of_range_values_are_refused_with_a_reason(page: Any, stack: UiStack) -> None:
+    _tab(page, "Trajectory")
+    plan_before = stack.station.editor.history.plan
+    pos = page.get_by_text("Position (m)").first.locator("xpath=ancestor::div[2]").locator("input")
+    x_box = pos.first
+    x_box.fill("10")
+    x_box.press("Enter")
+    wait_until(lambda: page.get_by_text("outside the geofence").count() > 0, 5.0, "the refusal")
+    assert stack.station.editor.history.plan == plan_before
+    save(page, "03-refused-outside-fence")
+
+
+def _camera(stack: UiStack) -> Any:
+    clients = list(stack.station.server.get_clients().values())
+    assert clients
+    cam = clients[-1].camera
+    cam.up = (0.0, 0.0, 1.0)
+    cam.position = (0.5, -3.0, 2.6)
+    cam.look_at = (0.5, 0.5, 1.0)
+    time.sleep(0.8)
+    return cam
+
+
+def _project(cam: Any, point: np.ndarray, box: dict[str, float]) -> tuple[float, float]:
+    pos = np.array(cam.position, dtype=float)
+    forward = np.array(cam.look_at, dtype=float) - pos
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = point - pos
+    z = d @ forward
+    f = 1.0 / math.tan(cam.fov / 2.0)
+    aspect = box["width"] / box["height"]
+    ndc_x = (d @ right) * f / (z * aspect)
+    ndc_y = (d @ up) * f / z
+    return (box["x"] + (ndc_x + 1) / 2 * box["width"], box["y"] + (1 - ndc_y) / 2 * box["height"])
+
+
+def test_dragging_a_waypoint_changes_the_uploaded_trajectory(page: Any, stack: UiStack) -> None:
+    _ground(stack)
+    _tab(page, "Trajectory")
+    _choose(page, "Source", "waypoints")
+    editor = stack.station.editor
+    start = editor.history.plan
+    cam = _camera(stack)
+    canvas = page.locator("canvas").first.bounding_box()
+    assert canvas is not None
+    p1 = np.array(start.points[1])
+    # Grab the gizmo's z arrow part-way up and pull it upward on screen.
+    grab = _project(cam, p1 + np.array([0.0, 0.0, 0.2]), canvas)
+    page.mouse.move(*grab)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(grab[0], grab[1] - 6 * k)
+        time.sleep(0.03)
+    page.mouse.up()
+    moved = wait_until(
+        lambda: (
+            editor.history.plan.points[1][2] > start.points[1][2] + 0.05 and editor.history.plan
+        ),
+        5.0,
+        "waypoint 1 to rise",
+    )
+    save(page, "04-waypoint-dragged")
+    assert moved.points[0] == start.points[0] and moved.points[2] == start.points[2]
+    page.get_by_role("button", name="Upload to vehicle").click()
+    ok = wait_until(lambda: editor.uploads and editor.uploads[-1], 5.0, "the upload's answer")
+    assert ok[1], ok[2]
+    st = wait_until(
+        lambda: (
+            (s := stack.probe.latest_status())
+            and s.trajectory
+            and s.trajectory.name == "waypoints"
+            and s
+        ),
+        5.0,
+        "the controller to report the waypoint trajectory",
+    )
+    assert st.trajectory.duration == pytest.approx(moved.duration)
+    events = [e for e in stack.probe.snapshot_events() if e.name == "trajectory" and e.ok]
+    assert events and events[-1].requester == "ui-test"
+    # Undo puts the waypoint back where it was.
+    page.get_by_role("button", name="Undo").click()
+    wait_until(lambda: editor.history.plan == start, 5.0, "undo")
+
+
+def test_arm_takeoff_start_follows_the_circle_then_estop(page: Any, stack: UiStack) -> None:
+    _ground(stack)
+    _tab(page, "Trajectory")
+    _choose(page, "Source", "circle")
+    page.get_by_role("button", name="Upload to vehicle").click()
+    wait_until(
+        lambda: (
+            (s := stack.probe.latest_status()) and s.trajectory and s.trajectory.name == "circle"
+        ),
+        5.0,
+        "the circle to load",
+    )
+    page.get_by_role("button", name="Arm…").click()
+    page.get_by_role("button", name="Arm now").click()
+    wait_until(lambda: stack.state() == "ARMED", 5.0, "ARMED")
+    wait_until(
+        lambda: page.get_by_role("button", name="Takeoff").is_enabled(), 5.0, "Takeoff enabled"
+    )
+    page.get_by_role("button", name="Takeoff").click()
+    wait_until(lambda: stack.state() == "HOVER", 20.0, "HOVER after takeoff")
+    wait_until(
+        lambda: page.get_by_role("button", name="Start trajectory").is_enabled(),
+        5.0,
+        "Start enabled",
+    )
+    page.get_by_role("button", name="Start trajectory").click()
+    wait_until(lambda: stack.state() == "TRACKING", 5.0, "TRACKING")
+    # After the approach leg the vehicle follows the 0.5 m circle about (0, 0, 1).
+    seq0 = stack.probe.snapshot_telemetry()[-1][1].seq
+    time.sleep(9.0)
+    tel = [t for _, t in stack.probe.snapshot_telemetry() if t.seq > seq0 + 600]
+    assert len(tel) > 300
+    radius = np.array([math.hypot(t.state.pos[0], t.state.pos[1]) for t in tel])
+    heights = np.array([t.state.pos[2] for t in tel])
+    angles = np.unwrap([math.atan2(t.state.pos[1], t.state.pos[0]) for t in tel])
+    assert np.all(np.abs(radius - 0.5) < 0.06), (radius.min(), radius.max())
+    assert np.all(np.abs(heights - 1.0) < 0.05)
+    assert abs(angles[-1] - angles[0]) > 1.0  # going round, not hovering
+    save(page, "05-flying-circle")
+
+    # The RMSE panel shows what the telemetry gives.
+    page.get_by_role("button", name="E-STOP").click()
+    wait_until(lambda: stack.state() == "ESTOP", 2.0, "ESTOP at once")
+    estop_t = next(e.t for e in reversed(stack.probe.snapshot_events()) if e.name == "ESTOP")
+    time.sleep(0.6)
+    after = [t for _, t in stack.probe.snapshot_telemetry() if t.t > estop_t + 0.1]
+    assert after and all(t.cmd.thrust_n == 0.0 for t in after)
+    save(page, "06-estop")
+    _check_rmse_panel(page, stack)
+
+
+def _check_rmse_panel(page: Any, stack: UiStack) -> None:
+    _tab(page, "RMSE")
+    row = page.get_by_test_id("rmse-since-start")
+    wait_until(lambda: row.count() > 0, 5.0, "the RMSE row")
+    cells = [c.strip() for c in row.locator("td").all_inner_texts()]
+    shown = [float(v) for v in cells[1:5]]
+    n = int(cells[5])
+    assert n > 300
+    tracking = [t for _, t in stack.probe.snapshot_telemetry() if t.flight_state == "TRACKING"]
+    # The panel counted every TRACKING sample it received from the start of the circle to
+    # the E-STOP; the probe received the same stream (a sample the controller's publisher
+    # dropped under load is missing from both), so its last n samples are the same ones.
+    last = tracking[-n:]
+    err = np.array([[a - b for a, b in zip(t.state.pos, t.ref.pos, strict=True)] for t in last])
+    rmse = np.sqrt((err**2).mean(axis=0)) * 1e3
+    assert shown[0:3] == pytest.approx(rmse, rel=0.01, abs=0.011)
+    yaw = np.degrees(
+        [(t.state.rpy[2] - t.ref.yaw + math.pi) % (2 * math.pi) - math.pi for t in last]
+    )
+    assert shown[3] == pytest.approx(math.sqrt(float(np.mean(yaw**2))), rel=0.01, abs=0.011)
+
+
+def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiStack) -> None:
+    a = open_page(chrome, stack.url)
+    b = open_page(chrome, stack.url)
+    try:
+        _tab(a, "Gains")
+        _tab(b, "Gains")
+        box = slider_number_box(a, "σx")
+        box.fill("0.7")
+        box.press("Enter")
+        wait_until(
+            lambda: (s := stack.probe.latest_status()) and s.gains["sigma_x"] == pytest.approx(0.7),
+            5.0,
+            "σx = 0.7 in the controller",
+        )
+        thumb_b = slider_root(b, "σx").get_by_role("slider")
+        wait_until(
+            lambda: thumb_b.get_attribute("aria-valuenow") == "0.7", 5.0, "the other browser"
+        )
+        assert stack.feed().status.flight_state in b.get_by_test_id("status").inner_text()
+        save(b, "07-second-browser")
+    finally:
+        a.close()
+        b.close()
+        stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
+
+
+def test_an_unreadable_upload_is_refused(page: Any, stack: UiStack, tmp_path: Path) -> None:
+    _tab(page, "Trajectory")
+    _choose(page, "Source", "waypoints")
+    page.get_by_text("Import / export").first.click()
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b"t,x,y\n0,zero,1\n\xff\xfe")
+    before = stack.station.editor.history.plan
+    page.locator("input[type='file']").first.set_input_files(str(bad))
+    wait_until(
+        lambda: page.get_by_text(re.compile(r"import 'bad\.csv'")).count() > 0, 5.0, "the refusal"
+    )
+    assert stack.station.editor.history.plan == before
+    save(page, "08-bad-upload")

@@ -1,0 +1,157 @@
+"""A real UI stack for tests: a ``gcs controller`` child, the ground station in this
+process (so a test can read its panels), and Debian's chromium driven by Playwright.
+
+Chromium comes from apt (``make test`` installs it); Playwright never downloads a browser
+here. Every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.bus.session import default_config, free_tcp_port, open_session
+from gcs.ui.app import GroundStation, UiConfig
+
+from .conftest import BusClient, ControllerProcess
+
+CHROMIUM = os.environ.get("GCS_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-output" / "ui"
+
+
+def wait_until(predicate: Callable[[], Any], timeout: float, what: str, step: float = 0.05) -> Any:
+    """Polls ``predicate`` until it returns something truthy (bounded in count and time)."""
+    deadline = time.monotonic() + timeout
+    for _ in range(int(timeout / step) + 2):
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            break
+        time.sleep(step)
+    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+
+
+class UiStack:
+    """One sim controller and one ground station talking over loopback Zenoh."""
+
+    def __init__(
+        self, tmp: Path, *, vehicle: str = "ui1", controller_args: tuple[str, ...] = ()
+    ) -> None:
+        self.vehicle = vehicle
+        self.controller = ControllerProcess(
+            vehicle, "--operator-timeout", "0", *controller_args, log_dir=tmp / "logs"
+        )
+        self.controller.wait_listening()
+        self.session = open_session(default_config(connect=[self.controller.endpoint]))
+        self.port = free_tcp_port()
+        self.station = GroundStation(
+            self.session,
+            config=UiConfig(port=self.port, preset_dir=tmp / "presets", operator="ui-test"),
+        )
+        self.station.start()
+        self.url = self.station.url
+        self.probe = BusClient(self.controller.endpoint, vehicle)
+        wait_until(lambda: self.feed() and self.feed().status, 30.0, "the vehicle in the UI")  # type: ignore[union-attr]
+        wait_until(lambda: self.station.selected() == vehicle, 10.0, "the vehicle selected")
+
+    def feed(self) -> Any:
+        return self.station.bus.vehicles.get(self.vehicle)
+
+    def state(self) -> str | None:
+        st = self.probe.latest_status()
+        return st.flight_state if st else None
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.probe.close()
+        with contextlib.suppress(Exception):
+            self.station.close()
+        with contextlib.suppress(Exception):
+            self.session.close()
+        self.controller.stop()
+
+
+def require_chromium() -> str:
+    if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
+        pytest.fail(f"{CHROMIUM} is missing: `make test` installs it (apt-get install -y chromium)")
+    return CHROMIUM
+
+
+@contextlib.contextmanager
+def browser() -> Iterator[Any]:
+    """A headless chromium (Playwright's sync API)."""
+    from playwright.sync_api import sync_playwright
+
+    exe = require_chromium()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_FLAGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def open_page(b: Any, url: str, *, width: int = 1600, height: int = 1000) -> Any:
+    """Opens the UI and waits until it is connected and drawn."""
+    page = b.new_page(viewport={"width": width, "height": height})
+    page.set_default_timeout(15_000)
+    page.goto(url)
+    page.get_by_text("Connected").first.wait_for(timeout=20_000)
+    page.get_by_role("button", name="E-STOP").wait_for(timeout=20_000)
+    dismiss_webgl_alert(page)
+    return page
+
+
+def dismiss_webgl_alert(page: Any) -> None:
+    """SwiftShader makes viser warn about software WebGL; close that notice if shown."""
+    with contextlib.suppress(Exception):
+        note = page.get_by_text("Software WebGL rendering detected")
+        note.wait_for(timeout=3000)
+        box = note.locator("xpath=ancestor::div[contains(@class,'Notification-root')][1]")
+        box.locator("button").first.click(timeout=2000)
+
+
+def slider_root(page: Any, label: str) -> Any:
+    """The slider whose ``<label>`` reads ``label`` (its thumb's aria-label is empty)."""
+    lab = page.locator("label", has_text=label).first
+    fid = lab.get_attribute("for")
+    return page.locator(f"[id='{fid}']")
+
+
+def slider_number_box(page: Any, label: str) -> Any:
+    return slider_root(page, label).locator("xpath=..").locator("input[inputmode='decimal']")
+
+
+def save(page: Any, name: str) -> Path:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
+
+
+def nonblank(path: Path) -> float:
+    """Fraction of pixels that differ from the most common colour (0 for a blank page)."""
+    from PIL import Image
+
+    img = Image.open(path).convert("RGB").resize((200, 125))
+    colours = img.getcolors(200 * 125) or []
+    top = max(count for count, _ in colours) if colours else 200 * 125
+    return 1.0 - top / (200 * 125)
