@@ -156,7 +156,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus"))
+    p.add_argument("what", choices=("core", "loop", "bus", "ui"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -199,6 +199,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         else:
             figures = bench_loop(seconds=seconds, rt_priority=args.rt_priority)
             text = format_loop(figures)
+    elif args.what == "ui":
+        from gcs.bench.ui import bench_ui, format_ui
+
+        figures = bench_ui(seconds=args.seconds or (10.0 if args.quick else 30.0))
+        text = format_ui(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 
@@ -241,7 +246,7 @@ USAGE = """usage: gcs {demo,ui,sim,controller,bench} ...
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
   controller --vehicle ID  one vehicle's controller process on Zenoh
-  bench core|loop|bus      speed: kernels and simulator; the 120 Hz loop; the bus"""
+  bench core|loop|bus|ui   speed: kernels and simulator; the 120 Hz loop; the bus; the UI"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

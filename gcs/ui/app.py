@@ -32,6 +32,7 @@ __all__ = ["GroundStation", "PortBusy", "UiConfig", "check_port_free"]
 
 _log = logging.getLogger(__name__)
 REFERENCE_COLOUR = (120, 120, 255)
+SCENE_RATES = ("live", "10 Hz", "2 Hz", "paused")
 
 
 class PortBusy(RuntimeError):
@@ -47,14 +48,14 @@ class UiConfig:
         port: HTTP/websocket port.
         preset_dir: Folder of named gain presets.
         operator: Name the UI signs commands and heartbeats with.
-        render_hz: Scene and plot refresh rate, Hz.
+        render_hz: Scene and plot refresh rate, Hz (40: above the 30 Hz target with margin).
     """
 
     host: str = "127.0.0.1"
     port: int = 8080
     preset_dir: Path = dataclasses.field(default_factory=default_preset_dir)
     operator: str = dataclasses.field(default_factory=lambda: f"ui-{os.getpid()}")
-    render_hz: float = 30.0
+    render_hz: float = 40.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.port <= 65535:
@@ -100,6 +101,7 @@ class GroundStation:
         self._last_state: dict[str, str] = {}
         self._stop = threading.Event()
         self.frames = 0
+        self._scene_drawn = 0.0
         self.render_s: list[float] = []
         self._build()
         self._thread = threading.Thread(target=self._render_loop, name="gcs-ui-render", daemon=True)
@@ -131,6 +133,15 @@ class GroundStation:
                 server, gui, self.bus, vehicle=self.selected, notify=self.notify,
                 on_uploaded=self._uploaded,
             )  # fmt: skip
+        with tabs.add_tab("View"):
+            # Each 3D frame costs the browser a full WebGL render; on a machine without a
+            # GPU (software WebGL) that starves the plots, so the operator can slow it.
+            self.scene_rate = gui.add_dropdown(
+                "3D view updates",
+                SCENE_RATES,
+                initial_value="live",
+                hint="live: every frame; 10 Hz or paused leave the browser to the plots",
+            )
         panel = gui.add_panel()
         with panel.add_tab("Live plots"):
             self.plots = LivePlots(gui)
@@ -210,13 +221,19 @@ class GroundStation:
         if slow:
             self._sync_vehicles(feeds)
         selected = self.selected()
+        rate = str(self.scene_rate.value)
+        now = time.monotonic()
+        interval = {"live": 0.0, "10 Hz": 0.1, "2 Hz": 0.5}.get(rate)
+        draw_scene = interval is not None and now - self._scene_drawn >= interval
+        if draw_scene:
+            self._scene_drawn = now
         for feed in feeds:
             view = self.views.get(feed.vehicle)
             if view is None:
                 continue
             view.set_lost(not feed.alive)
             rows = feed.ring.snapshot()
-            if feed.alive:
+            if feed.alive and draw_scene:
                 view.update(rows)
             if feed.vehicle == selected:
                 self._track_rmse(feed, rows)

@@ -19,7 +19,7 @@ __all__ = ["PLOT_SPECS", "LivePlots"]
 
 FloatArray = npt.NDArray[np.float64]
 WINDOW_S = 15.0
-POINTS_PER_S = 40.0  # decimated from 120 Hz: 600 points a series, smooth at any zoom
+POINTS_PER_S = 30.0  # decimated from 120 Hz: 450 points a series over 15 s, smooth
 
 # (title, [(label, column, scale, colour)]) ; scale converts SI to what a person reads.
 PLOT_SPECS: tuple[tuple[str, tuple[tuple[str, str, float, str], ...]], ...] = (

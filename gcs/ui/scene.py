@@ -103,6 +103,7 @@ class Stage:
             cell_size=0.5,
             section_size=1.0,
             plane="xy",
+            shadow_opacity=0.0,
         )
         server.scene.add_frame("/stage/origin", axes_length=0.3, axes_radius=0.008)
         self.fence: Any = None
@@ -116,6 +117,8 @@ class Stage:
             color=(255, 140, 0),
             dimensions=dims,  # type: ignore[arg-type]
             wireframe=True,
+            cast_shadow=False,
+            receive_shadow=False,
             position=centre,  # type: ignore[arg-type]
         )
 
@@ -137,22 +140,24 @@ class VehicleView:
             if part.kind == "box":
                 self.scene.add_box(
                     name, color=part.color, dimensions=part.dimensions, opacity=part.opacity,
-                    position=part.position, wxyz=wxyz,
+                    position=part.position, wxyz=wxyz, cast_shadow=False, receive_shadow=False,
                 )  # fmt: skip
             elif part.kind == "cylinder":
                 self.scene.add_cylinder(
                     name, radius=part.radius, height=part.height, color=part.color,
                     opacity=part.opacity, position=part.position, wxyz=wxyz,
+                    cast_shadow=False, receive_shadow=False, radial_segments=16,
                 )  # fmt: skip
             else:
                 self.scene.add_icosphere(
                     name, radius=part.radius, color=part.color, opacity=part.opacity,
-                    position=part.position,
+                    position=part.position, cast_shadow=False, receive_shadow=False,
                 )  # fmt: skip
         self.label = self.scene.add_label(root + "/body/label", vehicle, position=(0.0, 0.0, 0.15))
         self.setpoint = self.scene.add_icosphere(
-            root + "/setpoint", radius=0.025, color=(0, 170, 255), opacity=0.8
-        )
+            root + "/setpoint", radius=0.025, color=(0, 170, 255), opacity=0.8,
+            cast_shadow=False, receive_shadow=False,
+        )  # fmt: skip
         self.trail: Any = None
         self.reference: Any = None
         self.lost = False
