@@ -113,11 +113,20 @@ class GroundStation:
         gui.configure_theme(control_width="large", show_share_button=False, dark_mode=False)
         server.scene.add_light_hemisphere("/light/sky")
         self.stage = Stage(server)
-        server.initial_camera.position = (-4.0, -5.0, 3.5)
+        server.initial_camera.position = (-2.2, -3.2, 2.6)
         server.initial_camera.look_at = (0.0, 0.0, 1.0)
         server.initial_camera.up = (0.0, 0.0, 1.0)
-        self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
-        self.commands = CommandBar(gui, self.bus, vehicle=self.selected, notify=self.notify)
+        gui.main_panel.dock_right()
+        safety = gui.add_panel()
+        safety_tab = safety.add_tab("Safety")
+        # Floating over the top right of the 3D view: never scrolled away, never hidden
+        # by a tab, movable if it covers something.
+        safety.float(x=-15, y=15, width=260, height=175)
+        with safety_tab:
+            self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
+        self.commands = CommandBar(
+            gui, self.bus, vehicle=self.selected, notify=self.notify, safety=safety_tab
+        )
         self.status = StatusPanel(gui)
         tabs = gui.add_tab_group()
         with tabs.add_tab("RMSE"):

@@ -88,14 +88,18 @@ class CommandBar:
         *,
         vehicle: Callable[[], str | None],
         notify: Callable[[Any, str, bool], None],
+        safety: Any,
     ) -> None:
         self.gui = gui
         self.bus = bus
         self.vehicle = vehicle
         self.notify = notify
         self.results: list[tuple[str, bool, str]] = []
-        self.estop = gui.add_button("E-STOP", color="red", icon=None)
-        self.estop.on_click(lambda e: self._send("estop", {}, e.client))
+        # E-STOP lives in its own panel that never scrolls away (see the app's layout).
+        with safety:
+            self.estop = gui.add_button("E-STOP", color="red", icon=None)
+            self.estop.on_click(lambda e: self._send("estop", {}, e.client))
+            self.banner = gui.add_html("")
         self.buttons: dict[str, Any] = {}
         for name, label in (
             ("arm", "Arm…"),
@@ -181,6 +185,11 @@ class CommandBar:
         if state == self._state:
             return
         self._state = state
+        who = feed.vehicle if feed is not None else "no vehicle"
+        self.banner.content = (
+            f"<div style='text-align:center;font-size:0.85em' data-testid='banner'>"
+            f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}</div>"
+        )
         for name, button in self.buttons.items():
             button.disabled = not allowed(name, state)
         show_plant = state == "DISARMED"

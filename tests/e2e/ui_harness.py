@@ -123,10 +123,10 @@ def open_page(b: Any, url: str, *, width: int = 1600, height: int = 1000) -> Any
 def dismiss_webgl_alert(page: Any) -> None:
     """SwiftShader makes viser warn about software WebGL; close that notice if shown."""
     with contextlib.suppress(Exception):
-        note = page.get_by_text("Software WebGL rendering detected")
-        note.wait_for(timeout=3000)
-        box = note.locator("xpath=ancestor::div[contains(@class,'Notification-root')][1]")
-        box.locator("button").first.click(timeout=2000)
+        page.get_by_text("Software WebGL rendering detected").wait_for(timeout=3000)
+        page.locator("#webgl-software-rendering button").first.click(timeout=2000)
+    # Hidden, not removed, if the close button did not take (React owns the node).
+    page.add_style_tag(content="#webgl-software-rendering { display: none !important; }")
 
 
 def slider_root(page: Any, label: str) -> Any:
