@@ -240,6 +240,13 @@ class ControllerNode:
         self._jobs_lock = threading.Lock()  # never taken by the loop thread
         self._trajectory_jobs = 0
         self.on_tick: list[Any] = []  # observers for recorders (called with the node)
+        # Recorder hooks: each event as it is raised (on the raising thread), each status
+        # as it is built (loop thread), and the raw mocap of the last tick.
+        self.on_event: list[Any] = []
+        self.on_status: list[Any] = []
+        self.stamp_ns = 0  # wall clock at the start of the current tick (telemetry's stamp)
+        self.last_pose: FloatArray = np.zeros(len(POSE_COLUMNS))
+        self.last_pose_valid = False
         self._warm_up()
         if session is not None:
             self._declare(session)
@@ -381,7 +388,11 @@ class ControllerNode:
                 data = self._apply(pending.name, pending.request, pending.prepared)
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
-                self._event("command", pending.name, ok=False, detail=error, requester=requester)
+                asked = pending.request  # a refused gain change still says what was asked
+                data = {"new": dict(asked.gains)} if isinstance(asked, GainsRequest) else None
+                self._event(
+                    "command", pending.name, ok=False, detail=error, requester=requester, data=data
+                )
                 pending.reply.set_result({"ok": False, "error": error})
                 continue
             except Exception as exc:  # a bug must not hang the reply or skip the tick
@@ -510,9 +521,11 @@ class ControllerNode:
 
     def _tick(self, k: int, t: float) -> None:
         self.k, self.t = k, t
+        self.stamp_ns = time.time_ns()
         self._apply_commands()
         truth = self.plant.state
         pose, valid = self._mocap.sample(truth)
+        self.last_pose, self.last_pose_valid = pose, valid
         estimator_update(pose, valid, self._alpha, self.dt, self._memory, self.estimate)
         if valid:
             self._mocap_tick = k
@@ -540,6 +553,11 @@ class ControllerNode:
         self.plant.step(self.command, self.dt)
         if self._session is not None:
             self._publish(k, t)
+        elif self.on_status and (self._status_dirty or k % self._status_every == 0):
+            self._status_dirty = False
+            status = self.status()
+            for observer in self.on_status:
+                observer(status)
 
     def _check_operator(self, t: float) -> None:
         timeout = self.config.operator_timeout_s
@@ -575,6 +593,10 @@ class ControllerNode:
         last = self._last_heartbeat_ns
         return None if last is None else (time.monotonic_ns() - last) / 1e9
 
+    def raise_fault(self, name: str, detail: str) -> None:
+        """Raises fault ``name`` (a status fault and a fault event); loop thread only."""
+        self._fault(name, detail)
+
     def _fault(self, name: str, detail: str) -> None:
         if name not in self.faults:
             self.faults.append(name)
@@ -600,19 +622,20 @@ class ControllerNode:
         requester: str | None = None,
         data: dict[str, Any] | None = None,
     ) -> None:
-        self._outbox.append(
-            Event(
-                vehicle=self.vehicle,
-                stamp_ns=time.time_ns(),
-                t=self.t,
-                kind=kind,
-                name=name,
-                ok=ok,
-                detail=detail,
-                requester=requester,
-                data=data or {},
-            )
+        event = Event(
+            vehicle=self.vehicle,
+            stamp_ns=time.time_ns(),
+            t=self.t,
+            kind=kind,
+            name=name,
+            ok=ok,
+            detail=detail,
+            requester=requester,
+            data=data or {},
         )
+        self._outbox.append(event)
+        for observer in self.on_event:
+            observer(event)
 
     def _publish(self, k: int, t: float) -> None:
         out = self._publisher
@@ -628,13 +651,17 @@ class ControllerNode:
                 cmd=self.command,
                 flight_state=self.flight.state.value,
                 gains_rev=self.gains_rev,
+                stamp_ns=self.stamp_ns,
             ),
             droppable=True,
         )
         while self._outbox:
             out.put(self._pub_events, encode(self._outbox.popleft()), droppable=False)
         if self._status_dirty or k % self._status_every == 0:
-            out.put(self._pub_status, encode(self.status()), droppable=False)
+            status = self.status()
+            for observer in self.on_status:
+                observer(status)
+            out.put(self._pub_status, encode(status), droppable=False)
             self._status_dirty = False
 
     # ---- views -----------------------------------------------------------------------

@@ -1,0 +1,490 @@
+"""The flight recorder: MCAP files written on a thread of their own, fed by the loop.
+
+The loop thread only copies what it has (a few arrays, about 4 µs a tick) into a bounded
+queue; a writer thread wakes every :attr:`FlightRecorder.poll_s`, encodes and writes what
+is queued, and flushes the file at least every :attr:`FlightRecorder.flush_s`. So:
+
+- a tick never waits for the disk: when the queue is full (a disk slower than 120 Hz of
+  samples), samples are dropped and counted, and the recorder raises the fault
+  ``log_dropping`` once through the node;
+- a write that fails (a full disk) stops the recording and raises the fault
+  ``log_failed``; the loop goes on;
+- a process killed with SIGKILL leaves a file whose records up to the last flush are
+  whole: the records are written unchunked, in order, so a reader that scans them
+  (:func:`gcs.logs.read_log`) recovers everything but the last ``flush_s + poll_s`` (at
+  most 0.6 s by default). Only the summary section (the index written on close) is
+  missing.
+
+One file per flight (from arming to disarming, or to an emergency stop) and a session
+file for the time between; see ``docs/logs.md``.
+"""
+
+from __future__ import annotations
+
+import collections
+import datetime
+import json
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any, Final
+
+import msgspec
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, IndexType, Writer
+
+from gcs.bus.messages import Event, Status, encode, encode_telemetry
+from gcs.logs._schemas import (
+    CHANNELS,
+    COMMANDS,
+    EVENTS,
+    LOG_FORMAT,
+    MOCAP,
+    STATUS,
+    TELEMETRY,
+    VEHICLE_PREFIX,
+    CommandRecord,
+    MocapRecord,
+    VehicleRecord,
+    schema_bytes,
+)
+
+__all__ = ["DEFAULT_LOG_DIR_ENV", "FlightRecorder", "default_log_dir"]
+
+_log = logging.getLogger(__name__)
+
+DEFAULT_LOG_DIR_ENV: Final = "GCS_LOG_DIR"
+"""Environment variable that overrides the default log folder."""
+
+_UNARMED: Final = ("DISARMED", "ESTOP")  # as Status.armed: a flight ends at either
+_YIELD_EVERY: Final = 16  # records written between two GIL hand-backs to the loop
+
+Opener = Callable[[Path], IO[bytes]]
+
+
+def default_log_dir() -> Path:
+    """Where ``gcs controller`` records unless told: ``$GCS_LOG_DIR`` if set, else
+    ``$XDG_DATA_HOME/smc-gcs/logs`` (``~/.local/share/smc-gcs/logs``)."""
+    override = os.environ.get(DEFAULT_LOG_DIR_ENV)
+    if override:
+        return Path(override)
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "smc-gcs" / "logs"
+
+
+def _exclusive(path: Path) -> IO[bytes]:
+    return open(path, "xb", buffering=256 * 1024)  # noqa: SIM115 - the writer owns it
+
+
+def _json(value: Any) -> bytes:
+    return msgspec.json.encode(value, enc_hook=_fallback)
+
+
+def _fallback(obj: Any) -> Any:
+    if isinstance(obj, bytes | bytearray):
+        return list(obj)
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    return str(obj)
+
+
+class _LogFile:
+    """One open MCAP file (writer thread only)."""
+
+    def __init__(self, path: Path, stream: IO[bytes], meta: dict[str, str]) -> None:
+        self.path = path
+        self.stream = stream
+        # Unchunked and uncompressed: each record reaches the file as it is written, so a
+        # killed process leaves whole records up to the last flush (a chunk would be lost
+        # whole). The summary (schemas, channels, statistics, metadata index) comes on
+        # close.
+        self.writer = Writer(
+            stream,
+            use_chunking=False,
+            compression=CompressionType.NONE,
+            index_types=IndexType.METADATA,
+        )
+        self.writer.start(profile="", library=f"smc-gcs (format {LOG_FORMAT})")
+        self.channels: dict[str, int] = {}
+        for topic, cls in CHANNELS.items():
+            self.channels[topic] = self._channel(topic, cls)
+        self.writer.add_metadata("gcs", meta)
+        self.messages = 0
+        self.first_ns: int | None = None
+        self.last_ns = 0
+
+    def _channel(self, topic: str, cls: type[msgspec.Struct]) -> int:
+        schema = self.writer.register_schema(
+            name=cls.__name__, encoding=SchemaEncoding.JSONSchema, data=schema_bytes(cls)
+        )
+        return self.writer.register_channel(
+            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema
+        )
+
+    def write(self, topic: str, stamp_ns: int, data: bytes, seq: int = 0) -> None:
+        channel = self.channels.get(topic)
+        if channel is None:  # a vehicle message seen for the first time
+            channel = self.channels[topic] = self._channel(topic, VehicleRecord)
+        self.writer.add_message(
+            channel_id=channel, log_time=stamp_ns, publish_time=stamp_ns, data=data, sequence=seq
+        )
+        self.messages += 1
+        if self.first_ns is None:
+            self.first_ns = stamp_ns
+        self.last_ns = max(self.last_ns, stamp_ns)
+
+    def finish(self, end: dict[str, str]) -> None:
+        self.writer.add_metadata("gcs.end", end)
+        self.writer.finish()
+        self.stream.flush()
+        os.fsync(self.stream.fileno())
+        self.stream.close()
+
+    def abandon(self) -> None:
+        try:
+            self.stream.close()
+        except OSError:
+            pass  # the disk that failed the write may fail the close too
+
+
+class FlightRecorder:
+    """Records one controller's flights into a folder of MCAP files.
+
+    Attach it to a node (:meth:`attach`) before the loop runs, and :meth:`close` it after.
+
+    Args:
+        folder: Where the files go (created if missing).
+        capacity: Most queued ticks' worth of records (one tick is a telemetry and a mocap
+            record); beyond it samples are dropped and counted. 600 holds 5 s at 120 Hz.
+        poll_s: How often the writer thread wakes, s.
+        flush_s: Longest time between two flushes of the file, s.
+        opener: Opens a new file for writing (tests inject failing files here).
+    """
+
+    def __init__(
+        self,
+        folder: Path | str,
+        *,
+        capacity: int = 600,
+        poll_s: float = 0.05,
+        flush_s: float = 0.5,
+        opener: Opener = _exclusive,
+    ) -> None:
+        if capacity < 1:
+            raise ValueError(f"recorder capacity must be >= 1, got {capacity}")
+        if not 0.0 < poll_s <= flush_s <= 1.0:
+            raise ValueError("recorder: need 0 < poll_s <= flush_s <= 1 s")
+        self.folder = Path(folder)
+        self.capacity = capacity
+        self.poll_s = poll_s
+        self.flush_s = flush_s
+        self._opener = opener
+        self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._events: collections.deque[tuple[Event, dict[str, float] | None]] = (
+            collections.deque()
+        )
+        self.dropped = 0
+        """Records dropped because the queue was full."""
+        self.written = 0
+        """Records written to files."""
+        self.files: list[Path] = []
+        """Files this recorder opened, oldest first."""
+        self.failed: str | None = None
+        """Why recording stopped (a failed write), or None."""
+        self._node: Any = None
+        self._vehicle = ""
+        self._armed = False
+        self._flights = 0
+        self._faults_raised: set[str] = set()
+        self._closing = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._file: _LogFile | None = None
+
+    # ---- wiring ----------------------------------------------------------------------
+    def attach(self, node: Any) -> None:
+        """Hooks into ``node`` (a :class:`~gcs.controller.node.ControllerNode`) and starts
+        the writer thread with a session file."""
+        if self._node is not None:
+            raise RuntimeError("a recorder records one node")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._node = node
+        self._vehicle = node.vehicle
+        self._armed = node.flight.state.value not in _UNARMED
+        node.on_tick.append(self._on_tick)
+        node.on_event.append(self._on_event)
+        node.on_status.append(self._on_status)
+        self._queue.append(("open", "flight" if self._armed else "session", self._meta_config()))
+        self._thread = threading.Thread(
+            target=self._run, name=f"gcs-log-{self._vehicle}", daemon=True
+        )
+        self._thread.start()
+
+    def close(self, *, timeout: float = 5.0) -> None:
+        """Writes what is queued, closes the file with its summary, stops the thread."""
+        node = self._node
+        if node is not None:
+            for hooks, fn in (
+                (node.on_tick, self._on_tick),
+                (node.on_event, self._on_event),
+                (node.on_status, self._on_status),
+            ):
+                if fn in hooks:
+                    hooks.remove(fn)
+            self._drain_events()
+        self._closing.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def record_vehicle_message(
+        self, name: str, fields: dict[str, Any], stamp_ns: int | None = None
+    ) -> None:
+        """Records one message of the vehicle (MAVLink) on ``/vehicle/NAME``.
+
+        Thread-safe and never blocks; dropped and counted when the queue is full.
+
+        Args:
+            name: Message name, e.g. ``"ATTITUDE"`` (letters, digits, ``_``).
+            fields: Its fields (``msg.to_dict()`` of pymavlink, without ``mavpackettype``).
+            stamp_ns: When it was received, wall clock ns; None takes now.
+        """
+        stamp = time.time_ns() if stamp_ns is None else stamp_ns
+        # No lock: the loop thread never waits for one; a race can overfill by a record.
+        self._put(("vehicle", name, dict(fields), stamp), droppable=True)
+
+    # ---- loop side (cheap) -----------------------------------------------------------
+    def _put(self, item: tuple[Any, ...], *, droppable: bool) -> None:
+        if self.failed is not None or self._closing.is_set():
+            return
+        # Status, events and file boundaries may use twice the room that samples may.
+        room = self.capacity * (2 if droppable else 4)
+        if len(self._queue) >= room:
+            self.dropped += 1
+            return
+        self._queue.append(item)
+
+    def _on_event(self, event: Event) -> None:
+        old = None
+        if event.kind == "command" and event.name == "gains" and not event.ok:
+            node = self._node  # what the refused change would have replaced
+            old = {**node.settings.gains.as_dict(), **node.settings.pid_gains.as_dict()}
+        self._events.append((event, old))  # thread-safe: refusals come from Zenoh threads
+
+    def _on_status(self, status: Status) -> None:
+        self._put(("status", status), droppable=False)
+
+    def _drain_events(self) -> None:
+        while self._events:
+            event, old = self._events.popleft()
+            self._put(("event", event, old), droppable=False)
+
+    def _on_tick(self, node: Any) -> None:
+        self._report(node)
+        armed = node.flight.state.value not in _UNARMED
+        if armed and not self._armed:
+            self._put(("open", "flight", self._meta_config()), droppable=False)
+        # A tick's events go with its sample, in the order they happened, so a reader sees
+        # a command take effect at the sample it did.
+        self._drain_events()
+        self._put(
+            (
+                "tick",
+                node.k,
+                node.t,
+                node.stamp_ns,
+                node.estimate.copy(),
+                node.reference.copy(),
+                node.diag[0:4].copy(),
+                node.command.copy(),
+                node.flight.state.value,
+                node.gains_rev,
+                node.last_pose.copy(),
+                node.last_pose_valid,
+            ),
+            droppable=True,
+        )
+        if self._armed and not armed:
+            self._put(("open", "session", self._meta_config()), droppable=False)
+        self._armed = armed
+
+    def _report(self, node: Any) -> None:
+        if self.failed is not None and "log_failed" not in self._faults_raised:
+            self._faults_raised.add("log_failed")
+            node.raise_fault("log_failed", self.failed)
+        if self.dropped and "log_dropping" not in self._faults_raised:
+            self._faults_raised.add("log_dropping")
+            detail = "flight log: the disk is too slow; samples are dropped and counted"
+            _log.warning("%s", detail)
+            node.raise_fault("log_dropping", detail)
+
+    def _meta_config(self) -> str:
+        return json.dumps(self._node.config_snapshot(), allow_nan=False)
+
+    # ---- writer thread ---------------------------------------------------------------
+    def _run(self) -> None:
+        last_flush = time.monotonic()
+        while True:
+            closing = self._closing.wait(self.poll_s)
+            try:
+                self._write_queued()
+                now = time.monotonic()
+                if self._file is not None and (closing or now - last_flush >= self.flush_s):
+                    self._file.stream.flush()
+                    last_flush = now
+                if closing and not self._queue:
+                    self._finish_file()
+                    return
+            except OSError as exc:
+                self._fail(exc)
+                if closing:
+                    return
+
+    def _write_queued(self) -> None:
+        n = 0
+        while self._queue:
+            item = self._queue.popleft()
+            if self.failed is not None:
+                continue
+            self._write(item)
+            n += 1
+            if n % _YIELD_EVERY == 0:
+                time.sleep(0)  # hand the GIL back: the loop may be waiting for it
+
+    def _fail(self, exc: OSError) -> None:
+        where = self._file.path if self._file is not None else self.folder
+        reason = exc.strerror or type(exc).__name__
+        self.failed = f"flight log: cannot write {where} ({reason}); recording stopped"
+        _log.error("%s", self.failed)
+        if self._file is not None:
+            self._file.abandon()
+            self._file = None
+        self._queue.clear()
+
+    def _write(self, item: tuple[Any, ...]) -> None:
+        kind = item[0]
+        f = self._file
+        if kind == "open":
+            self._finish_file()
+            self._open(item[1], item[2])
+            return
+        if f is None:
+            return
+        if kind == "tick":
+            _, k, t, stamp, est, ref, s, cmd, state, rev, pose, valid = item
+            f.write(
+                TELEMETRY,
+                stamp,
+                encode_telemetry(
+                    vehicle=self._vehicle,
+                    seq=k,
+                    t=t,
+                    state=est,
+                    ref=ref,
+                    s=s,
+                    cmd=cmd,
+                    flight_state=state,
+                    gains_rev=rev,
+                    stamp_ns=stamp,
+                ),
+                k,
+            )
+            p = pose.tolist()
+            mocap = MocapRecord(
+                seq=k,
+                t=t,
+                stamp_ns=stamp,
+                pos=(p[0], p[1], p[2]),
+                rpy=(p[3], p[4], p[5]),
+                valid=bool(valid),
+            )
+            f.write(MOCAP, stamp, _json(mocap), k)
+            self.written += 2
+        elif kind == "status":
+            status: Status = item[1]
+            f.write(STATUS, status.stamp_ns, encode(status))
+            self.written += 1
+        elif kind == "event":
+            event: Event = item[1]
+            f.write(EVENTS, event.stamp_ns, encode(event))
+            self.written += 1
+            if event.kind == "command":
+                f.write(COMMANDS, event.stamp_ns, _json(_command_record(event, item[2])))
+                self.written += 1
+        elif kind == "vehicle":
+            _, name, fields, stamp = item
+            record = VehicleRecord(name=name, stamp_ns=stamp, fields=fields)
+            f.write(VEHICLE_PREFIX + name, stamp, _json(record))
+            self.written += 1
+
+    def _open(self, kind: str, config: str) -> None:
+        if kind == "flight":
+            self._flights += 1
+        now = datetime.datetime.now(datetime.UTC)
+        base = f"{self._vehicle}-{now:%Y%m%dT%H%M%SZ}-{kind}"
+        for n in range(1, 1000):
+            path = self.folder / (f"{base}.mcap" if n == 1 else f"{base}-{n}.mcap")
+            try:
+                stream = self._opener(path)
+                break
+            except FileExistsError:
+                continue
+        else:
+            raise FileExistsError(f"{base}: too many files with this name")
+        meta = {
+            "format": LOG_FORMAT,
+            "vehicle": self._vehicle,
+            "kind": kind,
+            "flight": str(self._flights) if kind == "flight" else "",
+            "started_ns": str(time.time_ns()),
+            "config": config,
+        }
+        self.files.append(path)
+        try:
+            self._file = _LogFile(path, stream, meta)
+        except BaseException:
+            stream.close()
+            raise
+
+    def _finish_file(self) -> None:
+        f, self._file = self._file, None
+        if f is None:
+            return
+        try:
+            f.finish(
+                {
+                    "ended_ns": str(time.time_ns()),
+                    "messages": str(f.messages),
+                    "dropped_so_far": str(self.dropped),
+                }
+            )
+        except OSError:
+            f.abandon()
+            raise
+
+
+def _command_record(event: Event, before: dict[str, float] | None) -> CommandRecord:
+    data = dict(event.data)
+    old: dict[str, float | None] | None = None
+    new: dict[str, float] | None = None
+    if event.name == "gains":
+        if event.ok:
+            old = data.pop("old", None)
+            new = data.pop("new", None)
+        else:
+            new = data.pop("new", None)
+            if new is not None and before is not None:
+                old = {k: before.get(k) for k in new}
+    return CommandRecord(
+        vehicle=event.vehicle,
+        stamp_ns=event.stamp_ns,
+        t=event.t,
+        command=event.name,
+        ok=event.ok,
+        requester=event.requester,
+        detail=event.detail,
+        old=old,
+        new=new,
+        data=data,
+    )
