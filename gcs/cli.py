@@ -214,13 +214,33 @@ def _cmd_controller(argv: Sequence[str]) -> int:
     return controller_main(argv)
 
 
-COMMANDS = {"sim": _cmd_sim, "controller": _cmd_controller, "bench": _cmd_bench}
-USAGE = """usage: gcs {sim,controller,bench} ...
+def _cmd_logs(argv: Sequence[str]) -> int:
+    from gcs.logs.cli import logs_main
+
+    return logs_main(argv)
+
+
+def _cmd_replay(argv: Sequence[str]) -> int:
+    from gcs.logs.cli import replay_main
+
+    return replay_main(argv)
+
+
+COMMANDS = {
+    "sim": _cmd_sim,
+    "controller": _cmd_controller,
+    "bench": _cmd_bench,
+    "logs": _cmd_logs,
+    "replay": _cmd_replay,
+}
+USAGE = """usage: gcs {sim,controller,bench,logs,replay} ...
 
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
-  controller --vehicle ID  one vehicle's controller process on Zenoh
-  bench core|loop|bus      speed: kernels and simulator; the 120 Hz loop; the bus"""
+  controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
+  bench core|loop|bus|logs speed: kernels and simulator; the 120 Hz loop; the bus; recording
+  logs list|summary|export flight logs: list a folder, RMSE and gains of a file, CSV
+  replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -2,9 +2,26 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
+
+import pytest
 from hypothesis import settings
 
 # The first call of a compiled kernel includes its compile (or cache load) time, which
 # has nothing to do with the property under test: no per-example deadline.
 settings.register_profile("gcs", deadline=None, max_examples=100)
 settings.load_profile("gcs")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _flight_logs_in_tmp(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Controllers record flight logs by default: in tests (and their child processes,
+    which inherit the environment) into a temporary folder, not the home folder."""
+    before = os.environ.get("GCS_LOG_DIR")
+    os.environ["GCS_LOG_DIR"] = str(tmp_path_factory.mktemp("flight-logs"))
+    yield
+    if before is None:
+        os.environ.pop("GCS_LOG_DIR", None)
+    else:
+        os.environ["GCS_LOG_DIR"] = before

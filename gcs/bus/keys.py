@@ -11,6 +11,7 @@ layout lives in one place (``docs/protocol.md`` describes it for users)::
     gcs/ID/config              queryable: the controller's configuration
     gcs/ID/operator/heartbeat  operators put a heartbeat here
     gcs/ID/mocap               external motion-capture pose of the vehicle
+    gcs/ID/replay              queryable of ``gcs replay``: pause, resume, seek, speed
 
 A vehicle id is 1 to 32 characters from ``A-Z a-z 0-9 _ -``: no ``/`` and none of
 Zenoh's wildcard characters, so an id is always exactly one chunk of a key.
@@ -38,6 +39,7 @@ __all__ = [
     "events",
     "heartbeat",
     "mocap",
+    "replay",
     "status",
     "telemetry",
     "vehicle_of",
@@ -148,6 +150,12 @@ def heartbeat(vehicle: str) -> str:
 def mocap(vehicle: str) -> str:
     """``gcs/ID/mocap``: external motion-capture pose (:class:`~gcs.bus.messages.Pose`)."""
     return _key(vehicle, "mocap")
+
+
+def replay(vehicle: str) -> str:
+    """``gcs/ID/replay``: queryable of a replayed vehicle (``gcs replay``) that takes a
+    :class:`~gcs.bus.messages.ReplayRequest`: pause, resume, seek, speed."""
+    return _key(vehicle, "replay")
 
 
 def vehicle_of(key: object) -> str:

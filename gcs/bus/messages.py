@@ -42,6 +42,7 @@ __all__ = [
     "PlantRequest",
     "Pose",
     "RefMsg",
+    "ReplayRequest",
     "Reply",
     "RmseMsg",
     "SimpleRequest",
@@ -56,6 +57,7 @@ __all__ = [
     "decode_event",
     "decode_heartbeat",
     "decode_pose",
+    "decode_replay_request",
     "decode_reply",
     "decode_request",
     "decode_status",
@@ -211,7 +213,8 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
         t: Controller clock, s.
         armed: Whether the vehicle is armed.
         flight_state: The flight state machine's state.
-        plant: ``"sim"`` or ``"mavlink"`` (or a plugin's plant).
+        plant: ``"sim"`` or ``"mavlink"`` (or a plugin's plant); ``"replay"`` when
+            ``gcs replay`` plays back a recorded flight.
         controller: ``"smc"``, ``"smc-pid"``, ``"pid"`` …
         gains: Gains in use by name (the paper's names, e.g. ``lambda_x``).
         gains_rev: Revision of ``gains``.
@@ -382,6 +385,24 @@ class PlantRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fie
     """
 
     plant: str
+
+
+ReplayAction = Literal["pause", "resume", "seek", "speed", "info"]
+
+
+class ReplayRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """Control a replay (a query on ``gcs/ID/replay``, answered by ``gcs replay``).
+
+    Attributes:
+        action: ``pause``, ``resume``, ``seek`` (to ``t``), ``speed`` (to ``speed``) or
+            ``info`` (change nothing, report).
+        t: For ``seek``: the recorded controller clock to go to, s (clamped to the file).
+        speed: For ``speed``: playback speed, 0.05 to 50 (1 is real time).
+    """
+
+    action: ReplayAction = "info"
+    t: float | None = None
+    speed: float | None = None
 
 
 REQUEST_TYPES: Final[Mapping[str, type[CommandRequest]]] = types.MappingProxyType(
@@ -866,6 +887,26 @@ def decode_request(name: str, payload: Payload) -> CommandRequest:
     bad = _nonfinite_path(req, "")
     if bad is not None:  # msgspec refuses 1e999 already; kept as a guard
         raise BadRequest(f"{name}: {bad} must be finite")
+    return req
+
+
+def decode_replay_request(payload: Payload) -> ReplayRequest:
+    """Decodes the payload of a query on ``gcs/ID/replay`` (empty stands for ``info``).
+
+    Raises:
+        BadRequest: One line naming the field, e.g. ``replay: seek needs t``.
+    """
+    data = _as_bytes(payload)
+    if not data.strip():
+        data = b"{}"
+    req = _decode(ReplayRequest, data, "replay", BadRequest)
+    if req.action == "seek" and req.t is None:
+        raise BadRequest("replay: seek needs t (the recorded controller clock, s)")
+    if req.action == "speed":
+        if req.speed is None:
+            raise BadRequest("replay: speed needs speed (0.05 to 50)")
+        if not 0.05 <= req.speed <= 50.0:
+            raise BadRequest(f"replay: speed must be in [0.05, 50], got {req.speed:g}")
     return req
 
 

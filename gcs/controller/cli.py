@@ -76,6 +76,14 @@ def _parser() -> Parser:
         help="fly a gcs sim scenario from its start state, then exit",
     )
     add_trajectory_arguments(p)  # --duration: the scenario's length, or when to stop
+    p.add_argument(
+        "--log-dir",
+        metavar="DIR",
+        default=None,
+        help="folder of the flight logs (default $GCS_LOG_DIR, else "
+        "$XDG_DATA_HOME/smc-gcs/logs, i.e. ~/.local/share/smc-gcs/logs)",
+    )
+    p.add_argument("--no-log", action="store_true", help="do not record flight logs")
     p.add_argument("--json", action="store_true", help="scenario summary as one JSON object")
     p.add_argument("--force", action="store_true", help="fly an infeasible --scenario")
     return p
@@ -169,10 +177,12 @@ def main(argv: Sequence[str]) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    recorder = None
     try:
         if session is not None:
             _refuse_duplicate(session, config.vehicle_id, wait=bool(args.connect or args.zenoh))
         node = ControllerNode(config, session=session)
+        recorder = _start_recorder(node, args)
         freeze_startup_objects()
         if args.scenario:
             return _fly_scenario(node, args, stop)
@@ -183,12 +193,36 @@ def main(argv: Sequence[str]) -> int:
         node.run(ticks=ticks, stop=stop)
         return 0
     finally:
+        if recorder is not None:
+            recorder.close()
         if node is not None:
             node.close()
         if session is not None:
             session.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _start_recorder(node: Any, args: Any) -> Any:
+    """Attaches a flight recorder to ``node`` unless ``--no-log``."""
+    if args.no_log:
+        return None
+    from pathlib import Path
+
+    from gcs.logs import FlightRecorder, default_log_dir
+
+    folder = Path(args.log_dir) if args.log_dir else default_log_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--log-dir {str(folder)!r}: cannot create ({exc.strerror})") from None
+    if not folder.is_dir():
+        raise UsageError(f"--log-dir {str(folder)!r}: not a folder")
+    recorder = FlightRecorder(folder)
+    recorder.attach(node)
+    if not args.json:
+        print(f"gcs controller: recording flight logs in {folder}", file=sys.stderr)
+    return recorder
 
 
 def _fly_scenario(node: Any, args: Any, stop: threading.Event) -> int:

@@ -389,9 +389,14 @@ class ControllerNode:
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 asked = pending.request  # a refused gain change still says what was asked
-                data = {"new": dict(asked.gains)} if isinstance(asked, GainsRequest) else None
+                asked_for = {"new": dict(asked.gains)} if isinstance(asked, GainsRequest) else None
                 self._event(
-                    "command", pending.name, ok=False, detail=error, requester=requester, data=data
+                    "command",
+                    pending.name,
+                    ok=False,
+                    detail=error,
+                    requester=requester,
+                    data=asked_for,
                 )
                 pending.reply.set_result({"ok": False, "error": error})
                 continue

@@ -76,7 +76,12 @@ class _Walk:
 
 def _messages(log: FlightLog) -> Iterator[tuple[str, Any]]:
     """(topic, decoded message) in file order; undecodable ones are skipped."""
-    decoders = {TELEMETRY: _TEL, STATUS: _STATUS, EVENTS: _EVENT, COMMANDS: _COMMAND}
+    decoders: dict[str, msgspec.json.Decoder[Any]] = {
+        TELEMETRY: _TEL,
+        STATUS: _STATUS,
+        EVENTS: _EVENT,
+        COMMANDS: _COMMAND,
+    }
     for m in log.messages:
         dec = decoders.get(m.topic)
         if dec is None:
@@ -122,7 +127,6 @@ def summarize(log: FlightLog) -> dict[str, Any]:
     last_status: Status | None = None
     first_t = last_t = None
     samples = 0
-    seen_start = False
 
     def close_run() -> None:
         nonlocal run, run_errors
@@ -142,19 +146,17 @@ def summarize(log: FlightLog) -> dict[str, Any]:
             if msg.flight_state in _RMSE_STATES:
                 walk.window.append(_error(msg))
             if msg.flight_state == "TRACKING":
-                if run is None and seen_start:
+                if run is None:
                     run = {"trajectory": trajectory, "t_start": msg.t}
                 if run is not None:
                     run_errors.append(_error(msg))
                     run["t_end"] = msg.t
             elif run is not None:
                 close_run()
-                seen_start = False
         elif topic == EVENTS:
             if msg.kind == "command" and msg.name == "start" and msg.ok:
                 walk.window.clear()
                 close_run()
-                seen_start = True
         elif topic == STATUS:
             last_status = msg
             if msg.trajectory is not None:
@@ -184,7 +186,8 @@ def summarize(log: FlightLog) -> dict[str, Any]:
         "flight": log.meta.get("flight", ""),
         "started": _iso(started),
         "started_ns": started,
-        "duration_s": (max(stamps) - min(stamps)) / 1e9 if stamps else 0.0,
+        # The controller's clock: a sim-clock run flies minutes in seconds of wall time.
+        "duration_s": (last_t - first_t) if first_t is not None and last_t is not None else 0.0,
         "t_first": first_t,
         "t_last": last_t,
         "controller": log.config.get("controller"),

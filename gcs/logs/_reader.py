@@ -211,6 +211,8 @@ def _scan(path: Path, f: Any) -> FlightLog:
         broke = "end" if type(exc).__name__ == "EndOfFile" else str(exc).splitlines()[0]
     except (struct.error, UnicodeDecodeError, ValueError, MemoryError) as exc:
         broke = f"damaged record ({type(exc).__name__})"
+    if complete and broke is not None:
+        complete, broke = False, "end"  # the footer is there, the closing magic is not
     if meta is None:
         if not channels and broke is not None:
             raise LogError(f"{path}: truncated before any data")

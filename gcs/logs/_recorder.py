@@ -22,6 +22,7 @@ file for the time between; see ``docs/logs.md``.
 from __future__ import annotations
 
 import collections
+import contextlib
 import datetime
 import json
 import logging
@@ -76,7 +77,7 @@ def default_log_dir() -> Path:
 
 
 def _exclusive(path: Path) -> IO[bytes]:
-    return open(path, "xb", buffering=256 * 1024)  # noqa: SIM115 - the writer owns it
+    return open(path, "xb", buffering=256 * 1024)
 
 
 def _json(value: Any) -> bytes:
@@ -138,16 +139,14 @@ class _LogFile:
 
     def finish(self, end: dict[str, str]) -> None:
         self.writer.add_metadata("gcs.end", end)
-        self.writer.finish()
+        self.writer.finish()  # type: ignore[no-untyped-call]
         self.stream.flush()
         os.fsync(self.stream.fileno())
         self.stream.close()
 
     def abandon(self) -> None:
-        try:
+        with contextlib.suppress(OSError):  # the disk that failed the write may fail this
             self.stream.close()
-        except OSError:
-            pass  # the disk that failed the write may fail the close too
 
 
 class FlightRecorder:
@@ -183,9 +182,7 @@ class FlightRecorder:
         self.flush_s = flush_s
         self._opener = opener
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
-        self._events: collections.deque[tuple[Event, dict[str, float] | None]] = (
-            collections.deque()
-        )
+        self._events: collections.deque[tuple[Event, dict[str, float] | None]] = collections.deque()
         self.dropped = 0
         """Records dropped because the queue was full."""
         self.written = 0

@@ -35,7 +35,7 @@ def test_one_file_per_flight_and_session_files_between(
     events = flight.events()
     assert events[0].kind == "state" and events[0].name == "ARMED"
     assert any(e.kind == "command" and e.name == "arm" for e in events)
-    assert [t.flight_state for t in read_log(files[2]).telemetry()][0] == "DISARMED"
+    assert read_log(files[2]).telemetry()[0].flight_state == "DISARMED"
 
 
 def test_telemetry_is_every_tick_with_source_stamps(recorded: tuple[Running, list[Path]]) -> None:

@@ -1,0 +1,131 @@
+"""``gcs logs list|summary|export`` and ``gcs replay``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range
+
+__all__ = ["logs_main", "replay_main"]
+
+
+def _warn(line: str | None) -> None:
+    if line:
+        print(f"gcs: warning: {line}", file=sys.stderr)
+
+
+def _read(path: str) -> Any:
+    from gcs.logs import LogError, read_log
+
+    try:
+        log = read_log(path)
+    except LogError as exc:
+        raise UsageError(str(exc)) from None
+    _warn(log.warning)
+    return log
+
+
+def logs_main(argv: Sequence[str]) -> int:
+    """Runs ``gcs logs``; returns the exit status."""
+    from gcs.logs import default_log_dir
+
+    p = Parser(prog="gcs logs", description="List, summarize and export flight logs.")
+    sub = p.add_subparsers(dest="what", required=True, parser_class=Parser)
+    ls = sub.add_parser("list", help="the flights in a folder")
+    ls.add_argument(
+        "folder", nargs="?", default=None, help=f"log folder (default {default_log_dir()})"
+    )
+    ls.add_argument("--json", action="store_true")
+    sm = sub.add_parser("summary", help="RMSE table and gain history of one file")
+    sm.add_argument("file")
+    sm.add_argument("--json", action="store_true")
+    ex = sub.add_parser("export", help="one CSV per channel")
+    ex.add_argument("file")
+    ex.add_argument("--csv", required=True, metavar="DIR", help="folder for the CSV files")
+    args = p.parse_args(argv)
+    from gcs.logs import LogError, export_csv, format_list, format_summary, list_logs, summarize
+
+    if args.what == "list":
+        folder = args.folder or str(default_log_dir())
+        try:
+            rows, warnings = list_logs(folder)
+        except LogError as exc:
+            raise UsageError(str(exc)) from None
+        for line in warnings:
+            _warn(line)
+        print(json.dumps(rows, allow_nan=False) if args.json else format_list(rows))
+        return 0
+    log = _read(args.file)
+    if args.what == "summary":
+        s = summarize(log)
+        print(json.dumps(s, allow_nan=False) if args.json else format_summary(s))
+        return 0
+    try:
+        written = export_csv(log, args.csv)
+    except OSError as exc:
+        raise UsageError(f"--csv {args.csv!r}: cannot write ({exc.strerror})") from None
+    for path in written:
+        print(path)
+    return 0
+
+
+def replay_main(argv: Sequence[str]) -> int:
+    """Runs ``gcs replay``; returns the exit status."""
+    p = Parser(
+        prog="gcs replay",
+        description="Publish a recorded flight on Zenoh as a (replay) vehicle.",
+    )
+    p.add_argument("file")
+    p.add_argument("--speed", type=finite_float, default=1.0, help="playback speed, 0.05-50")
+    p.add_argument(
+        "--vehicle", metavar="ID", default=None, help="vehicle id (default replay-<recorded id>)"
+    )
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where gcs "
+        "controller and gcs ui listen)",
+    )
+    p.add_argument("--paused", action="store_true", help="start paused (resume from the UI)")
+    p.add_argument("--once", action="store_true", help="exit at the end instead of waiting")
+    args = p.parse_args(argv)
+    flag_range("--speed", args.speed, 0.05, 50.0, "x")
+    log = _read(args.file)
+    from gcs.bus import keys
+    from gcs.bus.session import BusError, check_endpoint, default_config, open_session
+    from gcs.logs._replay import Replay, ReplayError, run_replay
+
+    vehicle = args.vehicle or f"replay-{log.vehicle}"[:32]
+    try:
+        keys.check_vehicle_id(vehicle)
+    except ValueError as exc:
+        raise UsageError(f"--vehicle: {exc}") from None
+    for e in args.listen:
+        check_endpoint(e, role="listen endpoint", allow_port_zero=True)
+    for e in args.connect:
+        check_endpoint(e, role="connect endpoint")
+    connect = args.connect or ([] if args.listen else ["tcp/127.0.0.1:7447"])
+    try:
+        replay = Replay(log, vehicle=vehicle, speed=args.speed, paused=args.paused)
+    except ReplayError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        session = open_session(default_config(listen=args.listen, connect=connect))
+    except BusError as exc:
+        raise UsageError(f"zenoh: cannot open a session ({exc})") from None
+    try:
+        print(
+            f"gcs replay: {log.path.name} as vehicle {vehicle}, "
+            f"{replay.t_end - replay.t_start:.1f} s at {args.speed:g}x",
+            file=sys.stderr,
+        )
+        run_replay(replay, session, once=args.once)
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+    return 0
