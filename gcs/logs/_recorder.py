@@ -419,7 +419,8 @@ class FlightRecorder:
         if kind == "flight":
             self._flights += 1
         now = datetime.datetime.now(datetime.UTC)
-        base = f"{self._vehicle}-{now:%Y%m%dT%H%M%SZ}-{kind}"
+        # The count keeps the files of one process in order when two open in one second.
+        base = f"{self._vehicle}-{now:%Y%m%dT%H%M%SZ}-{len(self.files) + 1:02d}-{kind}"
         for n in range(1, 1000):
             path = self.folder / (f"{base}.mcap" if n == 1 else f"{base}-{n}.mcap")
             try:

@@ -1,0 +1,250 @@
+"""Flight logs end to end: a real ``gcs controller`` records, is killed, is replayed.
+
+Real child processes, the real ``mcap`` library, real files, Zenoh over loopback.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.bus import keys
+from gcs.bus.messages import Status, Telemetry, decode_reply, encode
+from gcs.bus.session import free_tcp_port
+from gcs.logs import read_log, summarize
+
+from .conftest import (
+    BusClient,
+    ControllerProcess,
+    fly_to_hover,
+    gcs_command,
+    run_gcs,
+    stop_process,
+)
+
+pytestmark = pytest.mark.slow
+
+
+class Flown:
+    def __init__(self, files: list[Path], received: list[Telemetry], statuses: list[Status]):
+        self.files = files
+        self.received = received
+        self.statuses = statuses
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flown]:
+    """A controller flies hover, then a circle for 11 s with a gain change, and is stopped
+    with SIGTERM mid-flight; its flight log and what a subscriber got."""
+    logs = tmp_path_factory.mktemp("flight-logs")
+    out = tmp_path_factory.mktemp("proc")
+    proc = ControllerProcess("lg1", "--log-dir", str(logs), log_dir=out)
+    bus: BusClient | None = None
+    try:
+        proc.wait_listening()
+        bus = BusClient(proc.endpoint, "lg1")
+        bus.wait_alive()
+        bus.start_heartbeats()
+        fly_to_hover(bus)
+        bus.ok("trajectory", {"name": "circle", "requester": "e2e"})
+        bus.ok("start")
+        time.sleep(3.0)
+        bus.ok("gains", {"gains": {"lambda_x": 2.5}, "requester": "tuner@e2e"})
+        assert not bus.command("gains", {"gains": {"sigma_x": -1.0}, "requester": "x"}).ok
+        time.sleep(9.0)  # the 10 s RMSE window fills with tracking since the start
+        last = bus.next_status()
+        assert last.flight_state == "TRACKING"
+        bus.stop_heartbeats()
+        proc.signal(signal.SIGTERM)
+        proc.proc.wait(timeout=10)
+        time.sleep(0.2)
+        received = [tel for _, tel in bus.snapshot_telemetry()]
+        with bus._cond:
+            statuses = list(bus.statuses)
+    finally:
+        if bus is not None:
+            bus.close()
+        proc.stop()
+    files = sorted(logs.glob("*.mcap"))
+    yield Flown(files, received, statuses)
+
+
+def test_recorded_telemetry_equals_what_was_published(flown: Flown) -> None:
+    kinds = [read_log(f).kind for f in flown.files]
+    assert kinds == ["session", "flight"], flown.files
+    recorded: dict[int, Telemetry] = {}
+    for f in flown.files:
+        log = read_log(f)
+        assert log.complete, log.warning  # SIGTERM closes the file with its summary
+        recorded.update({t.seq: t for t in log.telemetry()})
+    assert len(flown.received) > 120 * 15
+    missing = [t.seq for t in flown.received if t.seq not in recorded]
+    assert not missing, f"{len(missing)} published samples not in the log"
+    for tel in flown.received:
+        assert recorded[tel.seq] == tel  # every field, stamps included
+    # Nothing dropped (the real-clock loop itself skips a tick number when it runs late).
+    assert all(read_log(f).end["dropped_so_far"] == "0" for f in flown.files)  # type: ignore[index]
+
+
+def test_recorded_status_and_rmse_equal_the_live_ones(flown: Flown) -> None:
+    log = read_log(flown.files[-1])
+    by_stamp = {s.stamp_ns: s for s in log.statuses()}
+    live = [s for s in flown.statuses if s.flight_state == "TRACKING"]
+    assert live
+    for st in live:
+        assert by_stamp[st.stamp_ns] == st
+    summary = summarize(log)
+    last_live = flown.statuses[-1]
+    # The log ends after the last status the subscriber got; the summary's live window
+    # is the controller's at the log's last status, so compare with that one.
+    assert summary["last_status_rmse_mm"] == json.loads(encode(log.statuses()[-1].rmse_mm))
+    assert last_live.stamp_ns <= log.statuses()[-1].stamp_ns
+    for axis in "xyz":
+        mine = summary["live_rmse_mm"][axis]
+        assert mine == pytest.approx(summary["last_status_rmse_mm"][axis], rel=1e-6, abs=1e-6)
+    gains = summary["gain_changes"]
+    assert [(g["ok"], g["requester"]) for g in gains] == [(True, "tuner@e2e"), (False, "x")]
+    assert gains[0]["old"] == {"lambda_x": 2.0} and gains[0]["new"] == {"lambda_x": 2.5}
+
+
+def test_sigkill_mid_flight_leaves_a_readable_file(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    proc = ControllerProcess("kill1", "--log-dir", str(logs), log_dir=tmp_path)
+    bus: BusClient | None = None
+    try:
+        proc.wait_listening()
+        bus = BusClient(proc.endpoint, "kill1")
+        bus.wait_alive()
+        fly_to_hover(bus)
+        time.sleep(2.0)
+        last_seen = bus.snapshot_telemetry()[-1][1]
+        proc.signal(signal.SIGKILL)
+        killed_ns = time.time_ns()
+        proc.proc.wait(timeout=5)
+    finally:
+        if bus is not None:
+            bus.close()
+        proc.stop()
+    flight = [f for f in sorted(logs.glob("*.mcap")) if f.name.endswith("-flight.mcap")]
+    assert len(flight) == 1
+    log = read_log(flight[0])
+    assert not log.complete and log.warning and "ends early" in log.warning
+    tel = log.telemetry()
+    assert tel[0].flight_state == "ARMED" and tel[-1].flight_state == "HOVER"
+    assert killed_ns - tel[-1].stamp_ns < 1_000_000_000  # lacks at most the last second
+    assert last_seen.seq - tel[-1].seq < 120
+    assert [t.seq for t in tel] == sorted({t.seq for t in tel})  # whole, in order
+    result = run_gcs("logs", "summary", str(flight[0]))
+    assert result.returncode == 0, result.stderr
+    assert "gcs: warning:" in result.stderr and "Traceback" not in result.stderr
+    assert "HOVER" not in result.stderr
+
+
+def _replay_query(bus: BusClient, vehicle: str, body: dict[str, Any]) -> dict[str, Any]:
+    replies = bus.query_raw(keys.replay(vehicle), json.dumps(body).encode())
+    assert len(replies) == 1 and isinstance(replies[0], bytes), replies
+    reply = decode_reply(replies[0])
+    assert reply.ok, reply.error
+    return reply.data
+
+
+def test_replay_drives_a_subscriber_with_the_recorded_stamps(flown: Flown, tmp_path: Path) -> None:
+    import subprocess
+
+    from .conftest import REPO, child_env
+
+    source = flown.files[-1]
+    log = read_log(source)
+    recorded = log.telemetry()
+    port = free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    err = (tmp_path / "replay.err").open("wb")
+    proc = subprocess.Popen(
+        gcs_command("replay", str(source), "--listen", endpoint, "--paused", "--speed", "2"),
+        cwd=REPO,
+        env=child_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=err,
+    )
+    vehicle = "replay-lg1"
+    bus: BusClient | None = None
+    try:
+        bus = _connect(endpoint, vehicle, proc)
+        info = _replay_query(bus, vehicle, {"action": "info"})
+        assert info["paused"] and info["recorded_vehicle"] == "lg1"
+        assert info["t_start"] == pytest.approx(recorded[0].t, abs=0.1)
+        # Start 6 s before the end, at 2x: 3 s of wall time, then the file ends.
+        _replay_query(bus, vehicle, {"action": "seek", "t": info["t_end"] - 6.0})
+        st = bus.wait_status(lambda s: s.plant == "replay", 5.0)
+        assert st is not None and st.vehicle == vehicle
+        wall0 = time.monotonic()
+        _replay_query(bus, vehicle, {"action": "resume"})
+        done = bus.wait_for(
+            lambda: bus.telemetry and bus.telemetry[-1][1].seq == recorded[-1].seq, 15.0
+        )
+        wall = time.monotonic() - wall0
+        assert done, "the replay did not reach the end"
+        got = [tel for _, tel in bus.snapshot_telemetry()]
+        by_seq = {t.seq: t for t in recorded}
+        assert len(got) > 6 * 120 * 0.9  # ~6 s of samples (a few lost is fine)
+        for tel in got:
+            rec = by_seq[tel.seq]
+            assert tel.vehicle == vehicle
+            assert (tel.stamp_ns, tel.t, tel.state, tel.ref) == (
+                rec.stamp_ns,
+                rec.t,
+                rec.state,
+                rec.ref,
+            )
+        assert [t.stamp_ns for t in got] == sorted(t.stamp_ns for t in got)
+        span = (got[-1].stamp_ns - got[0].stamp_ns) / 1e9
+        assert span == pytest.approx(6.0, abs=0.3)
+        assert wall == pytest.approx(span / 2.0, rel=0.3)  # paced by the recorded stamps
+        # Pause holds still; commands are refused with a reply.
+        info = _replay_query(bus, vehicle, {"action": "pause"})
+        assert info["paused"]
+        reply = bus.command("arm")
+        assert not reply.ok and "replay" in (reply.error or "")
+        bad = bus.query_raw(keys.replay(vehicle), b'{"action": "seek"}')
+        assert isinstance(bad[0], bytes) and b"seek needs t" in bad[0]
+        assert bus.config()["controller"] == "smc"
+    finally:
+        if bus is not None:
+            bus.close()
+        stop_process(proc)
+        err.close()
+    assert proc.returncode == 0, (tmp_path / "replay.err").read_text()
+
+
+def _connect(endpoint: str, vehicle: str, proc: Any) -> BusClient:
+    import socket
+
+    deadline = time.monotonic() + 30.0
+    for _ in range(600):
+        assert proc.poll() is None, "gcs replay exited early"
+        try:
+            with socket.create_connection(("127.0.0.1", int(endpoint.rsplit(":", 1)[1])), 0.5):
+                break
+        except OSError:
+            time.sleep(0.05)
+        if time.monotonic() > deadline:
+            pytest.fail("gcs replay did not listen")
+    bus = BusClient(endpoint, vehicle)
+    bus.wait_alive()
+    return bus
+
+
+def test_replay_once_plays_to_the_end_and_exits(flown: Flown, tmp_path: Path) -> None:
+    source = flown.files[-1]  # about 20 s of flight: 0.4 s at 50x
+    port = free_tcp_port()
+    result = run_gcs(
+        "replay", str(source), "--listen", f"tcp/127.0.0.1:{port}", "--once", "--speed", "50"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "as vehicle replay-lg1" in result.stderr
