@@ -156,11 +156,14 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus"))
+    p.add_argument("what", choices=("core", "loop", "bus", "logs"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
-        "--seconds", type=finite_float, default=None, help="run length: loop 600 (10 min), bus 5"
+        "--seconds",
+        type=finite_float,
+        default=None,
+        help="run length: loop 600 (10 min), bus 5, logs 20 per run (3 rounds x 2 runs)",
     )
     p.add_argument(
         "--rt-priority",
@@ -199,6 +202,12 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         else:
             figures = bench_loop(seconds=seconds, rt_priority=args.rt_priority)
             text = format_loop(figures)
+    elif args.what == "logs":
+        from gcs.bench.logs import bench_logs, format_logs
+
+        seconds = args.seconds or (3.0 if args.quick else 20.0)
+        figures = bench_logs(seconds=seconds, rounds=1 if args.quick else 3)
+        text = format_logs(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 

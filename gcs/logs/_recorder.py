@@ -2,7 +2,9 @@
 
 The loop thread only copies what it has (a few arrays, about 4 µs a tick) into a bounded
 queue; a writer thread wakes every :attr:`FlightRecorder.poll_s`, encodes and writes what
-is queued, and flushes the file at least every :attr:`FlightRecorder.flush_s`. So:
+is queued, and flushes the file at least every :attr:`FlightRecorder.flush_s`. On the real
+clock it writes only in the quiet part of each period (from 2 ms after a tick started to
+2 ms before the next one), so that the loop never waits for the GIL behind it. So:
 
 - a tick never waits for the disk: when the queue is full (a disk slower than 120 Hz of
   samples), samples are dropped and counted, and the recorder raises the fault
@@ -34,6 +36,7 @@ from pathlib import Path
 from typing import IO, Any, Final
 
 import msgspec
+import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -61,7 +64,9 @@ DEFAULT_LOG_DIR_ENV: Final = "GCS_LOG_DIR"
 """Environment variable that overrides the default log folder."""
 
 _UNARMED: Final = ("DISARMED", "ESTOP")  # as Status.armed: a flight ends at either
-_YIELD_EVERY: Final = 16  # records written between two GIL hand-backs to the loop
+_YIELD_EVERY: Final = 4  # records written between two GIL hand-backs to the loop
+_SPLITS: Final = (12, 24, 28, 33)  # estimate | reference | s | command | pose
+_QUIET_MARGIN_NS: Final = 2_000_000  # the writer keeps this far from a tick's start, ns
 
 Opener = Callable[[Path], IO[bytes]]
 
@@ -199,6 +204,7 @@ class FlightRecorder:
         self._closing = threading.Event()
         self._thread: threading.Thread | None = None
         self._file: _LogFile | None = None
+        self._period_ns = 0  # the loop's period on the real clock (0: write at any time)
 
     # ---- wiring ----------------------------------------------------------------------
     def attach(self, node: Any) -> None:
@@ -210,6 +216,9 @@ class FlightRecorder:
         self._node = node
         self._vehicle = node.vehicle
         self._armed = node.flight.state.value not in _UNARMED
+        period = round(node.dt * 1e9)
+        real = node.config.clock == "real" and period > 2 * _QUIET_MARGIN_NS + 1_000_000
+        self._period_ns = period if real else 0
         node.on_tick.append(self._on_tick)
         node.on_event.append(self._on_event)
         node.on_status.append(self._on_status)
@@ -278,26 +287,30 @@ class FlightRecorder:
             self._put(("event", event, old), droppable=False)
 
     def _on_tick(self, node: Any) -> None:
-        self._report(node)
-        armed = node.flight.state.value not in _UNARMED
+        if self.failed is not None or self.dropped:
+            self._report(node)
+        state = node.flight.state.value
+        armed = state not in _UNARMED
         if armed and not self._armed:
             self._put(("open", "flight", self._meta_config()), droppable=False)
         # A tick's events go with its sample, in the order they happened, so a reader sees
         # a command take effect at the sample it did.
-        self._drain_events()
+        if self._events:
+            self._drain_events()
+        # One copy of everything (a numpy call costs microseconds on a cold cache, between
+        # ticks that sleep); the writer thread takes it apart.
+        arrays = np.concatenate(
+            (node.estimate, node.reference, node.diag[0:4], node.command, node.last_pose)
+        )
         self._put(
             (
                 "tick",
                 node.k,
                 node.t,
                 node.stamp_ns,
-                node.estimate.copy(),
-                node.reference.copy(),
-                node.diag[0:4].copy(),
-                node.command.copy(),
-                node.flight.state.value,
+                arrays,
+                state,
                 node.gains_rev,
-                node.last_pose.copy(),
                 node.last_pose_valid,
             ),
             droppable=True,
@@ -338,16 +351,30 @@ class FlightRecorder:
                 if closing:
                     return
 
+    def _wait_quiet(self) -> None:
+        """Sleeps until the quiet part of the loop's period (real clock only)."""
+        period = self._period_ns
+        if not period or self._closing.is_set():
+            return
+        since = time.time_ns() - self._node.stamp_ns
+        if not 0 <= since < 2 * period:
+            return  # the loop is not running (or is far behind): nothing to keep clear of
+        phase = since % period
+        if phase < _QUIET_MARGIN_NS:
+            time.sleep((_QUIET_MARGIN_NS - phase) / 1e9)
+        elif phase > period - _QUIET_MARGIN_NS:
+            time.sleep((period - phase + _QUIET_MARGIN_NS) / 1e9)
+
     def _write_queued(self) -> None:
         n = 0
         while self._queue:
+            if n % _YIELD_EVERY == 0:
+                self._wait_quiet()
             item = self._queue.popleft()
             if self.failed is not None:
                 continue
             self._write(item)
             n += 1
-            if n % _YIELD_EVERY == 0:
-                time.sleep(0)  # hand the GIL back: the loop may be waiting for it
 
     def _fail(self, exc: OSError) -> None:
         where = self._file.path if self._file is not None else self.folder
@@ -369,7 +396,8 @@ class FlightRecorder:
         if f is None:
             return
         if kind == "tick":
-            _, k, t, stamp, est, ref, s, cmd, state, rev, pose, valid = item
+            _, k, t, stamp, arrays, state, rev, valid = item
+            est, ref, s, cmd, pose = np.split(arrays, _SPLITS)
             f.write(
                 TELEMETRY,
                 stamp,
