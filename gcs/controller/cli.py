@@ -177,24 +177,30 @@ def main(argv: Sequence[str]) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
-    recorder = None
+    recorders: list[Any] = []
     try:
         if session is not None:
             _refuse_duplicate(session, config.vehicle_id, wait=bool(args.connect or args.zenoh))
         node = ControllerNode(config, session=session)
-        recorder = _start_recorder(node, args)
         freeze_startup_objects()
         if args.scenario:
-            return _fly_scenario(node, args, stop)
+            return _fly_scenario(node, args, stop, recorders)
+        recorders.append(_start_recorder(node, args))
         if session is not None and not args.json:
             where = ", ".join(args.listen or args.connect or [DEFAULT_ENDPOINT])
             print(f"gcs controller: vehicle {config.vehicle_id} on {where}", file=sys.stderr)
+            if recorders[0] is not None:
+                print(
+                    f"gcs controller: recording flight logs in {recorders[0].folder}",
+                    file=sys.stderr,
+                )
         ticks = None if args.duration is None else round(args.duration * config.rate_hz)
         node.run(ticks=ticks, stop=stop)
         return 0
     finally:
-        if recorder is not None:
-            recorder.close()
+        for recorder in recorders:
+            if recorder is not None:
+                recorder.close()
         if node is not None:
             node.close()
         if session is not None:
@@ -220,18 +226,17 @@ def _start_recorder(node: Any, args: Any) -> Any:
         raise UsageError(f"--log-dir {str(folder)!r}: not a folder")
     recorder = FlightRecorder(folder)
     recorder.attach(node)
-    if not args.json:
-        print(f"gcs controller: recording flight logs in {folder}", file=sys.stderr)
     return recorder
 
 
-def _fly_scenario(node: Any, args: Any, stop: threading.Event) -> int:
+def _fly_scenario(node: Any, args: Any, stop: threading.Event, recorders: list[Any]) -> int:
     from gcs.controller.scenario import fly_scenario
     from gcs.sim.report import summary_table
     from gcs.sim.scenarios import build_trajectory
 
     trajectory = build_trajectory(args.scenario, trajectory_args(args))
     check_feasible(trajectory, node.settings.options.tilt_max_deg, force=args.force)
+    recorders.append(_start_recorder(node, args))  # a refused scenario leaves no file
     result = fly_scenario(node, args.scenario, trajectory, duration=args.duration, stop=stop)
     summary = result.summary()
     summary["settings"] = result.scenario.settings()

@@ -109,3 +109,18 @@ def test_logs_cli_bad_input_is_one_line_exit_2(
     captured = capsys.readouterr()
     assert captured.err.startswith("gcs: warning: ") and "ends early" in captured.err
     assert "telemetry samples" in captured.out
+
+
+def test_controller_log_dir_that_is_a_file_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a_file = tmp_path / "taken"
+    a_file.write_text("x")
+    argv = ["controller", "--vehicle", "ld1", "--no-bus", "--clock", "sim", "--duration", "0.1"]
+    assert main([*argv, "--log-dir", str(a_file)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gcs: error: --log-dir") and err.count("\n") == 1, err
+    assert main([*argv, "--log-dir", str(tmp_path / "logs")]) == 0
+    assert len(list((tmp_path / "logs").glob("ld1-*-session.mcap"))) == 1
+    assert main([*argv, "--no-log", "--log-dir", str(tmp_path / "none")]) == 0
+    assert not (tmp_path / "none").exists()
