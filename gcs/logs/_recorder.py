@@ -1,7 +1,8 @@
 """The flight recorder: MCAP files written on a thread of their own, fed by the loop.
 
-The loop thread only copies what it has (a few arrays, about 4 µs a tick) into a bounded
-queue; a writer thread wakes every :attr:`FlightRecorder.poll_s`, encodes and writes what
+The loop thread only copies what it has (one array of the tick's vectors and a few
+numbers; 3 µs on a warm cache, about 15 µs between sleeping ticks) into a bounded queue; a
+writer thread wakes every :attr:`FlightRecorder.poll_s`, encodes and writes what
 is queued, and flushes the file at least every :attr:`FlightRecorder.flush_s`. On the real
 clock it writes only in the quiet part of each period (from 2 ms after a tick started to
 2 ms before the next one), so that the loop never waits for the GIL behind it. So:
@@ -11,11 +12,12 @@ clock it writes only in the quiet part of each period (from 2 ms after a tick st
   ``log_dropping`` once through the node;
 - a write that fails (a full disk) stops the recording and raises the fault
   ``log_failed``; the loop goes on;
-- a process killed with SIGKILL leaves a file whose records up to the last flush are
-  whole: the records are written unchunked, in order, so a reader that scans them
-  (:func:`gcs.logs.read_log`) recovers everything but the last ``flush_s + poll_s`` (at
-  most 0.6 s by default). Only the summary section (the index written on close) is
-  missing.
+- a process killed with SIGKILL leaves a file whose chunks up to the last flush are
+  whole: records go into small zstd chunks of about 0.25 s of samples each, and a reader
+  that scans the file (:func:`gcs.logs.read_log`) recovers every whole chunk. What is lost
+  is the open chunk and what came after the last flush: 0.25 s + ``flush_s`` + ``poll_s``
+  at most (0.4 s by default; measured 0.2 to 0.5 s). Only the summary section (the index
+  written on close) is missing.
 
 One file per flight (from arming to disarming, or to an emergency stop) and a session
 file for the time between; see ``docs/logs.md``.
@@ -65,6 +67,8 @@ DEFAULT_LOG_DIR_ENV: Final = "GCS_LOG_DIR"
 
 _UNARMED: Final = ("DISARMED", "ESTOP")  # as Status.armed: a flight ends at either
 _YIELD_EVERY: Final = 4  # records written between two GIL hand-backs to the loop
+_CHUNK_S: Final = 0.25  # samples per chunk, s of flight (what a SIGKILL may cost at most)
+_TICK_BYTES: Final = 650  # a tick's telemetry and mocap records, uncompressed, bytes
 _SPLITS: Final = (12, 24, 28, 33)  # estimate | reference | s | command | pose
 _QUIET_MARGIN_NS: Final = 2_000_000  # the writer keeps this far from a tick's start, ns
 
@@ -100,18 +104,20 @@ def _fallback(obj: Any) -> Any:
 class _LogFile:
     """One open MCAP file (writer thread only)."""
 
-    def __init__(self, path: Path, stream: IO[bytes], meta: dict[str, str]) -> None:
+    def __init__(
+        self, path: Path, stream: IO[bytes], meta: dict[str, str], *, chunk_bytes: int
+    ) -> None:
         self.path = path
         self.stream = stream
-        # Unchunked and uncompressed: each record reaches the file as it is written, so a
-        # killed process leaves whole records up to the last flush (a chunk would be lost
-        # whole). The summary (schemas, channels, statistics, metadata index) comes on
-        # close.
+        # Small zstd chunks: one closes every ~0.25 s of samples, so a killed process loses
+        # at most the open chunk and the unflushed tail (< 1 s together), while the file
+        # is ~3.5x smaller than unchunked JSON and indexed for seeking tools. The summary
+        # (schemas, channels, chunk and metadata indexes, statistics) comes on close.
         self.writer = Writer(
             stream,
-            use_chunking=False,
-            compression=CompressionType.NONE,
-            index_types=IndexType.METADATA,
+            chunk_size=chunk_bytes,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.ALL,
         )
         self.writer.start(profile="", library=f"smc-gcs (format {LOG_FORMAT})")
         self.channels: dict[str, int] = {}
@@ -174,7 +180,7 @@ class FlightRecorder:
         *,
         capacity: int = 600,
         poll_s: float = 0.05,
-        flush_s: float = 0.5,
+        flush_s: float = 0.1,
         opener: Opener = _exclusive,
     ) -> None:
         if capacity < 1:
@@ -205,6 +211,7 @@ class FlightRecorder:
         self._thread: threading.Thread | None = None
         self._file: _LogFile | None = None
         self._period_ns = 0  # the loop's period on the real clock (0: write at any time)
+        self._chunk_bytes = 20_000
 
     # ---- wiring ----------------------------------------------------------------------
     def attach(self, node: Any) -> None:
@@ -219,6 +226,7 @@ class FlightRecorder:
         period = round(node.dt * 1e9)
         real = node.config.clock == "real" and period > 2 * _QUIET_MARGIN_NS + 1_000_000
         self._period_ns = period if real else 0
+        self._chunk_bytes = max(2048, round(_CHUNK_S * _TICK_BYTES / node.dt))
         node.on_tick.append(self._on_tick)
         node.on_event.append(self._on_event)
         node.on_status.append(self._on_status)
@@ -468,7 +476,7 @@ class FlightRecorder:
         }
         self.files.append(path)
         try:
-            self._file = _LogFile(path, stream, meta)
+            self._file = _LogFile(path, stream, meta, chunk_bytes=self._chunk_bytes)
         except BaseException:
             stream.close()
             raise

@@ -118,7 +118,14 @@ def _inline(node: Any, defs: dict[str, Any]) -> Any:
         ref = node.get("$ref")
         if isinstance(ref, str) and ref.startswith("#/$defs/"):
             return _inline(defs[ref.removeprefix("#/$defs/")], defs)
-        return {k: _inline(v, defs) for k, v in node.items()}
+        out = {k: _inline(v, defs) for k, v in node.items()}
+        prefix = out.get("prefixItems")
+        if isinstance(prefix, list) and prefix and all(p == prefix[0] for p in prefix):
+            # A fixed-length array of one type (a Vec3): as plain "items", which every
+            # JSON-schema reader (Foxglove's among them) knows; the same constraint.
+            del out["prefixItems"]
+            out["items"] = prefix[0]
+        return out
     if isinstance(node, list):
         return [_inline(v, defs) for v in node]
     return node
