@@ -19,6 +19,7 @@ from gcs.bus.messages import LoopMsg as LoopMsg
 from gcs.bus.messages import PlantRequest as PlantRequest
 from gcs.bus.messages import Pose as Pose
 from gcs.bus.messages import RefMsg as RefMsg
+from gcs.bus.messages import ReplayRequest as ReplayRequest
 from gcs.bus.messages import Reply as Reply
 from gcs.bus.messages import RmseMsg as RmseMsg
 from gcs.bus.messages import SimpleRequest as SimpleRequest
@@ -33,6 +34,7 @@ from gcs.bus.messages import bench_encode as bench_encode
 from gcs.bus.messages import decode_event as decode_event
 from gcs.bus.messages import decode_heartbeat as decode_heartbeat
 from gcs.bus.messages import decode_pose as decode_pose
+from gcs.bus.messages import decode_replay_request as decode_replay_request
 from gcs.bus.messages import decode_reply as decode_reply
 from gcs.bus.messages import decode_request as decode_request
 from gcs.bus.messages import decode_status as decode_status

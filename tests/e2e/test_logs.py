@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import pytest
 
 from gcs.bus import keys
@@ -140,6 +141,9 @@ def test_sigkill_mid_flight_leaves_a_readable_file(tmp_path: Path) -> None:
     assert killed_ns - tel[-1].stamp_ns < 1_000_000_000  # lacks at most the last second
     assert last_seen.seq - tel[-1].seq < 120
     assert [t.seq for t in tel] == sorted({t.seq for t in tel})  # whole, in order
+    validators = {t: jsonschema.Draft202012Validator(s) for t, s in log.schemas.items()}
+    for m in log.messages:  # the killed file's messages still fit their schemas
+        validators[m.topic].validate(json.loads(m.data))
     result = run_gcs("logs", "summary", str(flight[0]))
     assert result.returncode == 0, result.stderr
     assert "gcs: warning:" in result.stderr and "Traceback" not in result.stderr
@@ -248,3 +252,51 @@ def test_replay_once_plays_to_the_end_and_exits(flown: Flown, tmp_path: Path) ->
     )
     assert result.returncode == 0, result.stderr
     assert "as vehicle replay-lg1" in result.stderr
+
+
+@pytest.fixture
+def tiny_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 64 kB tmpfs (needs root and a kernel that lets this container mount)."""
+    import subprocess
+
+    where = tmp_path / "tiny"
+    where.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)],
+        capture_output=True,
+        check=False,
+        timeout=10,
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True, check=False, timeout=10)
+
+
+def test_a_full_disk_raises_a_fault_and_the_flight_goes_on(tiny_disk: Path, tmp_path: Path) -> None:
+    proc = ControllerProcess("full1", "--log-dir", str(tiny_disk), log_dir=tmp_path)
+    bus: BusClient | None = None
+    try:
+        proc.wait_listening()
+        bus = BusClient(proc.endpoint, "full1")
+        bus.wait_alive()
+        fly_to_hover(bus)  # the 64 kB fill within a few seconds of 120 Hz records
+        st = bus.wait_status(lambda s: "log_failed" in s.faults, 20.0)
+        assert st is not None, "no log_failed fault"
+        faults = [e for e in bus.snapshot_events() if e.kind == "fault" and e.name == "log_failed"]
+        assert faults and "No space left on device" in faults[0].detail
+        n0 = len(bus.snapshot_telemetry())
+        time.sleep(1.0)
+        assert len(bus.snapshot_telemetry()) - n0 > 100  # the loop goes on at 120 Hz
+        assert bus.ok("land").ok
+        bus.wait_state("DISARMED", 20.0)
+        assert proc.alive()
+    finally:
+        if bus is not None:
+            bus.close()
+        proc.stop()
+    assert proc.proc.returncode == 0, proc.stderr()[-2000:]
+    files = sorted(tiny_disk.glob("*.mcap"))
+    assert files and read_log(files[-1]).messages  # what fitted is readable
