@@ -157,7 +157,8 @@ def format_logs(f: dict[str, Any]) -> str:
             f"  time in tick p50    {f['added_tick_p50_ms'] * 1e3:+.1f} µs",
             f"  period jitter p99   {f['added_jitter_p99_ms'] * 1e3:+.1f} µs",
             f"  recorder in a tick  p50 {f['recorder_hook_p50_us']:.1f} µs  "
-            f"p99 {f['recorder_hook_p99_us']:.1f} µs",
+            f"p99 {f['recorder_hook_p99_us']:.1f} µs   (its own time on the loop thread, "
+            "measured in place: the direct part of what it adds)",
             f"  dropped             {f['dropped']}   overruns {f['overruns']['without']} → "
             f"{f['overruns']['with']}",
             f"  file size           {f['mb_per_minute']:.2f} MB per minute of flight",

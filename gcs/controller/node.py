@@ -244,6 +244,9 @@ class ControllerNode:
         # as it is built (loop thread), and the raw mocap of the last tick.
         self.on_event: list[Any] = []
         self.on_status: list[Any] = []
+        # A plant that talks to a real vehicle calls these with (name, fields, stamp_ns)
+        # for each message it receives (MAVLink), from its own thread.
+        self.on_vehicle_message: list[Any] = []
         self.stamp_ns = 0  # wall clock at the start of the current tick (telemetry's stamp)
         self.last_pose: FloatArray = np.zeros(len(POSE_COLUMNS))
         self.last_pose_valid = False

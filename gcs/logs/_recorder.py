@@ -230,6 +230,7 @@ class FlightRecorder:
         node.on_tick.append(self._on_tick)
         node.on_event.append(self._on_event)
         node.on_status.append(self._on_status)
+        node.on_vehicle_message.append(self.record_vehicle_message)
         self._queue.append(("open", "flight" if self._armed else "session", self._meta_config()))
         self._thread = threading.Thread(
             target=self._run, name=f"gcs-log-{self._vehicle}", daemon=True
@@ -244,6 +245,7 @@ class FlightRecorder:
                 (node.on_tick, self._on_tick),
                 (node.on_event, self._on_event),
                 (node.on_status, self._on_status),
+                (node.on_vehicle_message, self.record_vehicle_message),
             ):
                 if fn in hooks:
                     hooks.remove(fn)
@@ -257,7 +259,9 @@ class FlightRecorder:
     ) -> None:
         """Records one message of the vehicle (MAVLink) on ``/vehicle/NAME``.
 
-        Thread-safe and never blocks; dropped and counted when the queue is full.
+        Thread-safe and never blocks; dropped and counted when the queue is full. An
+        attached recorder is one of the node's ``on_vehicle_message`` observers, so a
+        plant calls ``for f in node.on_vehicle_message: f(name, fields, stamp_ns)``.
 
         Args:
             name: Message name, e.g. ``"ATTITUDE"`` (letters, digits, ``_``).

@@ -181,7 +181,8 @@ def test_vehicle_messages_get_a_channel_each(tmp_path: Path) -> None:
     run = Running(tmp_path)
     try:
         fly_for(run.node, 0.5)
-        run.recorder.record_vehicle_message("ATTITUDE", {"roll": 0.1, "time_boot_ms": 5})
+        for observer in run.node.on_vehicle_message:  # as a MAVLink plant calls it
+            observer("ATTITUDE", {"roll": 0.1, "time_boot_ms": 5}, None)
         run.recorder.record_vehicle_message("HEARTBEAT", {"type": 2, "raw": b"\x01\x02"})
         fly_for(run.node, 0.5)
     finally:
