@@ -189,10 +189,20 @@ def test_replay_drives_a_subscriber_with_the_recorded_stamps(flown: Flown, tmp_p
         assert st is not None and st.vehicle == vehicle
         wall0 = time.monotonic()
         _replay_query(bus, vehicle, {"action": "resume"})
+        time.sleep(1.0)
+        paused = _replay_query(bus, vehicle, {"action": "pause"})
+        wall = time.monotonic() - wall0
+        assert paused["paused"] and not paused["at_end"]
+        n_paused = len(bus.snapshot_telemetry())
+        time.sleep(0.6)
+        assert len(bus.snapshot_telemetry()) - n_paused <= 2  # pause holds still
+        assert bus.next_status(2.0).plant == "replay"  # and the vehicle stays visible
+        wall0 = time.monotonic()
+        _replay_query(bus, vehicle, {"action": "resume"})
         done = bus.wait_for(
             lambda: bus.telemetry and bus.telemetry[-1][1].seq == recorded[-1].seq, 15.0
         )
-        wall = time.monotonic() - wall0
+        wall += time.monotonic() - wall0
         assert done, "the replay did not reach the end"
         got = [tel for _, tel in bus.snapshot_telemetry()]
         by_seq = {t.seq: t for t in recorded}
