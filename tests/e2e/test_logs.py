@@ -148,6 +148,10 @@ def test_sigkill_mid_flight_leaves_a_readable_file(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     assert "gcs: warning:" in result.stderr and "Traceback" not in result.stderr
     assert "HOVER" not in result.stderr
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    result = run_gcs("replay", str(flight[0]), "--listen", endpoint, "--once", "--speed", "50")
+    assert result.returncode == 0, result.stderr
+    assert "gcs: warning:" in result.stderr and "Traceback" not in result.stderr
 
 
 def _replay_query(bus: BusClient, vehicle: str, body: dict[str, Any]) -> dict[str, Any]:
