@@ -170,7 +170,7 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         type=whole(1, 99),
         default=None,
         metavar="N",
-        help="loop: run under SCHED_FIFO at priority N",
+        help="loop, logs: run the loop under SCHED_FIFO at priority N",
     )
     p.add_argument(
         "--compare",
@@ -206,7 +206,9 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         from gcs.bench.logs import bench_logs, format_logs
 
         seconds = args.seconds or (3.0 if args.quick else 20.0)
-        figures = bench_logs(seconds=seconds, rounds=1 if args.quick else 3)
+        figures = bench_logs(
+            seconds=seconds, rounds=1 if args.quick else 3, rt_priority=args.rt_priority
+        )
         text = format_logs(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus

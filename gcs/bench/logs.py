@@ -22,14 +22,21 @@ from typing import Any
 __all__ = ["bench_logs", "format_logs"]
 
 
-def _run(seconds: float, folder: Path | None, session: Any) -> dict[str, Any]:
+def _run(
+    seconds: float, folder: Path | None, session: Any, rt_priority: int | None
+) -> dict[str, Any]:
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.core.trajectories import Circle
     from gcs.logs import FlightRecorder
 
     ticks = round(seconds * 120.0)
     node = ControllerNode(
-        NodeConfig(vehicle_id="benchlog", clock="real", loop_stats_window=max(ticks, 10)),
+        NodeConfig(
+            vehicle_id="benchlog",
+            clock="real",
+            loop_stats_window=max(ticks, 10),
+            rt_priority=rt_priority,
+        ),
         session=session,
     )
     circle = Circle(laps=int(seconds // 10) + 2)
@@ -78,8 +85,16 @@ def _run(seconds: float, folder: Path | None, session: Any) -> dict[str, Any]:
     return out
 
 
-def bench_logs(*, seconds: float = 20.0, rounds: int = 3) -> dict[str, Any]:
+def bench_logs(
+    *, seconds: float = 20.0, rounds: int = 3, rt_priority: int | None = None
+) -> dict[str, Any]:
     """Runs ``rounds`` pairs of ``seconds``-long flights, with and without recording.
+
+    Args:
+        seconds: Length of each flight, s.
+        rounds: Pairs of flights (the order alternates).
+        rt_priority: Run the loop under SCHED_FIFO at this priority (the writer thread
+            stays on the normal scheduler), or None.
 
     Returns:
         Medians of the differences and of each side, file size per minute of flight.
@@ -102,7 +117,7 @@ def bench_logs(*, seconds: float = 20.0, rounds: int = 3) -> dict[str, Any]:
             order = (False, True) if r % 2 == 0 else (True, False)
             for record in order:
                 sub = folder / f"round{r}" if record else None
-                (recorded if record else plain).append(_run(seconds, sub, session))
+                (recorded if record else plain).append(_run(seconds, sub, session, rt_priority))
     finally:
         session.close()
         shutil.rmtree(folder, ignore_errors=True)
@@ -119,6 +134,7 @@ def bench_logs(*, seconds: float = 20.0, rounds: int = 3) -> dict[str, Any]:
     return {
         "seconds": seconds,
         "rounds": rounds,
+        "rt_priority": rt_priority,
         "added_cpu_pct_of_one_core": 100.0 * diff("cpu_share"),
         "added_tick_p99_ms": diff("tick_p99_ms"),
         "added_tick_p50_ms": diff("tick_p50_ms"),
@@ -148,8 +164,13 @@ def format_logs(f: dict[str, Any]) -> str:
     return "\n".join(
         [
             f"flight recording at 120 Hz, real clock, {f['rounds']} rounds x 2 x "
-            f"{f['seconds']:g} s "
-            "(medians of with − without):",
+            f"{f['seconds']:g} s, "
+            + (
+                f"loop under SCHED_FIFO {f['rt_priority']}"
+                if f["rt_priority"]
+                else "normal scheduler"
+            )
+            + " (medians of with − without):",
             f"  CPU                 +{f['added_cpu_pct_of_one_core']:.2f} % of one core"
             f"   ({100 * wo['cpu_share']:.1f} → {100 * w['cpu_share']:.1f} %; target ≤ 5)",
             f"  time in tick p99    {f['added_tick_p99_ms'] * 1e3:+.1f} µs"

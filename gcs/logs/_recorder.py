@@ -167,8 +167,9 @@ class FlightRecorder:
 
     Args:
         folder: Where the files go (created if missing).
-        capacity: Most queued ticks' worth of records (one tick is a telemetry and a mocap
-            record); beyond it samples are dropped and counted. 600 holds 5 s at 120 Hz.
+        capacity: Most queued ticks (each becomes a telemetry and a mocap record) and
+            vehicle messages; beyond it they are dropped and counted. 600 holds 5 s of
+            ticks at 120 Hz.
         poll_s: How often the writer thread wakes, s.
         flush_s: Longest time between two flushes of the file, s.
         opener: Opens a new file for writing (tests inject failing files here).
@@ -276,8 +277,9 @@ class FlightRecorder:
     def _put(self, item: tuple[Any, ...], *, droppable: bool) -> None:
         if self.failed is not None or self._closing.is_set():
             return
-        # Status, events and file boundaries may use twice the room that samples may.
-        room = self.capacity * (2 if droppable else 4)
+        # A tick is one queued item. Status, events and file boundaries may use twice the
+        # room that samples may: they are few, and worth more.
+        room = self.capacity * (1 if droppable else 2)
         if len(self._queue) >= room:
             self.dropped += 1
             return
