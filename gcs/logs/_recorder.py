@@ -212,6 +212,7 @@ class FlightRecorder:
         self._thread: threading.Thread | None = None
         self._file: _LogFile | None = None
         self._period_ns = 0  # the loop's period on the real clock (0: write at any time)
+        self._lossless = False  # sim clock: the loop waits for the writer instead of dropping
         self._chunk_bytes = 20_000
 
     # ---- wiring ----------------------------------------------------------------------
@@ -227,6 +228,7 @@ class FlightRecorder:
         period = round(node.dt * 1e9)
         real = node.config.clock == "real" and period > 2 * _QUIET_MARGIN_NS + 1_000_000
         self._period_ns = period if real else 0
+        self._lossless = node.config.clock == "sim"
         self._chunk_bytes = max(2048, round(_CHUNK_S * _TICK_BYTES / node.dt))
         node.on_tick.append(self._on_tick)
         node.on_event.append(self._on_event)
@@ -285,6 +287,17 @@ class FlightRecorder:
             return
         self._queue.append(item)
 
+    def _wait_for_room(self) -> None:
+        """On the sim clock nothing is real time: the loop (which would run ahead of any
+        disk) waits for room in the queue, for up to 10 s, instead of dropping."""
+        for _ in range(10_000):
+            if len(self._queue) < self.capacity or self.failed or not self._writer_alive():
+                return
+            time.sleep(0.001)
+
+    def _writer_alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
     def _on_event(self, event: Event) -> None:
         old = None
         if event.kind == "command" and event.name == "gains" and not event.ok:
@@ -316,6 +329,8 @@ class FlightRecorder:
         arrays = np.concatenate(
             (node.estimate, node.reference, node.diag[0:4], node.command, node.last_pose)
         )
+        if self._lossless:
+            self._wait_for_room()
         self._put(
             (
                 "tick",

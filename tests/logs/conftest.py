@@ -44,8 +44,9 @@ def wait_state(n: ControllerNode, state: str, seconds: float = 60.0) -> None:
 class Running:
     """A sim-clock node with a recorder, its loop on a thread."""
 
-    def __init__(self, folder: Path, **recorder: Any) -> None:
-        self.node = ControllerNode(NodeConfig(vehicle_id="rec1", clock="sim"))
+    def __init__(self, folder: Path, *, clock: str = "sim", **recorder: Any) -> None:
+        config = NodeConfig(vehicle_id="rec1", clock=clock)  # type: ignore[arg-type]
+        self.node = ControllerNode(config)
         self.recorder = FlightRecorder(folder, **recorder)
         self.recorder.attach(self.node)
         self.stop = threading.Event()

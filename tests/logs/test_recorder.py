@@ -152,29 +152,54 @@ def test_a_full_disk_stops_recording_with_a_fault_not_the_loop(tmp_path: Path) -
 
 
 class _SlowFile(io.BufferedWriter):
+    """A disk that takes ``delay`` s for every write."""
+
+    delay = 0.3
+
     def write(self, data: Any) -> int:
-        time.sleep(0.002)  # a disk far slower than the records come
+        time.sleep(self.delay)
         return super().write(data)
 
 
-def test_a_slow_disk_drops_and_counts_and_says_so(tmp_path: Path) -> None:
+def test_a_slow_disk_drops_and_counts_and_says_so_on_the_real_clock(tmp_path: Path) -> None:
     def opener(path: Path) -> IO[bytes]:
         return _SlowFile(io.FileIO(path, "w"))
 
-    run = Running(tmp_path, opener=opener, capacity=50)
+    run = Running(tmp_path, clock="real", opener=opener, capacity=30)
     try:
         n = run.node
-        fly_for(n, 30.0)  # the sim clock: 3600 ticks in well under a second of wall time
-        assert run.recorder.dropped > 0
-        fly_for(n, 0.1)
-        assert "log_dropping" in n.faults
+        wall0, k0 = time.monotonic(), n.k
+        for _ in range(100):  # 0.25 s chunks that take 0.3 s each: the queue fills
+            if "log_dropping" in n.faults:
+                break
+            time.sleep(0.1)
+        assert run.recorder.dropped > 0 and "log_dropping" in n.faults
+        time.sleep(0.5)
+        rate = (n.k - k0) / (time.monotonic() - wall0)
+        assert rate > 100.0  # the loop kept its 120 Hz: it never waited for the disk
     finally:
+        _SlowFile.delay = 0.0  # let the close finish quickly
         run.close()
+        _SlowFile.delay = 0.3
     log = read_log(run.recorder.files[0])
     assert log.complete
     assert int(log.end["dropped_so_far"]) > 0  # type: ignore[index]
     tel = log.telemetry()
     assert 0 < len(tel) < run.node.k  # some were written, some dropped
+
+
+def test_on_the_sim_clock_a_slow_disk_slows_the_loop_instead(tmp_path: Path) -> None:
+    class Slow(_SlowFile):
+        delay = 0.005
+
+    run = Running(tmp_path, opener=lambda path: Slow(io.FileIO(path, "w")), capacity=30)
+    try:
+        fly_for(run.node, 10.0)
+    finally:
+        run.close()
+    assert run.recorder.dropped == 0
+    tel = read_log(run.recorder.files[0]).telemetry()
+    assert [t.seq for t in tel] == list(range(run.node.k + 1))
 
 
 def test_vehicle_messages_get_a_channel_each(tmp_path: Path) -> None:
