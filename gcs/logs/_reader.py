@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import struct
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
@@ -147,7 +146,8 @@ _DECODERS: dict[str, Callable[[bytes], Any]] = {
 
 
 def _records(stream: Any) -> Iterator[Any]:
-    reader = StreamReader(stream, record_size_limit=_RECORD_LIMIT)
+    # CRCs on: a damaged chunk stops the scan there instead of handing out garbage.
+    reader = StreamReader(stream, validate_crcs=True, record_size_limit=_RECORD_LIMIT)
     yield from reader.records
 
 
@@ -207,10 +207,13 @@ def _scan(path: Path, f: Any) -> FlightLog:
                     end = dict(record.metadata)
             elif isinstance(record, Footer):
                 complete = True
-    except McapError as exc:
-        broke = "end" if type(exc).__name__ == "EndOfFile" else str(exc).splitlines()[0]
-    except (struct.error, UnicodeDecodeError, ValueError, MemoryError) as exc:
-        broke = f"damaged record ({type(exc).__name__})"
+    except Exception as exc:  # whatever a damaged file makes the parser raise: one line
+        if _at_end(f):
+            broke = "end"  # a record cut short, whichever field the cut fell in
+        elif isinstance(exc, McapError):
+            broke = str(exc).splitlines()[0]
+        else:
+            broke = f"damaged record ({type(exc).__name__})"
     if complete and broke is not None:
         complete, broke = False, "end"  # the footer is there, the closing magic is not
     if meta is None:
@@ -244,6 +247,15 @@ def _scan(path: Path, f: Any) -> FlightLog:
     elif log.bad:
         log.warning = f"{path}: {log.bad} messages did not match their schema and were skipped"
     return log
+
+
+def _at_end(f: Any) -> bool:
+    try:
+        here = f.tell()
+        f.seek(0, 2)
+        return bool(here >= f.tell())
+    except OSError:
+        return False
 
 
 def _count_bad(messages: list[LogMessage]) -> int:

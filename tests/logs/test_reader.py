@@ -22,7 +22,8 @@ def test_a_file_cut_anywhere_reads_its_whole_records_or_fails_in_one_line(
     full = read_log(files[1])
     n_full = len(full.messages)
     cuts = sorted({8, 9, 30, 200, 2_000, 50_000, len(data) // 3, len(data) // 2, len(data) - 9})
-    cuts += [len(data) - 1, *range(100_001, 100_400, 37)]  # through records' middles
+    # Through records' middles and their headers (each field of a chunk's header).
+    cuts += [len(data) - 1, *range(100_001, 100_400, 37), *range(60_000, 61_500, 3)]
     last_count = -1
     for cut in sorted(cuts):
         path = tmp_path / f"cut{cut}.mcap"
@@ -34,7 +35,7 @@ def test_a_file_cut_anywhere_reads_its_whole_records_or_fails_in_one_line(
             assert cut < 5_000, f"cut at {cut}: {exc}"  # only before the metadata
             continue
         assert not log.complete
-        assert log.warning is not None and "ends" in log.warning
+        assert log.warning is not None and "ends early" in log.warning, log.warning
         assert log.bad == 0  # a partial record is never handed out
         assert log.messages == full.messages[: len(log.messages)]
         assert len(log.messages) >= last_count
@@ -71,3 +72,26 @@ def test_an_mcap_file_from_elsewhere_is_not_a_flight_log(tmp_path: Path) -> None
     path.write_bytes(buf.getvalue())
     with pytest.raises(LogError, match="not a gcs flight log"):
         read_log(path)
+
+
+def test_a_damaged_file_is_read_up_to_the_damage_never_a_traceback(
+    recorded: tuple[Running, list[Path]], tmp_path: Path
+) -> None:
+    _, files = recorded
+    data = files[1].read_bytes()
+    full = read_log(files[1])
+    for offset in range(30_000, len(data) - 100, len(data) // 40):
+        damaged = bytearray(data)
+        damaged[offset : offset + 16] = b"\xff" * 16  # garbage over a record
+        path = tmp_path / f"damaged{offset}.mcap"
+        path.write_bytes(bytes(damaged))
+        try:
+            log = read_log(path)
+        except LogError as exc:
+            assert "\n" not in str(exc)
+            continue
+        if log.warning is None:  # the garbage fell in an index the scan does not need
+            assert log.messages == full.messages
+            continue
+        assert not log.complete
+        assert log.messages == full.messages[: len(log.messages)]  # up to the damage
