@@ -16,7 +16,7 @@ clock it writes only in the quiet part of each period (from 2 ms after a tick st
   whole: records go into small zstd chunks of about 0.25 s of samples each, and a reader
   that scans the file (:func:`gcs.logs.read_log`) recovers every whole chunk. What is lost
   is the open chunk and what came after the last flush: 0.25 s + ``flush_s`` + ``poll_s``
-  at most (0.4 s by default; measured 0.2 to 0.5 s). Only the summary section (the index
+  at most (0.4 s by default; measured 0.08 to 0.17 s). Only the summary section (the index
   written on close) is missing.
 
 One file per flight (from arming to disarming, or to an emergency stop) and a session
