@@ -156,18 +156,21 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus", "ui"))
+    p.add_argument("what", choices=("core", "loop", "bus", "logs", "ui"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
-        "--seconds", type=finite_float, default=None, help="run length: loop 600 (10 min), bus 5"
+        "--seconds",
+        type=finite_float,
+        default=None,
+        help="run length: loop 600 (10 min), bus 5, logs 20 per run (3 rounds x 2 runs)",
     )
     p.add_argument(
         "--rt-priority",
         type=whole(1, 99),
         default=None,
         metavar="N",
-        help="loop: run under SCHED_FIFO at priority N",
+        help="loop, logs: run the loop under SCHED_FIFO at priority N",
     )
     p.add_argument(
         "--compare",
@@ -204,6 +207,14 @@ def _cmd_bench(argv: Sequence[str]) -> int:
 
         figures = bench_ui(seconds=args.seconds or (10.0 if args.quick else 30.0))
         text = format_ui(figures)
+    elif args.what == "logs":
+        from gcs.bench.logs import bench_logs, format_logs
+
+        seconds = args.seconds or (3.0 if args.quick else 20.0)
+        figures = bench_logs(
+            seconds=seconds, rounds=1 if args.quick else 3, rt_priority=args.rt_priority
+        )
+        text = format_logs(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 
@@ -231,22 +242,37 @@ def _cmd_demo(argv: Sequence[str]) -> int:
     return main_demo(argv)
 
 
+def _cmd_logs(argv: Sequence[str]) -> int:
+    from gcs.logs.cli import logs_main
+
+    return logs_main(argv)
+
+
+def _cmd_replay(argv: Sequence[str]) -> int:
+    from gcs.logs.cli import replay_main
+
+    return replay_main(argv)
+
+
 COMMANDS = {
     "sim": _cmd_sim,
     "controller": _cmd_controller,
     "bench": _cmd_bench,
     "ui": _cmd_ui,
     "demo": _cmd_demo,
+    "logs": _cmd_logs,
+    "replay": _cmd_replay,
 }
-USAGE = """usage: gcs {demo,ui,sim,controller,bench} ...
+USAGE = """usage: gcs {demo,ui,sim,controller,bench,logs,replay} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   ui                       the browser ground station for the vehicles on the bus
-
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
-  controller --vehicle ID  one vehicle's controller process on Zenoh
-  bench core|loop|bus|ui   speed: kernels and simulator; the 120 Hz loop; the bus; the UI"""
+  controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
+  logs list|summary|export flight logs: list a folder, RMSE and gains of a file, CSV
+  replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle
+  bench core|loop|bus|logs|ui  speed: kernels, the 120 Hz loop, the bus, recording, the UI"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
