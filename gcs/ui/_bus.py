@@ -243,6 +243,23 @@ class BusClient:
             ok=False, error=f"{name}: no reply from vehicle {vehicle} within {timeout:g} s"
         )
 
+    def replay(self, vehicle: str, body: dict[str, Any]) -> Reply:
+        """Sends a playback request (pause, resume, seek, speed, info) to a ``gcs replay``."""
+        data = json.dumps({**body, "requester": self.operator}, allow_nan=False).encode()
+        try:
+            replies = list(
+                self.session.get(keys.replay(vehicle), payload=data, timeout=COMMAND_TIMEOUT_S)
+            )
+        except Exception as exc:
+            return Reply(ok=False, error=f"replay: bus error ({exc})")
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    return decode_reply(reply.ok.payload)
+                except BadMessage as exc:
+                    return Reply(ok=False, error=f"replay: unreadable reply ({exc})")
+        return Reply(ok=False, error=f"replay: no reply from {vehicle}")
+
     def fetch_config(self, vehicle: str) -> dict[str, Any] | None:
         """Asks a vehicle for its configuration and keeps it in its feed."""
         try:

@@ -24,7 +24,7 @@ from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._rmse import error_units
 from gcs.ui.editor import TrajectoryEditor, sample_curve
 from gcs.ui.gains import GainPanel, default_preset_dir
-from gcs.ui.panels import CommandBar, RmsePanel, StatusPanel
+from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
 from gcs.ui.plots import LivePlots
 from gcs.ui.scene import Stage, VehicleView, load_vehicle_model
 
@@ -127,6 +127,7 @@ class GroundStation:
         self.commands = CommandBar(
             gui, self.bus, vehicle=self.selected, notify=self.notify, safety=safety_tab
         )
+        self.replay = ReplayControls(gui, self.bus, vehicle=self.selected, notify=self.notify)
         self.status = StatusPanel(gui)
         tabs = gui.add_tab_group()
         with tabs.add_tab("RMSE"):
@@ -254,6 +255,7 @@ class GroundStation:
             chosen = self.selected_feed()
             self.status.update(chosen)
             self.commands.update(chosen)
+            self.replay.update(chosen)
             self.rmse.update()
             if chosen is not None:
                 if chosen.status is not None:
@@ -322,6 +324,9 @@ class GroundStation:
             return
         v = feed.vehicle
         last_seq = self._rmse_seq.get(v, -1.0)
+        if rows[-1, COL["seq"]] < last_seq:  # a restarted controller or a replay's seek
+            last_seq = -1.0
+            self.rmse.reset()
         new = rows[rows[:, COL["seq"]] > last_seq]
         if len(new) == 0:
             return

@@ -13,7 +13,7 @@ from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._commands import allowed
 from gcs.ui._rmse import PAPER_FIGURES_MM, RmseTracker
 
-__all__ = ["CommandBar", "RmsePanel", "StatusPanel"]
+__all__ = ["CommandBar", "ReplayControls", "RmsePanel", "StatusPanel"]
 
 
 def _age(value: float | None) -> str:
@@ -260,3 +260,90 @@ class RmsePanel:
         if text != self.text:
             self.text = text
             self.html.content = text
+
+
+class ReplayControls:
+    """Pause, resume, seek and speed of a replayed flight (``gcs replay``); shown only
+    while the selected vehicle is a replay."""
+
+    SPEEDS = ("0.25", "0.5", "1", "2", "4", "10")
+
+    def __init__(
+        self,
+        gui: Any,
+        bus: BusClient,
+        *,
+        vehicle: Callable[[], str | None],
+        notify: Callable[[Any, str, bool], None],
+    ) -> None:
+        self.bus = bus
+        self.vehicle = vehicle
+        self.notify = notify
+        self.folder = gui.add_folder("Replay", visible=False)
+        with self.folder:
+            self.buttons = gui.add_button_group("Playback", ("Pause", "Resume"))
+            self.buttons.on_click(
+                lambda e: self._send({"action": e.target.value.lower()}, e.client)
+            )
+            self.seek = gui.add_slider("Seek (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0)
+            self.seek.on_update(self._seek)
+            self.speed = gui.add_dropdown("Speed", self.SPEEDS, initial_value="1")
+            self.speed.on_update(self._speed)
+            self.info = gui.add_markdown("")
+        self._syncing = False
+        self._shown_for: str | None = None
+        self.last: dict[str, Any] = {}
+
+    def _send(self, body: dict[str, Any], client: Any) -> None:
+        v = self.vehicle()
+        if v is None:
+            return
+        reply = self.bus.replay(v, body)
+        if not reply.ok:
+            self.notify(client, reply.error or "replay: refused", False)
+            return
+        self._show(reply.data)
+
+    def _seek(self, event: Any) -> None:
+        if event.client is not None and not self._syncing:
+            self._send({"action": "seek", "t": float(self.seek.value)}, event.client)
+
+    def _speed(self, event: Any) -> None:
+        if event.client is not None and not self._syncing:
+            self._send({"action": "speed", "speed": float(self.speed.value)}, event.client)
+
+    def _show(self, state: dict[str, Any]) -> None:
+        self.last = state
+        lo, hi, t = state.get("t_start"), state.get("t_end"), state.get("t")
+        self._syncing = True
+        try:
+            if isinstance(lo, int | float) and isinstance(hi, int | float) and hi > lo:
+                self.seek.min, self.seek.max = float(lo), float(hi)
+                if isinstance(t, int | float):
+                    self.seek.value = min(max(float(t), float(lo)), float(hi))
+        finally:
+            self._syncing = False
+        paused = "paused" if state.get("paused") else "playing"
+        end = " (at the end)" if state.get("at_end") else ""
+        self.info.content = (
+            f"{html.escape(str(state.get('file', '')))}: {paused} at ×{state.get('speed', 1)}{end}"
+        )
+
+    def update(self, feed: VehicleFeed | None) -> None:
+        is_replay = feed is not None and feed.status is not None and feed.status.plant == "replay"
+        self.folder.visible = is_replay
+        if is_replay and feed is not None and self._shown_for != feed.vehicle:
+            self._shown_for = feed.vehicle
+            threading.Thread(
+                target=self._send, args=({"action": "info"}, None), daemon=True
+            ).start()
+        if not is_replay:
+            self._shown_for = None
+        elif feed is not None and feed.last_telemetry is not None and not self.last.get("paused"):
+            self._syncing = True  # the slider follows the playback
+            try:
+                t = feed.last_telemetry.t
+                if self.seek.min <= t <= self.seek.max:
+                    self.seek.value = t
+            finally:
+                self._syncing = False

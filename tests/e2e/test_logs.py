@@ -314,3 +314,48 @@ def test_a_full_disk_raises_a_fault_and_the_flight_goes_on(tiny_disk: Path, tmp_
     assert proc.proc.returncode == 0, proc.stderr()[-2000:]
     files = sorted(tiny_disk.glob("*.mcap"))
     assert files and read_log(files[-1]).messages  # what fitted is readable
+
+
+def test_replay_shows_in_the_ui_with_pause_and_seek(flown: Flown, tmp_path: Path) -> None:
+    import subprocess
+
+    from gcs.bus.session import default_config, open_session
+    from gcs.ui.app import GroundStation, UiConfig
+
+    from .conftest import REPO, child_env
+    from .ui_harness import wait_until
+
+    source = flown.files[-1]
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    proc = subprocess.Popen(
+        gcs_command("replay", str(source), "--listen", endpoint, "--paused"),
+        cwd=REPO, env=child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    session = open_session(default_config(connect=[endpoint]))
+    station = GroundStation(
+        session, config=UiConfig(port=free_tcp_port(), preset_dir=tmp_path, operator="ui-replay")
+    )
+    station.start()
+    try:
+        feed = wait_until(
+            lambda: (f := station.bus.vehicles.get("replay-lg1")) and f.status and f, 20.0, "replay"
+        )
+        assert feed.status.plant == "replay"
+        wait_until(lambda: station.replay.folder.visible, 5.0, "the replay controls")
+        wait_until(lambda: station.replay.last.get("paused"), 5.0, "the playback state")
+        t_end = station.replay.last["t_end"]
+        station.replay._send({"action": "seek", "t": t_end - 4.0}, None)
+        station.replay._send({"action": "resume"}, None)
+        wait_until(lambda: len(feed.ring.snapshot()) > 120, 10.0, "replayed telemetry in the UI")
+        times = feed.ring.snapshot()[:, 0]
+        assert times.min() >= t_end - 4.1  # it played from the seek, with the recorded clock
+        recorded = {round(t.t, 6) for t in read_log(source).telemetry()}
+        assert all(round(float(t), 6) in recorded for t in times)
+        station.replay._send({"action": "pause"}, None)
+        assert station.replay.last["paused"]
+        assert "a replay" in station.bus.command("replay-lg1", "arm").error  # type: ignore[operator]
+    finally:
+        station.close()
+        session.close()
+        proc.terminate()
+        proc.wait(timeout=10)
