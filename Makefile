@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	@touch $(STAMP)
 
+# The browser ground station with one sim vehicle: open the printed URL; Ctrl-C stops it.
 demo: $(STAMP)
-	$(BIN)/gcs sim compare
+	$(BIN)/gcs demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check gcs tests plugins
