@@ -7,7 +7,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["error_colors", "quat_from_euler"]
+__all__ = ["error_colors", "quat_from_euler", "ray_at_height"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -33,3 +33,17 @@ def error_colors(error_mm: FloatArray, *, full_scale_mm: float = 50.0) -> npt.ND
     green = np.clip(2.0 * (1.0 - u), 0.0, 1.0)
     rgb = np.stack([red * 230 + 20, green * 200 + 30, np.full_like(u, 40.0)], axis=-1)
     return rgb.astype(np.uint8)
+
+
+def ray_at_height(
+    origin: tuple[float, float, float], direction: tuple[float, float, float], z: float
+) -> tuple[float, float, float] | None:
+    """Where a ray from ``origin`` along ``direction`` meets the plane at height ``z`` (m),
+    or None if it runs parallel to the plane or away from it."""
+    dz = direction[2]
+    if abs(dz) < 1e-9:
+        return None
+    s = (z - origin[2]) / dz
+    if s <= 0.0:
+        return None
+    return (origin[0] + s * direction[0], origin[1] + s * direction[1], float(z))

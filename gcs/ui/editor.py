@@ -28,6 +28,7 @@ from gcs.core.trajectories import (
 )
 from gcs.ui._bus import BusClient
 from gcs.ui._editor_model import EditRefused, Fence, History, WaypointPlan
+from gcs.ui._geometry import ray_at_height
 
 __all__ = ["PRESET_NAMES", "TrajectoryEditor", "preset_fields", "sample_curve"]
 
@@ -169,6 +170,23 @@ class TrajectoryEditor:
         self.result = gui.add_markdown("")
         self._rebuild_gizmos()
         self._redraw(force=True)
+        # Shift-click in the 3D view adds a waypoint where the click's ray meets the height of
+        # the last waypoint (a plain click is left to the camera).
+        self.scene.on_click(modifier="shift")(self._clicked)
+
+    def _clicked(self, event: Any) -> None:
+        if self.source.value != "waypoints":
+            return
+        plan = self.history.plan
+        z = plan.points[-1][2] if plan.count else 1.0
+        point = ray_at_height(event.ray_origin, event.ray_direction, z)
+        if point is None:
+            self._say(event.client, f"add: the click does not meet the plane z = {z:.2f} m", False)
+            return
+        cruise = float(self.cruise.value)
+        if self._apply(lambda p: p.add(point, self.fence, cruise_speed=cruise), event.client):
+            self.selected.value = self.history.plan.count - 1
+            self._show_selected()
 
     # ---- inputs --------------------------------------------------------------------------
     def _field_input(self, preset: str, f: dataclasses.Field[Any]) -> Any:

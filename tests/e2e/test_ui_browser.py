@@ -325,3 +325,27 @@ def test_an_unreadable_upload_is_refused(page: Any, stack: UiStack, tmp_path: Pa
     )
     assert stack.station.editor.history.plan == before
     save(page, "08-bad-upload")
+
+
+def test_shift_click_in_the_scene_adds_a_waypoint(page: Any, stack: UiStack) -> None:
+    _tab(page, "Trajectory")
+    _choose(page, "Source", "waypoints")
+    editor = stack.station.editor
+    before = editor.history.plan
+    cam = _camera(stack)
+    canvas = page.locator("canvas").first.bounding_box()
+    assert canvas is not None
+    z = before.points[-1][2]
+    target = np.array([-0.5, 0.0, z])
+    x, y = _project(cam, target, canvas)
+    page.keyboard.down("Shift")
+    page.mouse.click(x, y)
+    page.keyboard.up("Shift")
+    plan = wait_until(
+        lambda: editor.history.plan.count == before.count + 1 and editor.history.plan,
+        5.0,
+        "a waypoint added by shift-click",
+    )
+    assert plan.points[-1] == pytest.approx(tuple(target), abs=0.1)
+    page.get_by_role("button", name="Undo").click()
+    wait_until(lambda: editor.history.plan == before, 5.0, "undo of the click")

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused
 from gcs.core.trajectories import Hover
 from gcs.ui._commands import ALLOWED_IN, allowed
-from gcs.ui._geometry import error_colors, quat_from_euler
+from gcs.ui._geometry import error_colors, quat_from_euler, ray_at_height
 from gcs.ui.plots import fit_range
 
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -121,3 +121,11 @@ def test_button_table_matches_the_flight_state_machine(state: FlightState, comma
 
 def test_estop_is_always_allowed() -> None:
     assert all(allowed("estop", s) for s in [*ALLOWED_IN["estop"], None, "?"])
+
+
+def test_a_click_ray_meets_the_waypoint_plane() -> None:
+    # From (0, -4, 3) looking down at 45 degrees toward +y: meets z = 1 two metres on.
+    p = ray_at_height((0.0, -4.0, 3.0), (0.0, 1.0 / math.sqrt(2), -1.0 / math.sqrt(2)), 1.0)
+    assert p == pytest.approx((0.0, -2.0, 1.0))
+    assert ray_at_height((0.0, 0.0, 3.0), (1.0, 0.0, 0.0), 1.0) is None  # parallel
+    assert ray_at_height((0.0, 0.0, 3.0), (0.0, 0.0, 1.0), 1.0) is None  # looking away
