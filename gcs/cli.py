@@ -214,13 +214,28 @@ def _cmd_controller(argv: Sequence[str]) -> int:
     return controller_main(argv)
 
 
-COMMANDS = {"sim": _cmd_sim, "controller": _cmd_controller, "bench": _cmd_bench}
-USAGE = """usage: gcs {sim,controller,bench} ...
+def _cmd_vehicle_emulator(argv: Sequence[str]) -> int:
+    from gcs.vehicles.cli import main as emulator_main
+
+    return emulator_main(argv)
+
+
+COMMANDS = {
+    "sim": _cmd_sim,
+    "controller": _cmd_controller,
+    "bench": _cmd_bench,
+    "vehicle-emulator": _cmd_vehicle_emulator,
+}
+USAGE = """usage: gcs {sim,controller,bench,vehicle-emulator} ...
 
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
   controller --vehicle ID  one vehicle's controller process on Zenoh
-  bench core|loop|bus      speed: kernels and simulator; the 120 Hz loop; the bus"""
+  bench core|loop|bus|mavlink
+                           speed: kernels and simulator; the 120 Hz loop; the bus;
+                           tick to SET_ATTITUDE_TARGET on the wire
+  vehicle-emulator --listen URL [--autopilot px4|ardupilot]
+                           a MAVLink vehicle on the wire, the paper's model underneath"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -33,6 +33,7 @@ def _parser() -> Parser:
     p = Parser(prog="gcs controller", description="Run one vehicle's controller on Zenoh.")
     p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id, [A-Za-z0-9_-]")
     p.add_argument("--plant", choices=("sim", "mavlink"), default="sim")
+    _add_mavlink_arguments(p)
     p.add_argument(
         "--plant-model",
         choices=("autopilot", "identified", "full"),
@@ -81,6 +82,109 @@ def _parser() -> Parser:
     return p
 
 
+def _add_mavlink_arguments(p: Parser) -> None:
+    """The MAVLink vehicle, its mocap and the failsafe thresholds (docs/hardware.md)."""
+    p.add_argument(
+        "--mavlink",
+        metavar="URL",
+        help="the vehicle link as pymavlink takes it: udpout:HOST:PORT, udpin:HOST:PORT, "
+        "tcp:HOST:PORT, /dev/ttyUSB0,921600 (with --plant sim: available to switch to)",
+    )
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+    p.add_argument(
+        "--mocap",
+        choices=("sim", "zenoh", "mavlink"),
+        default=None,
+        help="pose source: sim (the sim plant's), zenoh (gcs/ID/mocap from a bridge) or "
+        "mavlink (the vehicle's own); default sim for --plant sim, mavlink for mavlink",
+    )
+    p.add_argument(
+        "--hover-throttle",
+        type=finite_float,
+        default=0.5,
+        metavar="F",
+        help="normalised thrust that holds m*g, (0.05, 0.95)",
+    )
+    p.add_argument(
+        "--thrust-exponent",
+        type=finite_float,
+        default=1.0,
+        help="thrust curve: u1/(m g) = (throttle/hover)**exponent, [0.5, 3]",
+    )
+    p.add_argument(
+        "--attitude-sign",
+        choices=("normal", "mirrored"),
+        default="normal",
+        help="roll/pitch command frame of the autopilot (mirrored: design.md erratum 2)",
+    )
+    p.add_argument("--sysid", type=whole(1, 255), default=255, help="our MAVLink system id")
+    p.add_argument("--compid", type=whole(0, 255), default=190, help="our component id")
+    p.add_argument("--target-sysid", type=whole(1, 255), default=1, help="the vehicle's")
+    p.add_argument("--target-compid", type=whole(0, 255), default=1, help="its autopilot's")
+    p.add_argument(
+        "--heartbeat-timeout",
+        type=finite_float,
+        default=1.0,
+        help="vehicle heartbeat silence that is a lost link, s",
+    )
+    p.add_argument(
+        "--forward-mocap",
+        choices=("none", "att_pos_mocap", "vision"),
+        default="none",
+        help="send each mocap pose to the vehicle's estimator",
+    )
+    p.add_argument(
+        "--mocap-hold",
+        type=finite_float,
+        default=0.05,
+        help="mocap age that starts the level hold at hover thrust, s",
+    )
+    p.add_argument(
+        "--mocap-descent",
+        type=finite_float,
+        default=0.5,
+        help="mocap age that starts the blind controlled descent, s",
+    )
+
+
+def _mavlink_config(args: Any) -> Any:
+    from gcs.vehicles.mavlink import MavlinkConfig
+
+    if args.plant == "mavlink" and not args.mavlink:
+        raise UsageError("--plant mavlink needs --mavlink URL (e.g. udpout:127.0.0.1:14550)")
+    if args.mocap == "sim" and args.plant == "mavlink":
+        raise UsageError("--mocap sim goes only with --plant sim; use zenoh or mavlink")
+    flag_range("--hover-throttle", args.hover_throttle, 0.05, 0.95, "")
+    flag_range("--thrust-exponent", args.thrust_exponent, 0.5, 3.0, "")
+    flag_range("--heartbeat-timeout", args.heartbeat_timeout, 0.1, 60.0, "s")
+    if not args.mavlink:
+        return None
+    url = args.mavlink
+    if not url.startswith(("udpout:", "udpin:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")):
+        raise UsageError(
+            f"--mavlink {url!r}: must be udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT "
+            "or a serial device,BAUD"
+        )
+    if url.startswith(("udp", "tcp")):
+        host_port = url.split(":", 1)[1]
+        parts = host_port.rsplit(":", 1)
+        if len(parts) != 2 or not parts[1].isdigit() or not 1 <= int(parts[1]) <= 65535:
+            raise UsageError(f"--mavlink {url!r}: the port must be a number in [1, 65535]")
+    return MavlinkConfig(
+        url=url,
+        autopilot=args.autopilot,
+        system_id=args.sysid,
+        component_id=args.compid,
+        target_system=args.target_sysid,
+        target_component=args.target_compid,
+        heartbeat_timeout_s=args.heartbeat_timeout,
+        hover_throttle=args.hover_throttle,
+        thrust_exponent=args.thrust_exponent,
+        attitude_sign=args.attitude_sign,
+        forward_mocap=args.forward_mocap,
+    )
+
+
 def _open_session(args: Any) -> Any:
     from gcs.bus.session import BusError, default_config, load_config, open_session
 
@@ -123,8 +227,14 @@ def _refuse_duplicate(session: Any, vehicle: str, *, wait: bool) -> None:
 def _node_config(args: Any) -> Any:
     from gcs.controller.node import NodeConfig
 
-    if args.plant == "mavlink":
-        raise UsageError("--plant mavlink is not available yet in this build; use --plant sim")
+    from gcs.vehicles.failsafe import FailsafeConfig
+
+    mavlink = _mavlink_config(args)
+    if mavlink is not None and args.scenario:
+        raise UsageError("--scenario flies the sim plant; drop --mavlink")
+    flag_range("--mocap-hold", args.mocap_hold, 0.005, 10.0, "s")
+    flag_range("--mocap-descent", args.mocap_descent, args.mocap_hold, 60.0, "s")
+    failsafe = FailsafeConfig(mocap_hold_s=args.mocap_hold, mocap_descent_s=args.mocap_descent)
     flag_range("--rate", args.rate, 1.0, 1000.0, "Hz")
     flag_range("--gain-ramp", args.gain_ramp, 0.0, 10.0, "s")
     trajectory_args(args)  # checks --height and --duration
@@ -148,6 +258,10 @@ def _node_config(args: Any) -> Any:
         operator_timeout_s=timeout,
         operator_action=args.operator_action,
         rt_priority=args.rt_priority,
+        plant=args.plant,
+        mavlink=mavlink,
+        mocap_source="zenoh" if args.mocap == "zenoh" else "mavlink",
+        failsafe=failsafe,
     )
 
 

@@ -19,7 +19,7 @@ import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import msgspec
 import numpy as np
@@ -57,11 +57,16 @@ from gcs.core.estimator import (
     estimator_update,
     lowpass_alpha,
 )
-from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, STATE_SIZE
+from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, PSI, STATE_SIZE
 from gcs.core.trajectories import Trajectory, WaypointSpline, make_trajectory
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 from gcs.sim.settings import ControllerSettings
+from gcs.vehicles.failsafe import FAULT_OF, FailsafeConfig, Failsafes, FailsafeState
+
+if TYPE_CHECKING:
+    from gcs.vehicles.hardware import HardwarePlant
+    from gcs.vehicles.mavlink import MavlinkConfig
 
 __all__ = ["ControllerNode", "NodeConfig", "OperatorLossAction"]
 
@@ -99,6 +104,11 @@ class NodeConfig:
             processes load both cores (see :mod:`gcs.controller.loop`).
         loop_stats_window: Ticks the loop's jitter percentiles cover (status reports the
             last 10 s; a benchmark asks for its whole run).
+        plant: The plant live at start: ``sim`` or ``mavlink``.
+        mavlink: The MAVLink vehicle the ``mavlink`` plant talks to (None: sim only).
+        mocap_source: Where the ``mavlink`` plant's poses come from: ``mavlink`` (the
+            vehicle's own) or ``zenoh`` (a bridge on ``gcs/ID/mocap``).
+        failsafe: Failsafe thresholds (:mod:`gcs.vehicles.failsafe`).
     """
 
     vehicle_id: str = "v1"
@@ -117,9 +127,19 @@ class NodeConfig:
     status_hz: float = 2.0
     rt_priority: int | None = None
     loop_stats_window: int = 1200
+    plant: Literal["sim", "mavlink"] = "sim"
+    mavlink: MavlinkConfig | None = None
+    mocap_source: Literal["zenoh", "mavlink"] = "mavlink"
+    failsafe: FailsafeConfig = dataclasses.field(default_factory=FailsafeConfig)
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)
+        if self.plant not in ("sim", "mavlink"):
+            raise ValueError(f"plant must be sim or mavlink, got {self.plant!r}")
+        if self.plant == "mavlink" and self.mavlink is None:
+            raise ValueError("plant mavlink needs a MAVLink link (--mavlink URL)")
+        if self.mocap_source not in ("zenoh", "mavlink"):
+            raise ValueError(f"mocap source must be zenoh or mavlink, got {self.mocap_source!r}")
         if not 0.0 <= self.gain_ramp_s <= 10.0:
             raise ValueError(f"gain ramp must be in [0, 10] s, got {self.gain_ramp_s:g}")
         if not 0.0 <= self.operator_timeout_s <= 3600.0:
@@ -240,9 +260,14 @@ class ControllerNode:
         self._jobs_lock = threading.Lock()  # never taken by the loop thread
         self._trajectory_jobs = 0
         self.on_tick: list[Any] = []  # observers for recorders (called with the node)
+        self.failsafes = Failsafes(config.failsafe, weight=self.controller.vehicle.hover_thrust)
+        self.hardware: HardwarePlant | None = None  # the live MAVLink plant, or None: sim
+        self._hw_init = True  # restart the estimator at the next pose (a fresh fix)
         self._warm_up()
         if session is not None:
             self._declare(session)
+        if config.plant == "mavlink":
+            self._open_hardware()
         self._refresh_config()
 
     def _warm_up(self) -> None:
@@ -274,6 +299,9 @@ class ControllerNode:
     def close(self) -> None:
         """Undeclares everything on the bus (the session itself belongs to the caller)."""
         self._worker.shutdown(wait=False, cancel_futures=True)
+        if self.hardware is not None:
+            self.hardware.close()
+            self.hardware = None
         if self._session is not None:
             self._publisher.close()
         for entity in reversed(self._bus):
@@ -408,13 +436,25 @@ class ControllerNode:
             self.flight.set_trajectory(traj, checked=True)
             self.trajectory_info = info
             return {"duration": traj.duration}
+        hw = self.hardware
         if name == "arm":
+            if hw is not None:
+                self._check_hardware_arm(hw)
             flight.arm(t, est)
             self.controller.reset()  # no integrator carries over from the last flight
+            if hw is not None:
+                hw.link.request_arm()
         elif name == "disarm":
             flight.disarm(t)
+            if hw is not None:
+                hw.link.request_disarm()
         elif name == "takeoff":
             assert isinstance(request, TakeoffRequest)
+            if hw is not None and not hw.link.ready:
+                raise Refused(
+                    f"takeoff: the vehicle is not armed in {hw.link.profile.attitude_mode_name} "
+                    f"yet (arming: {hw.link.phase})"
+                )
             flight.takeoff(t, est, height=request.height)
         elif name == "land":
             flight.land(t)
@@ -425,11 +465,15 @@ class ControllerNode:
             self._rmse.reset()
         elif name == "estop":
             flight.estop(t)
+            if hw is not None:
+                hw.link.request_disarm(force=True)
         elif name == "plant":
             assert isinstance(request, PlantRequest)
             return self._apply_plant(request.plant)
         elif name == "reset":
             flight.reset_done(est)  # refuses unless DISARMED or ESTOP
+            if hw is not None:
+                return {"detail": "estop cleared (the MAVLink vehicle stays where it is)"}
             self.plant.reset(self._state0)
             self._new_mocap(self._state0)
             self.controller.reset()
@@ -491,9 +535,53 @@ class ControllerNode:
     def _apply_plant(self, plant: str) -> dict[str, Any]:
         if self.flight.state != FlightState.DISARMED:
             raise Refused(f"plant: switch only while DISARMED, now {self.flight.state.value}")
-        if plant != "sim":
-            raise Refused(f"plant: {plant!r} is not available in this controller; have: sim")
-        return {"plant": "sim"}
+        have = "sim, mavlink" if self.config.mavlink is not None else "sim"
+        if plant not in have.split(", "):
+            raise Refused(f"plant: {plant!r} is not available in this controller; have: {have}")
+        if plant == self.plant_kind:
+            return {"plant": plant}
+        if plant == "sim":
+            assert self.hardware is not None
+            self.hardware.close()
+            self.hardware = None
+            self.failsafes = Failsafes(self.config.failsafe, weight=self.failsafes.weight)
+            self._new_mocap(self.plant.state.copy())
+        else:
+            self._open_hardware()
+        self.controller.reset()
+        self._refresh_config()
+        return {"plant": plant}
+
+    @property
+    def plant_kind(self) -> str:
+        """Which plant is live: ``sim`` or ``mavlink``."""
+        return "sim" if self.hardware is None else "mavlink"
+
+    def _open_hardware(self) -> None:
+        from gcs.vehicles.hardware import HardwarePlant
+
+        assert self.config.mavlink is not None
+        self.hardware = HardwarePlant(
+            self.config.mavlink,
+            mocap=self.config.mocap_source,
+            session=self._session,
+            vehicle_id=self.vehicle,
+            weight=self.controller.vehicle.hover_thrust,
+            tilt_max=math.radians(self.config.limits.tilt_max_deg),
+        )
+        self._hw_init = True
+        self._mocap_tick = None
+
+    def _check_hardware_arm(self, hw: HardwarePlant) -> None:
+        try:
+            hw.link.check_arm()
+        except ValueError as exc:
+            raise Refused(str(exc)) from None
+        age = hw.mocap_age_s()
+        limit = self.config.failsafe.mocap_hold_s
+        if age is None or age > limit:
+            seen = "none yet" if age is None else f"last {age * 1e3:.0f} ms ago"
+            raise Refused(f"arm: no fresh mocap pose ({seen}; needs one within {limit:g} s)")
 
     def place(self, state: FloatArray) -> None:
         """Puts the sim vehicle at ``state`` and restarts the mocap and estimator there
@@ -511,8 +599,16 @@ class ControllerNode:
     def _tick(self, k: int, t: float) -> None:
         self.k, self.t = k, t
         self._apply_commands()
-        truth = self.plant.state
-        pose, valid = self._mocap.sample(truth)
+        hw = self.hardware
+        if hw is None:
+            pose, valid = self._mocap.sample(self.plant.state)
+        else:
+            pose, valid = hw.sample()
+            if valid and self._hw_init:  # a fresh fix: start the estimator there
+                state = np.zeros(STATE_SIZE)
+                state[list(POSE_COLUMNS)] = pose
+                estimator_init(state, self.dt, self._memory)
+                self._hw_init = False
         estimator_update(pose, valid, self._alpha, self.dt, self._memory, self.estimate)
         if valid:
             self._mocap_tick = k
@@ -520,7 +616,10 @@ class ControllerNode:
         changed = self.flight.update(t, self.estimate)
         if changed is not None:
             self._state_event_to(changed, before)
+            if changed == FlightState.DISARMED and hw is not None:
+                hw.link.request_disarm()  # landed
         self._check_operator(t)
+        self._check_failsafes(t)
         self.reference = self.flight.reference(t)
         self._ramps[0].at(t)
         self._ramps[1].at(t)
@@ -535,11 +634,103 @@ class ControllerNode:
         else:
             self.command[:] = 0.0
             self.diag[:] = 0.0
+        if self.flight.motors_on:
+            self.failsafes.override(self.command)
         for observer in self.on_tick:
             observer(self)
-        self.plant.step(self.command, self.dt)
+        if hw is None:
+            self.plant.step(self.command, self.dt)
+        else:
+            hw.send(
+                self.command, motors_on=self.flight.motors_on, psi=self.estimate[PSI], dt=self.dt
+            )
+            for ev in hw.events():
+                if ev.kind == "fault":
+                    self._link_fault(ev.name, ev.detail, ev.data)
+                else:
+                    self._event("info", ev.name, detail=ev.detail, data=ev.data)
         if self._session is not None:
             self._publish(k, t)
+
+    def _mocap_age(self) -> float | None:
+        if self.hardware is not None:
+            return self.hardware.mocap_age_s()
+        return None if self._mocap_tick is None else (self.k - self._mocap_tick) * self.dt
+
+    def _check_failsafes(self, t: float) -> None:
+        """Mocap stale or lost, link lost, geofence: each enters its failsafe state once."""
+        hw = self.hardware
+        lim = self.flight.limits
+        margin = self.config.failsafe.fence_margin_m
+        p = self.estimate[0:3]
+        outside = bool(
+            np.any(p < np.asarray(lim.fence_min) - margin)
+            or np.any(p > np.asarray(lim.fence_max) + margin)
+        )
+        link_ok = None if hw is None else hw.link.link_ok()
+        if hw is not None:
+            self._watch_link(link_ok)
+        before_fs = self.failsafes.state
+        new, action = self.failsafes.update(
+            t,
+            airborne=self.flight.motors_on,
+            mocap_age_s=self._mocap_age(),
+            link_ok=link_ok,
+            outside_fence=outside,
+        )
+        if new is not None:
+            self._status_dirty = True
+            fault = FAULT_OF.get(new)
+            old_fault = FAULT_OF.get(before_fs)
+            if old_fault is not None and old_fault != fault and old_fault in self.faults:
+                self.faults.remove(old_fault)
+            if fault is not None:
+                self._fault(fault, f"failsafe {new.value}", data={"failsafe": new.value})
+            else:
+                self._event(
+                    "info", "failsafe_cleared", detail=f"{before_fs.value} ended",
+                    data={"failsafe": new.value, "from": before_fs.value},
+                )
+        if action is None:
+            return
+        before = self.flight.state
+        state = self.flight.state
+        if action == "hold" and state in (FlightState.TAKEOFF, FlightState.TRACKING):
+            self.flight.hold(t)
+        elif action == "land" and state in (
+            FlightState.TAKEOFF,
+            FlightState.HOVER,
+            FlightState.TRACKING,
+        ):
+            self.flight.land(t)
+        elif action == "off":
+            self._fault("mocap_lost", "blind descent timed out: motors off")
+            self.flight.estop(t)
+            if hw is not None:
+                hw.link.request_disarm(force=True)
+        if self.flight.state != before:
+            self._state_event(before)
+
+    def _watch_link(self, link_ok: bool | None) -> None:
+        """The link_lost fault also shows on the ground (the failsafe acts in the air)."""
+        if link_ok is False and "link_lost" not in self.faults and self.hardware is not None:
+            link = self.hardware.link
+            age = link.heartbeat_age_s()
+            if age is None and self.k * self.dt <= link.config.heartbeat_timeout_s + 1.5:
+                return  # just opened: the first heartbeat may be a second away
+            seen = "never heard" if age is None else f"last heartbeat {age:.1f} s ago"
+            self._fault("link_lost", f"the vehicle stopped talking ({seen})")
+        elif link_ok and "link_lost" in self.faults:
+            self.faults.remove("link_lost")
+            self._status_dirty = True
+            self._event("info", "link_back", detail="vehicle heartbeats resumed")
+
+    def _link_fault(self, name: str, detail: str, data: dict[str, Any]) -> None:
+        if name in ("arm_failed", "mode_failed") and self.flight.state == FlightState.ARMED:
+            before = self.flight.state
+            self.flight.disarm(self.t)
+            self._state_event(before)
+        self._fault(name, detail, data=data)
 
     def _check_operator(self, t: float) -> None:
         timeout = self.config.operator_timeout_s
@@ -575,11 +766,11 @@ class ControllerNode:
         last = self._last_heartbeat_ns
         return None if last is None else (time.monotonic_ns() - last) / 1e9
 
-    def _fault(self, name: str, detail: str) -> None:
+    def _fault(self, name: str, detail: str, *, data: dict[str, Any] | None = None) -> None:
         if name not in self.faults:
             self.faults.append(name)
         self._status_dirty = True
-        self._event("fault", name, ok=False, detail=detail)
+        self._event("fault", name, ok=False, detail=detail, data=data)
 
     def _state_event(self, before: FlightState) -> None:
         self._state_event_to(self.flight.state, before)
@@ -645,7 +836,8 @@ class ControllerNode:
         if info is not None:
             info = msgspec.structs.replace(info, progress=self.flight.trajectory_progress(self.t))
         rmse = self._rmse.mm()
-        mocap_age = None if self._mocap_tick is None else (self.k - self._mocap_tick) * self.dt
+        mocap_age = self._mocap_age()
+        hw = self.hardware
         jitter = stats.period_jitter_ms.p99
         return Status(
             vehicle=self.vehicle,
@@ -653,7 +845,7 @@ class ControllerNode:
             t=self.t,
             armed=self.flight.state not in (FlightState.DISARMED, FlightState.ESTOP),
             flight_state=self.flight.state.value,
-            plant="sim",
+            plant=self.plant_kind,
             controller=self.controller.name,
             gains={**self.settings.gains.as_dict(), **self.settings.pid_gains.as_dict()},
             gains_rev=self.gains_rev,
@@ -663,7 +855,7 @@ class ControllerNode:
                 jitter_p99_ms=jitter if math.isfinite(jitter) else 0.0,
                 overruns=stats.overruns,
             ),
-            link_age_s=None,  # the sim plant has no link; MAVLink fills this
+            link_age_s=None if hw is None else hw.link.link_age_s(),  # None: the sim plant
             mocap_age_s=mocap_age,
             operator_age_s=self._operator_age(),
             faults=list(self.faults),
@@ -679,7 +871,7 @@ class ControllerNode:
             "controller": c.controller,
             "rate_hz": c.rate_hz,
             "clock": c.clock,
-            "plant": {"kind": "sim", "model": c.plant_model, "wind_n": list(c.wind)},
+            "plant": self._plant_snapshot(),
             "mocap": dataclasses.asdict(c.mocap),
             "seed": c.seed,
             "gains": {**self.settings.gains.as_dict(), **self.settings.pid_gains.as_dict()},
@@ -691,6 +883,16 @@ class ControllerNode:
             "status_hz": c.status_hz,
         }
 
+    def _plant_snapshot(self) -> dict[str, Any]:
+        c = self.config
+        out: dict[str, Any] = {"kind": "sim", "model": c.plant_model, "wind_n": list(c.wind)}
+        if c.mavlink is not None:
+            out["kind"] = self.plant_kind
+            out["mavlink"] = dataclasses.asdict(c.mavlink)
+            out["mocap_source"] = c.mocap_source
+        out["failsafe"] = dataclasses.asdict(c.failsafe)
+        return out
+
     def _refresh_config(self) -> None:
         import json
 
@@ -700,7 +902,9 @@ class ControllerNode:
     def run(self, *, ticks: int | None = None, stop: threading.Event | None = None) -> None:
         """Runs the loop on this thread until ``ticks`` ran, ``stop`` is set or
         :meth:`stop` is called."""
-        self._event("info", "started", detail=f"{self.controller.name} on the sim plant")
+        self._event(
+            "info", "started", detail=f"{self.controller.name} on the {self.plant_kind} plant"
+        )
         self.loop.run(ticks=ticks, stop=stop)
 
     def stop(self) -> None:

@@ -1,0 +1,105 @@
+"""``gcs vehicle-emulator``: a MAVLink vehicle (PX4 or ArduPilot on the wire) with no hardware."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, vector3, whole
+
+__all__ = ["main"]
+
+
+def _parser() -> Parser:
+    p = Parser(
+        prog="gcs vehicle-emulator",
+        description="Behave on the wire like a PX4 or ArduPilot quadrotor; fly the paper's "
+        "autopilot model underneath.",
+    )
+    p.add_argument(
+        "--listen",
+        required=True,
+        metavar="URL",
+        help="where to listen, as pymavlink takes it (udpin:127.0.0.1:14550)",
+    )
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+    p.add_argument("--sysid", type=whole(1, 255), default=1, help="the vehicle's system id")
+    p.add_argument("--compid", type=whole(1, 255), default=1, help="its autopilot's component id")
+    p.add_argument("--rate", type=finite_float, default=120.0, help="physics and pose rate, Hz")
+    p.add_argument(
+        "--hover-throttle",
+        type=finite_float,
+        default=0.5,
+        help="normalised thrust that holds m*g on this vehicle",
+    )
+    p.add_argument(
+        "--mirrored", action="store_true", help="mirrored roll/pitch command frame (erratum 2)"
+    )
+    p.add_argument("--noise-mm", type=finite_float, default=0.3, help="pose noise σ, mm")
+    p.add_argument("--noise-mrad", type=finite_float, default=0.3, help="angle noise σ, mrad")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
+    p.add_argument("--wind", type=vector3, default=(0.0, 0.0, 0.0), metavar="X,Y,Z", help="N")
+    p.add_argument("--no-odometry", action="store_true", help="do not stream ODOMETRY")
+    p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
+    return p
+
+
+def main(argv: Sequence[str]) -> int:
+    """Runs ``gcs vehicle-emulator``; returns the exit status."""
+    args = _parser().parse_args(argv)
+    if not args.listen.startswith(("udpin:", "udpout:", "udp:", "tcpin:", "tcp:")):
+        raise UsageError(f"--listen {args.listen!r}: must be udpin:HOST:PORT (or udpout/tcpin)")
+    flag_range("--rate", args.rate, 10.0, 1000.0, "Hz")
+    flag_range("--hover-throttle", args.hover_throttle, 0.05, 0.95, "")
+    flag_range("--noise-mm", args.noise_mm, 0.0, 100.0, "mm")
+    flag_range("--noise-mrad", args.noise_mrad, 0.0, 100.0, "mrad")
+    if args.duration is not None:
+        flag_range("--duration", args.duration, 0.1, 86400.0, "s")
+    from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
+
+    config = EmulatorConfig(
+        listen=args.listen,
+        autopilot=args.autopilot,
+        system_id=args.sysid,
+        component_id=args.compid,
+        rate_hz=args.rate,
+        hover_throttle=args.hover_throttle,
+        mirrored=args.mirrored,
+        noise_mm=args.noise_mm,
+        noise_mrad=args.noise_mrad,
+        seed=args.seed,
+        wind=args.wind,
+        odometry=not args.no_odometry,
+    )
+    try:
+        emulator = VehicleEmulator(config)
+    except OSError as exc:
+        raise UsageError(f"--listen {args.listen!r}: cannot open ({exc.strerror})") from None
+
+    def on_stop(signum: int, frame: FrameType | None) -> None:
+        emulator.stop()
+
+    def on_pose(signum: int, frame: FrameType | None) -> None:
+        emulator.pose_on = signum == signal.SIGUSR2
+
+    handlers = {
+        signal.SIGINT: on_stop,
+        signal.SIGTERM: on_stop,
+        signal.SIGUSR1: on_pose,
+        signal.SIGUSR2: on_pose,
+    }
+    previous = {s: signal.signal(s, h) for s, h in handlers.items()}
+    print(
+        f"gcs vehicle-emulator: {args.autopilot} vehicle {args.sysid} on {args.listen}",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        emulator.run(duration=args.duration)
+    finally:
+        emulator.close()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 0

@@ -1,0 +1,483 @@
+"""A MAVLink vehicle emulator: behaves on the wire like PX4 or ArduPilot and flies the core's
+autopilot model (paper eq 11 + eq 13) underneath.
+
+It answers what a real autopilot answers: HEARTBEAT at 1 Hz, arming and disarming with
+COMMAND_ACK, mode changes with their preconditions (PX4 takes OFFBOARD only after more than
+a second of setpoints at over 2 Hz; ArduPilot takes GUIDED_NOGPS), PARAM_VALUE for
+PARAM_REQUEST_READ and PARAM_SET, STATUSTEXT for what an operator should read, and
+SET_ATTITUDE_TARGET as each firmware reads it (ArduPilot: type mask 7 or 0 only, thrust a
+climb-rate demand unless GUID_OPTIONS bit 3 is set). It streams ATTITUDE,
+LOCAL_POSITION_NED and ODOMETRY at its rate, and does the firmware's own thing when the
+setpoints stop: PX4 lands after COM_OF_LOSS_T, ArduPilot levels and holds altitude after
+GUID_TIMEOUT.
+
+Test hooks (real signals, no back door in the protocol): SIGUSR1 stops the pose stream
+(ATTITUDE, LOCAL_POSITION_NED, ODOMETRY) as a mocap or estimator outage would; SIGUSR2
+resumes it. Once a second it sends NAMED_VALUE_INT ``mocap_rx`` (ATT_POS_MOCAP and
+VISION_POSITION_ESTIMATE received) and ``bad_rx`` (frames it could not parse).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import select
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from gcs.core.layout import CMD_SIZE, PHI, PSI, STATE_SIZE, THETA, VX, VY, VZ, X, Y, Z
+from gcs.vehicles import _mav
+from gcs.vehicles._frames import (
+    ThrustMap,
+    body_rates_flu,
+    enu_to_ned,
+    euler_enu_to_ned,
+    euler_ned_to_enu,
+    euler_to_quat,
+    quat_to_euler,
+    wrap,
+)
+
+__all__ = ["EmulatorConfig", "VehicleEmulator"]
+
+_log = logging.getLogger(__name__)
+
+# PX4 main/sub modes the emulator shows (px4_custom_mode.h).
+PX4_POSCTL = _mav.px4_custom_mode(3)
+PX4_AUTO_LAND = _mav.px4_custom_mode(4, 6)
+# ArduCopter mode numbers.
+AP_STABILIZE = 0
+AP_LAND = 9
+YAW_KP = 4.0  # 1/s: the emulated autopilot's yaw loop, heading error to yaw rate
+CLIMB_KP = 2.0  # 1/s: vertical-speed loop of the emulated land and altitude hold
+PILOT_SPEED_UP = 2.5  # m/s: ArduPilot's climb rate at thrust 1.0 when thrust is a rate
+PX4_LAND_SPEED = 0.7  # m/s (MPC_LAND_SPEED)
+STREAM_GAP_S = 0.5  # PX4 needs setpoints at > 2 Hz: a longer gap restarts the count
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EmulatorConfig:
+    """How the emulated vehicle behaves.
+
+    Attributes:
+        listen: Where to listen, as pymavlink takes it (``udpin:127.0.0.1:14550``).
+        autopilot: ``px4`` or ``ardupilot``.
+        system_id: The vehicle's MAVLink system id.
+        component_id: The autopilot's component id.
+        rate_hz: Physics and pose-stream rate, Hz.
+        hover_throttle: Normalised thrust that holds m·g (the vehicle's truth, which the
+            controller's ``--hover-throttle`` should match).
+        mirrored: Emulate an autopilot whose roll and pitch command frame is mirrored
+            (design.md, erratum 2).
+        noise_mm: Position noise σ of the pose stream, mm.
+        noise_mrad: Angle noise σ of the pose stream, mrad.
+        seed: Seed of the noise.
+        wind: Constant world-frame force, N.
+        odometry: Also stream ODOMETRY.
+        start: Where the vehicle starts, x, y, z (ENU, m).
+    """
+
+    listen: str
+    autopilot: _mav.AutopilotKind = "px4"
+    system_id: int = 1
+    component_id: int = 1
+    rate_hz: float = 120.0
+    hover_throttle: float = 0.5
+    mirrored: bool = False
+    noise_mm: float = 0.0
+    noise_mrad: float = 0.0
+    seed: int = 0
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    odometry: bool = True
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class VehicleEmulator:
+    """One emulated vehicle on one MAVLink endpoint.
+
+    Args:
+        config: How it behaves.
+    """
+
+    def __init__(self, config: EmulatorConfig) -> None:
+        from gcs.sim.plant import SimPlant
+
+        self.config = config
+        self.profile = _mav.profile(config.autopilot)
+        self.px4 = config.autopilot == "px4"
+        mavutil = _mav.mavutil()
+        self.mavlink = mavutil.mavlink
+        self.conn = mavutil.mavlink_connection(
+            config.listen,
+            source_system=config.system_id,
+            source_component=config.component_id,
+            dialect=_mav.DIALECT,
+        )
+        self.mav = self.conn.mav
+        self.plant = SimPlant("autopilot", yaw_input="rate", wind=config.wind)
+        self.plant.step(np.zeros(CMD_SIZE), 1.0 / config.rate_hz)  # load the kernel now
+        state = np.zeros(STATE_SIZE)
+        state[X], state[Y], state[Z] = config.start
+        self.plant.reset(state)
+        self.weight = self.plant.vehicle.hover_thrust
+        self.mass = self.plant.vehicle.mass
+        self.thrust = ThrustMap(weight=self.weight, hover_throttle=config.hover_throttle)
+        self.dt = 1.0 / config.rate_hz
+        self.cmd = np.zeros(CMD_SIZE)
+        self.rng = np.random.default_rng(config.seed)
+        self.armed = False
+        self.mode = PX4_POSCTL if self.px4 else AP_STABILIZE
+        self.params: dict[str, tuple[float, int]] = (
+            {
+                "COM_RCL_EXCEPT": (0.0, _mav.MAV_PARAM_TYPE_INT32),
+                "COM_OF_LOSS_T": (1.0, _mav.MAV_PARAM_TYPE_REAL32),
+                "COM_OBL_RC_ACT": (0.0, _mav.MAV_PARAM_TYPE_INT32),
+            }
+            if self.px4
+            else {
+                "GUID_OPTIONS": (0.0, _mav.MAV_PARAM_TYPE_INT32),
+                "GUID_TIMEOUT": (3.0, _mav.MAV_PARAM_TYPE_REAL32),
+            }
+        )
+        self.setpoint: tuple[float, float, float, float] | None = None  # roll, pitch, yaw, thr
+        self.last_setpoint: float | None = None
+        self.stream_since: float | None = None
+        self.setpoints = 0
+        self.failsafe = False
+        self.pose_on = True
+        self.mocap_rx = 0
+        self.bad_rx = 0
+        self.foreign_rx = 0
+        self.landed_since: float | None = None
+        self.t0 = time.monotonic()
+        self._next_heartbeat = 0.0
+        self._next_report = 1.0
+        self._stop = threading.Event()
+
+    # ---- clock ----------------------------------------------------------------------
+    def now(self) -> float:
+        """Seconds since boot."""
+        return time.monotonic() - self.t0
+
+    def _boot_ms(self) -> int:
+        return int(self.now() * 1000.0) & 0xFFFFFFFF
+
+    # ---- receiving -------------------------------------------------------------------
+    def drain(self, limit: int = 500) -> None:
+        """Handles every message waiting (at most ``limit``)."""
+        for _ in range(limit):
+            try:
+                msg = self.conn.recv_msg()
+            except Exception:  # a frame pymavlink cannot take apart: count it, go on
+                self.bad_rx += 1
+                continue
+            if msg is None:
+                return
+            try:
+                self._handle(msg)
+            except Exception:
+                _log.exception("emulator: handling %s failed", msg.get_type())
+                self.bad_rx += 1
+
+    def _handle(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.bad_rx += 1
+            return
+        target = getattr(msg, "target_system", None)
+        if target is not None and target not in (0, self.config.system_id):
+            self.foreign_rx += 1
+            return
+        now = self.now()
+        if kind == "SET_ATTITUDE_TARGET":
+            self._on_attitude_target(msg, now)
+        elif kind == "COMMAND_LONG":
+            self._on_command(msg, now)
+        elif kind == "SET_MODE":
+            ok = self._set_mode(int(msg.custom_mode), now)
+            if not ok:
+                self._text(4, f"mode {msg.custom_mode} refused")
+        elif kind == "PARAM_REQUEST_READ":
+            self._send_param(str(msg.param_id))
+        elif kind == "PARAM_SET":
+            self._on_param_set(msg)
+        elif kind == "PARAM_REQUEST_LIST":
+            for name in self.params:
+                self._send_param(name)
+        elif kind in ("ATT_POS_MOCAP", "VISION_POSITION_ESTIMATE"):
+            self.mocap_rx += 1
+
+    def _on_attitude_target(self, msg: Any, now: float) -> None:
+        mask = int(msg.type_mask)
+        if self.px4:
+            if mask & 128:  # attitude ignored: a body-rate setpoint, which we do not fly
+                self._text(4, "emulator: body-rate setpoints are not emulated")
+                return
+        elif mask not in (0, 7):
+            # ArduPilot rejects a quaternion mixed with some rates, and resets GUIDED.
+            self.setpoint = None
+            self._text(4, f"Guided: type mask {mask} rejected")
+            return
+        q = [float(v) for v in msg.q]
+        thrust = float(msg.thrust)
+        if not all(math.isfinite(v) for v in (*q, thrust)):
+            return
+        roll, pitch, yaw = quat_to_euler(*q)
+        if self.stream_since is None or (
+            self.last_setpoint is not None and now - self.last_setpoint > STREAM_GAP_S
+        ):
+            self.stream_since = now
+        self.last_setpoint = now
+        self.setpoints += 1
+        self.setpoint = (roll, pitch, yaw, min(max(thrust, 0.0), 1.0))
+        if self.failsafe and not self.px4:
+            self.failsafe = False  # ArduPilot resumes guided flight when setpoints return
+            self._text(6, "Guided: setpoints resumed")
+
+    def _on_command(self, msg: Any, now: float) -> None:
+        cmd = int(msg.command)
+        result = _mav.MAV_RESULT_UNSUPPORTED
+        if cmd == _mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 >= 0.5:
+                result = self._arm(now)
+            else:
+                result = self._disarm(force=abs(msg.param2 - 21196.0) < 0.5)
+        elif cmd == _mav.MAV_CMD_DO_SET_MODE:
+            if self.px4:
+                custom = _mav.px4_custom_mode(int(msg.param2), int(msg.param3))
+            else:
+                custom = int(msg.param2)
+            result = _mav.MAV_RESULT_ACCEPTED if self._set_mode(custom, now) else (
+                _mav.MAV_RESULT_DENIED
+            )
+        self.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def _streaming(self, now: float) -> bool:
+        return (
+            self.stream_since is not None
+            and self.last_setpoint is not None
+            and now - self.last_setpoint <= STREAM_GAP_S
+            and self.last_setpoint - self.stream_since >= 1.0
+        )
+
+    def _set_mode(self, custom: int, now: float) -> bool:
+        if custom == self.mode:
+            return True
+        if self.px4 and custom == self.profile.attitude_mode and not self._streaming(now):
+            self._text(4, "Switching to Offboard is currently not available")
+            return False
+        if custom not in (self.profile.attitude_mode, PX4_POSCTL, PX4_AUTO_LAND, AP_STABILIZE,
+                          AP_LAND):
+            return False
+        self.mode = custom
+        self.failsafe = False
+        self._text(6, f"mode {self._mode_name()}")
+        return True
+
+    def _mode_name(self) -> str:
+        names = {
+            self.profile.attitude_mode: self.profile.attitude_mode_name,
+            PX4_POSCTL if self.px4 else AP_STABILIZE: "POSCTL" if self.px4 else "STABILIZE",
+            PX4_AUTO_LAND if self.px4 else AP_LAND: "AUTO.LAND" if self.px4 else "LAND",
+        }
+        return names.get(self.mode, str(self.mode))
+
+    def _arm(self, now: float) -> int:
+        if self.armed:
+            return _mav.MAV_RESULT_ACCEPTED
+        if self.px4 and self.mode == self.profile.attitude_mode and not self._streaming(now):
+            self._text(4, "Arming denied: offboard setpoints not streaming")
+            return _mav.MAV_RESULT_DENIED
+        self.armed = True
+        self.landed_since = None
+        self._text(6, "Armed")
+        return _mav.MAV_RESULT_ACCEPTED
+
+    def _disarm(self, *, force: bool) -> int:
+        if not self.armed:
+            return _mav.MAV_RESULT_ACCEPTED
+        if not force and self.plant.state[Z] > 0.1:
+            self._text(4, "Disarming denied: not landed")
+            return _mav.MAV_RESULT_DENIED
+        self.armed = False
+        self._text(6, "Disarmed")
+        return _mav.MAV_RESULT_ACCEPTED
+
+    def _on_param_set(self, msg: Any) -> None:
+        name = str(msg.param_id)
+        if name not in self.params:
+            return  # as the firmwares do: an unknown parameter gets no PARAM_VALUE
+        _, ptype = self.params[name]
+        value = _mav.decode_param(
+            float(msg.param_value), ptype, bytewise=self.profile.bytewise_params
+        )
+        if math.isfinite(value):
+            self.params[name] = (value, ptype)
+        self._send_param(name)
+
+    def _send_param(self, name: str) -> None:
+        if name not in self.params:
+            return
+        value, ptype = self.params[name]
+        names = list(self.params)
+        raw = _mav.encode_param(value, ptype, bytewise=self.profile.bytewise_params)
+        self.mav.param_value_send(
+            name.encode(), raw, ptype, len(names), names.index(name)
+        )
+
+    def _text(self, severity: int, text: str) -> None:
+        self.mav.statustext_send(severity, text[:50].encode())
+
+    # ---- flying ----------------------------------------------------------------------
+    def _param(self, name: str) -> float:
+        return self.params[name][0]
+
+    def _thrust_for_climb(self, vz_d: float) -> float:
+        s = self.plant.state
+        tilt = max(math.cos(s[PHI]) * math.cos(s[THETA]), 0.5)
+        return self.mass * (self.plant.vehicle.gravity + CLIMB_KP * (vz_d - s[VZ])) / tilt
+
+    def _command(self, now: float) -> None:
+        """The model's command (φd, θd, yaw rate, u1) from the mode and the setpoint."""
+        s = self.plant.state
+        cmd = self.cmd
+        cmd[:] = 0.0
+        if not self.armed:
+            return
+        timeout = self._param("COM_OF_LOSS_T" if self.px4 else "GUID_TIMEOUT")
+        in_attitude_mode = self.mode == self.profile.attitude_mode
+        stale = self.last_setpoint is None or now - self.last_setpoint > timeout
+        if in_attitude_mode and stale and not self.failsafe:
+            self.failsafe = True
+            if self.px4:
+                self.mode = PX4_AUTO_LAND
+                self._text(2, "Failsafe: offboard lost, landing")
+            else:
+                self._text(2, "Guided: setpoints timed out, level, holding altitude")
+        if in_attitude_mode and not self.failsafe and self.setpoint is not None:
+            roll, pitch, yaw, throttle = self.setpoint
+            phi_d, theta_d, psi_d = euler_ned_to_enu(roll, pitch, yaw)
+            sign = -1.0 if self.config.mirrored else 1.0
+            cmd[0] = sign * phi_d
+            cmd[1] = sign * theta_d
+            cmd[2] = YAW_KP * wrap(psi_d - s[PSI])
+            if self.px4 or int(self._param("GUID_OPTIONS")) & 8:
+                cmd[3] = self.thrust.to_newtons(throttle)
+            else:  # ArduPilot without GUID_OPTIONS bit 3: thrust is a climb-rate demand
+                cmd[3] = self._thrust_for_climb((throttle - 0.5) * 2.0 * PILOT_SPEED_UP)
+            return
+        # Level, and either land (PX4 land, ArduPilot LAND) or hold altitude.
+        landing = self.mode in ((PX4_AUTO_LAND,) if self.px4 else (AP_LAND,))
+        cmd[3] = self._thrust_for_climb(-PX4_LAND_SPEED if landing else 0.0)
+        if landing and s[Z] < 0.02:
+            if self.landed_since is None:
+                self.landed_since = now
+            elif now - self.landed_since > 1.0:
+                self.armed = False
+                self._text(6, "Landed, disarmed")
+        else:
+            self.landed_since = None
+
+    def step(self) -> None:
+        """One physics tick at the emulator's rate, then the pose stream."""
+        now = self.now()
+        self._command(now)
+        self.plant.step(self.cmd, self.dt)
+        if self.pose_on:
+            self._send_pose()
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + 1.0
+            self._heartbeat()
+        if now >= self._next_report:
+            self._next_report = now + 1.0
+            boot = self._boot_ms()
+            self.mav.named_value_int_send(boot, b"mocap_rx", self.mocap_rx)
+            self.mav.named_value_int_send(boot, b"bad_rx", self.bad_rx)
+
+    def _heartbeat(self) -> None:
+        base = _mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= _mav.MAV_MODE_FLAG_SAFETY_ARMED
+        status = _mav.MAV_STATE_ACTIVE if self.armed else _mav.MAV_STATE_STANDBY
+        if self.failsafe:
+            status = _mav.MAV_STATE_CRITICAL
+        self.mav.heartbeat_send(
+            _mav.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, base, self.mode, status
+        )
+
+    def _send_pose(self) -> None:
+        s = self.plant.state.copy()
+        if self.config.noise_mm > 0.0:
+            s[0:3] += self.rng.normal(0.0, self.config.noise_mm * 1e-3, 3)
+        if self.config.noise_mrad > 0.0:
+            s[6:9] += self.rng.normal(0.0, self.config.noise_mrad * 1e-3, 3)
+        boot = self._boot_ms()
+        roll, pitch, yaw = euler_enu_to_ned(s[6], s[7], s[8])
+        p, q, r = body_rates_flu(s[6], s[7], s[9], s[10], s[11])
+        n, e, d = enu_to_ned(s[X], s[Y], s[Z])
+        vn, ve, vd = enu_to_ned(s[VX], s[VY], s[VZ])
+        self.mav.attitude_send(boot, roll, pitch, yaw, p, -q, -r)
+        self.mav.local_position_ned_send(boot, n, e, d, vn, ve, vd)
+        if self.config.odometry:
+            quat = euler_to_quat(roll, pitch, yaw)
+            nan21 = [math.nan] * 21
+            self.mav.odometry_send(
+                int(self.now() * 1e6),
+                _mav.MAV_FRAME_LOCAL_NED,
+                _mav.MAV_FRAME_BODY_FRD,
+                n,
+                e,
+                d,
+                quat,
+                vn,
+                ve,
+                vd,
+                p,
+                -q,
+                -r,
+                nan21,
+                nan21,
+            )
+
+    # ---- running ---------------------------------------------------------------------
+    def stop(self) -> None:
+        """Asks :meth:`run` to return (thread-safe)."""
+        self._stop.set()
+
+    def run(self, *, duration: float | None = None) -> None:
+        """Runs at the configured rate until :meth:`stop` or ``duration`` seconds."""
+        start = time.monotonic()
+        deadline = start
+        fd = self.conn.port.fileno() if hasattr(self.conn, "port") else None
+        while not self._stop.is_set():
+            if duration is not None and time.monotonic() - start >= duration:
+                return
+            self.drain()
+            self.step()
+            deadline += self.dt
+            late = time.monotonic() - deadline
+            if late > 0.5:  # far behind (a stopped process): resynchronise, don't burst
+                deadline = time.monotonic()
+            # Sleep till the next tick, waking early to handle what arrives (acks and
+            # parameters answer promptly; setpoints wait for the tick).
+            for _ in range(100):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                if fd is None:
+                    time.sleep(left)
+                    break
+                ready, _, _ = select.select([fd], [], [], left)
+                if ready:
+                    self.drain()
+
+    def close(self) -> None:
+        """Closes the link."""
+        try:
+            self.conn.close()
+        except Exception:
+            _log.debug("close failed", exc_info=True)
