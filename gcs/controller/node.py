@@ -636,14 +636,15 @@ class ControllerNode:
             self.diag[:] = 0.0
         if self.flight.motors_on:
             self.failsafes.override(self.command)
+        if hw is not None:  # on the wire first: observers (recorders) come after
+            hw.send(
+                self.command, motors_on=self.flight.motors_on, psi=self.estimate[PSI], dt=self.dt
+            )
         for observer in self.on_tick:
             observer(self)
         if hw is None:
             self.plant.step(self.command, self.dt)
         else:
-            hw.send(
-                self.command, motors_on=self.flight.motors_on, psi=self.estimate[PSI], dt=self.dt
-            )
             for ev in hw.events():
                 if ev.kind == "fault":
                     self._link_fault(ev.name, ev.detail, ev.data)
@@ -662,11 +663,11 @@ class ControllerNode:
         hw = self.hardware
         lim = self.flight.limits
         margin = self.config.failsafe.fence_margin_m
-        p = self.estimate[0:3]
-        outside = bool(
-            np.any(p < np.asarray(lim.fence_min) - margin)
-            or np.any(p > np.asarray(lim.fence_max) + margin)
-        )
+        est = self.estimate
+        outside = False
+        for i in range(3):  # plain floats: numpy's reductions cost ~50 µs a tick here
+            if not lim.fence_min[i] - margin <= est[i] <= lim.fence_max[i] + margin:
+                outside = True
         link_ok = None if hw is None else hw.link.link_ok()
         if hw is not None:
             self._watch_link(link_ok)

@@ -154,6 +154,7 @@ class VehicleEmulator:
         self.foreign_rx = 0
         self.landed_since: float | None = None
         self.t0 = time.monotonic()
+        self._t_phys = 0.0
         self._next_heartbeat = 0.0
         self._next_report = 1.0
         self._stop = threading.Event()
@@ -194,6 +195,9 @@ class VehicleEmulator:
             return
         now = self.now()
         if kind == "SET_ATTITUDE_TARGET":
+            # The old setpoint flew until this one arrived; the new one flies from now
+            # (a real autopilot's inner loop takes it at once, not at our pose tick).
+            self._advance(now)
             self._on_attitude_target(msg, now)
         elif kind == "COMMAND_LONG":
             self._on_command(msg, now)
@@ -382,11 +386,19 @@ class VehicleEmulator:
         else:
             self.landed_since = None
 
-    def step(self) -> None:
-        """One physics tick at the emulator's rate, then the pose stream."""
-        now = self.now()
+    def _advance(self, now: float) -> None:
+        """Integrates the model from the last advance to ``now`` under the current mode."""
+        dt = now - self._t_phys
+        if dt <= 1e-6:
+            return
         self._command(now)
-        self.plant.step(self.cmd, self.dt)
+        self.plant.step(self.cmd, min(dt, 0.05))  # a stall is not a physics step of seconds
+        self._t_phys = now
+
+    def step(self) -> None:
+        """Brings the physics up to now, then sends the pose stream (and the slow traffic)."""
+        now = self.now()
+        self._advance(now)
         if self.pose_on:
             self._send_pose()
         if now >= self._next_heartbeat:

@@ -1,12 +1,13 @@
 """The MAVLink vehicle: a real (or emulated) autopilot behind one link.
 
-Threads. A receiver thread reads the link, parses with pymavlink and keeps the newest
-vehicle heartbeat, parameters, acks and the vehicle's own pose; it never sends. The loop
-thread does all sending: one SET_ATTITUDE_TARGET per tick (at once, so the tick-to-wire
-latency is that of one encode and one ``sendto``), HEARTBEAT at 1 Hz, parameter checks and
-the arming sequence. What the receiver learns reaches the loop through a lock-protected
-state and a bounded event deque, so a vehicle that floods, stalls or talks garbage can
-never hold up a tick.
+Threads. A receiver thread parses what arrives (pymavlink, ~10 µs a message) and keeps
+the newest heartbeat, parameters, acks and the vehicle's own pose, handed to the loop
+through a lock and a bounded event deque, so a vehicle that floods, stalls or talks garbage
+can never hold up a tick; it never sends. It also stays off the GIL from just before each
+tick until that tick's setpoint is out (:meth:`MavlinkLink._wait_out_tick`): parsing in
+the tick itself, tried first, put ~0.3 ms of parsing between tick start and wire. The loop
+thread does all the sending: one SET_ATTITUDE_TARGET per tick, as soon as the command
+exists, then HEARTBEAT at 1 Hz, parameter checks and the arming sequence.
 
 What goes on the wire is what the paper's autopilot takes: desired roll and pitch, a yaw
 setpoint (the controller's yaw-rate command integrated) and thrust, as a quaternion with
@@ -65,6 +66,9 @@ EXPECTED = frozenset(
 ACK_TIMEOUT_S = 1.0
 ACK_RETRIES = 3
 PARAM_RETRY_S = 1.0
+POLL_LIMIT = 64  # messages parsed per tick at most (the vehicle streams ~3 per tick)
+POLL_BUDGET_S = 0.002  # and at most this long before checking the tick guard again
+TICK_GUARD_NS = 400_000  # the receiver keeps off the GIL this long before a tick
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -175,8 +179,8 @@ class MavlinkLink:
         self.counts: collections.Counter[str] = collections.Counter()
         self.events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
         self._lock = threading.Lock()
-        self._view = _VehicleView()
         self._stop = threading.Event()
+        self._view = _VehicleView()
         mavutil = _mav.mavutil()
         self._mavlink = mavutil.mavlink
         try:
@@ -206,12 +210,11 @@ class MavlinkLink:
         self._was_lost = False
         self._was_airborne_armed = False
         self._announced: dict[str, int] = {}
-        self._thread = threading.Thread(
-            target=self._receive, name="gcs-mavlink-rx", daemon=True
-        )
+        self._period_ns = 0
+        self._thread = threading.Thread(target=self._receive, name="gcs-mavlink-rx", daemon=True)
         self._thread.start()
 
-    # ---- receiver thread ---------------------------------------------------------------
+    # ---- receiving (receiver thread) ---------------------------------------------------
     def _receive(self) -> None:
         fd = getattr(self.conn, "fd", None)
         while not self._stop.is_set():
@@ -224,19 +227,50 @@ class MavlinkLink:
                 if self._stop.is_set():
                     return
                 time.sleep(0.05)
-            for _ in range(1000):  # bounded per wake: a flood cannot starve the stop check
-                try:
-                    msg = self.conn.recv_msg()
-                except Exception:  # a frame the parser chokes on, or a closed socket
-                    self._count("bad_data")
-                    break
-                if msg is None:
-                    break
-                try:
-                    self._on_message(msg)
-                except Exception:
-                    _log.exception("mavlink: handling %s failed", msg.get_type())
-                    self._count("bad_data")
+            self._wait_out_tick()
+            self.poll()
+
+    def _wait_out_tick(self) -> None:
+        """Sleeps (GIL released) from TICK_GUARD_S before the next tick until its setpoint
+        was sent (at most a period), so parsing never delays a tick's send."""
+        period, last = self._period_ns, self.last_send_ns
+        if period <= 0 or last <= 0:
+            return
+        if time.monotonic_ns() < last + period - TICK_GUARD_NS:
+            return
+        sent = self.sent
+        for _ in range(50):  # 50 x 0.2 ms: one period at 120 Hz, with margin
+            if self.sent != sent or self._stop.is_set():
+                return
+            time.sleep(0.0002)
+
+    def poll(self, *, limit: int = POLL_LIMIT, budget_s: float = POLL_BUDGET_S) -> int:
+        """Parses what has arrived, without waiting; returns the messages handled.
+
+        Bounded in count and time, so a flood (or a stream of garbage) costs a tick at most
+        ``budget_s`` and the rest waits in the socket for the next tick.
+        """
+        deadline = time.perf_counter() + budget_s
+        n = 0
+        for n in range(1, limit + 1):  # noqa: B007 (n is the count handled)
+            try:
+                msg = self.conn.recv_msg()
+            except Exception:  # a frame the parser chokes on, or a closed socket
+                self._count("bad_data")
+                continue
+            if msg is None:
+                return n - 1
+            try:
+                self._on_message(msg)
+            except Exception:
+                _log.exception("mavlink: handling %s failed", msg.get_type())
+                self._count("bad_data")
+            if time.perf_counter() > deadline:
+                break
+            if n % 8 == 0:
+                self._wait_out_tick()
+        self._count("poll_budget_spent")
+        return n
 
     def _count(self, what: str) -> None:
         with self._lock:
@@ -469,6 +503,7 @@ class MavlinkLink:
         )
         self.sent += 1
         self.last_send_ns = now
+        self._period_ns = int(dt * 1e9)
         self._slow_traffic(now)
 
     def forward_pose(self, pose: tuple[float, ...], stamp_s: float) -> None:

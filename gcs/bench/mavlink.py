@@ -1,0 +1,231 @@
+"""``gcs bench mavlink``: tick to SET_ATTITUDE_TARGET on the wire, and the circle over MAVLink.
+
+Three processes, as in the lab: this one runs the controller node (real clock, 120 Hz);
+``gcs vehicle-emulator`` flies the vehicle; a relay process between them owns the UDP port
+the controller sends to, stamps each datagram with the kernel's receive time
+(SO_TIMESTAMPNS: when it came off the loopback wire, whatever the relay's scheduling) and
+forwards both ways. Latency = kernel stamp of tick k's SET_ATTITUDE_TARGET − the wall
+time at which tick k began. The same circle is then flown on the sim plant, same node,
+same flight sequence, and the two RMSEs are compared.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["bench_mavlink", "format_mavlink"]
+
+SET_ATTITUDE_TARGET_ID = 82
+# Linux's SO_TIMESTAMPNS (also the control message's type); Python's socket module lacks it.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+REPO = str(Path(__file__).resolve().parents[2])
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _relay(listen_port: int, emulator_port: int, out_path: str) -> None:
+    """Forwards controller ⇄ emulator; records kernel stamps of SET_ATTITUDE_TARGET."""
+    a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    a.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    a.bind(("127.0.0.1", listen_port))
+    b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    b.bind(("127.0.0.1", 0))
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stamps: list[int] = []
+    controller: Any = None
+    cmsg_size = socket.CMSG_SPACE(16)
+    while not stop.is_set():
+        try:
+            ready, _, _ = select.select([a, b], [], [], 0.1)
+        except InterruptedError:
+            continue
+        for sock in ready:
+            if sock is a:
+                data, anc, _, addr = a.recvmsg(4096, cmsg_size)
+                controller = addr
+                if len(data) > 9 and data[0] == 0xFD:
+                    msgid = data[7] | (data[8] << 8) | (data[9] << 16)
+                    if msgid == SET_ATTITUDE_TARGET_ID:
+                        for level, kind, raw in anc:
+                            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                                sec, nsec = struct.unpack("qq", raw[:16])
+                                stamps.append(sec * 1_000_000_000 + nsec)
+                b.sendto(data, ("127.0.0.1", emulator_port))
+            else:
+                data = b.recv(4096)
+                if controller is not None:
+                    a.sendto(data, controller)
+    Path(out_path).write_text(json.dumps(stamps))
+
+
+def _wait(predicate: Any, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    for _ in range(int(timeout / 0.02) + 2):
+        if predicate():
+            return
+        if time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    raise RuntimeError(f"bench mavlink: {what} not within {timeout:g} s")
+
+
+def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
+    """Arms, takes off, flies the circle, returns its RMSE (estimate vs reference, mm, over
+    the last 80 % of the trajectory)."""
+    from gcs.controller.flight import FlightState
+
+    errors: list[np.ndarray] = []
+
+    def record(n: Any) -> None:
+        if n.flight.state == FlightState.TRACKING and n.flight.trajectory_progress(n.t) > 0.2:
+            errors.append(n.estimate[0:3] - n.reference[0:3])
+
+    node.on_tick.append(record)
+    runner = threading.Thread(target=node.run, name="bench-loop", daemon=True)
+    runner.start()
+
+    def ok(name: str, body: dict[str, Any] | None = None) -> None:
+        reply = json.loads(node.submit(name, json.dumps(body or {}).encode()))
+        if not reply["ok"]:
+            raise RuntimeError(f"bench mavlink: {name} refused: {reply['error']}")
+
+    try:
+        if hardware:
+            _wait(lambda: json.loads(node.submit("arm", b"{}"))["ok"], 20.0, "arming")
+            _wait(lambda: node.hardware.link.ready, 10.0, "the vehicle's ready")
+        else:
+            ok("arm")
+        ok("takeoff", {"height": 1.0})
+        _wait(lambda: node.flight.state == FlightState.HOVER, 20.0, "hover")
+        ok("trajectory", {"name": "circle", "params": {"laps": laps}})
+        ok("start")
+        duration = 10.0 * laps + 15.0
+        _wait(lambda: node.flight.trajectory_progress(node.t) >= 1.0, duration, "the circle")
+    finally:
+        node.stop()
+        runner.join(timeout=5.0)
+    e = np.array(errors)
+    rmse = np.sqrt((e**2).mean(axis=0)) * 1e3
+    return {
+        "rmse_mm": [float(v) for v in rmse],
+        "rmse_xy_mm": float(np.sqrt((e[:, 0:2] ** 2).sum(axis=1).mean()) * 1e3),
+        "samples": len(errors),
+        "overruns": node.loop.stats().overruns,
+        "tick_duration_ms": vars(node.loop.stats().tick_duration_ms),
+    }
+
+
+def bench_mavlink(*, laps: int = 3, autopilot: str = "px4") -> dict[str, Any]:
+    """Runs the benchmark; returns its figures."""
+    from gcs.controller.node import ControllerNode, NodeConfig
+    from gcs.vehicles.mavlink import MavlinkConfig
+
+    sys.setswitchinterval(0.001)  # as gcs controller does
+    env = dict(os.environ, PYTHONPATH=REPO)
+    emu_port, relay_port = _free_udp_port(), _free_udp_port()
+    stamps_path = Path(f"/tmp/gcs-bench-mavlink-{os.getpid()}.json")
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "vehicle-emulator", "--listen",
+         f"udpin:127.0.0.1:{emu_port}", "--autopilot", autopilot],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    relay = subprocess.Popen(
+        [sys.executable, "-m", "gcs.bench.mavlink", "--relay", str(relay_port), str(emu_port),
+         str(stamps_path)],
+        env=env,
+    )
+    tick_ns: list[int] = []
+    try:
+        time.sleep(1.5)  # both bind their ports
+        config = NodeConfig(
+            vehicle_id="bench",
+            plant="mavlink",
+            mavlink=MavlinkConfig(url=f"udpout:127.0.0.1:{relay_port}", autopilot=autopilot),
+            operator_timeout_s=0.0,
+            loop_stats_window=120 * (10 * laps + 60),
+        )
+        node = ControllerNode(config)
+        inner = node.loop._tick
+
+        def stamped(k: int, t: float) -> None:
+            tick_ns.append(time.time_ns())
+            inner(k, t)
+
+        node.loop._tick = stamped
+        try:
+            over_mavlink = _fly_circle(node, laps, hardware=True)
+            jitter = node.loop.stats().period_jitter_ms.p99
+        finally:
+            node.close()
+    finally:
+        relay.send_signal(signal.SIGTERM)
+        relay.wait(timeout=10.0)
+        emulator.terminate()
+        emulator.wait(timeout=10.0)
+    stamps = json.loads(stamps_path.read_text())
+    stamps_path.unlink()
+    n = min(len(stamps), len(tick_ns))
+    lat_ms = (np.array(stamps[:n]) - np.array(tick_ns[:n])) / 1e6
+    sim_node = ControllerNode(NodeConfig(vehicle_id="bench", operator_timeout_s=0.0))
+    try:
+        on_sim = _fly_circle(sim_node, laps, hardware=False)
+    finally:
+        sim_node.close()
+    ratio = over_mavlink["rmse_xy_mm"] / on_sim["rmse_xy_mm"]
+    return {
+        "autopilot": autopilot,
+        "laps": laps,
+        "ticks_matched": int(n),
+        "latency_ms": {
+            "p50": float(np.percentile(lat_ms, 50)),
+            "p99": float(np.percentile(lat_ms, 99)),
+            "max": float(lat_ms.max()),
+        },
+        "loop_jitter_p99_ms": float(jitter),
+        "mavlink": over_mavlink,
+        "sim": on_sim,
+        "rmse_ratio": float(ratio),
+    }
+
+
+def format_mavlink(f: dict[str, Any]) -> str:
+    """The figures as a table."""
+    lat, m, s = f["latency_ms"], f["mavlink"], f["sim"]
+    return "\n".join(
+        [
+            f"MAVLink plant ({f['autopilot']} emulator over UDP loopback), circle r 0.5 m "
+            f"period 10 s, {f['laps']} laps:",
+            f"  tick → SET_ATTITUDE_TARGET on the wire   p50 {lat['p50']:.3f}  "
+            f"p99 {lat['p99']:.3f}  max {lat['max']:.3f} ms   (target p99 ≤ 1; "
+            f"{f['ticks_matched']} ticks)",
+            f"  circle RMSE x, y, z  MAVLink {m['rmse_mm'][0]:.1f}, {m['rmse_mm'][1]:.1f}, "
+            f"{m['rmse_mm'][2]:.1f} mm   sim {s['rmse_mm'][0]:.1f}, {s['rmse_mm'][1]:.1f}, "
+            f"{s['rmse_mm'][2]:.1f} mm",
+            f"  circle RMSE xy       MAVLink {m['rmse_xy_mm']:.2f} mm, sim {s['rmse_xy_mm']:.2f} "
+            f"mm: ratio {f['rmse_ratio']:.3f}   (target within 10 %)",
+            f"  loop overruns        MAVLink {m['overruns']}, sim {s['overruns']}",
+        ]
+    )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 5 and sys.argv[1] == "--relay":
+        _relay(int(sys.argv[2]), int(sys.argv[3]), sys.argv[4])
