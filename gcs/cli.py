@@ -156,7 +156,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus"))
+    p.add_argument("what", choices=("core", "loop", "bus", "mavlink"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -179,6 +179,12 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         action="store_true",
         help="core: skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
     )
+    p.add_argument(
+        "--autopilot",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="mavlink: which autopilot the emulator plays",
+    )
     args = p.parse_args(argv)
     if args.seconds is not None:
         flag_range("--seconds", args.seconds, 1.0, 86400.0, "s")
@@ -199,6 +205,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         else:
             figures = bench_loop(seconds=seconds, rt_priority=args.rt_priority)
             text = format_loop(figures)
+    elif args.what == "mavlink":
+        from gcs.bench.mavlink import bench_mavlink, format_mavlink
+
+        figures = bench_mavlink(laps=1 if args.quick else 3, autopilot=args.autopilot)
+        text = format_mavlink(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 
