@@ -686,7 +686,10 @@ class ControllerNode:
             if old_fault is not None and old_fault != fault and old_fault in self.faults:
                 self.faults.remove(old_fault)
             if fault is not None:
-                self._fault(fault, f"failsafe {new.value}", data={"failsafe": new.value})
+                data: dict[str, Any] = {"failsafe": new.value, "mocap_age_s": self._mocap_age()}
+                if hw is not None:
+                    data["counts"] = hw.counts()
+                self._fault(fault, f"failsafe {new.value}", data=data)
             else:
                 self._event(
                     "info", "failsafe_cleared", detail=f"{before_fs.value} ended",

@@ -1,0 +1,356 @@
+"""The MAVLink path end to end: ``gcs controller --plant mavlink`` and ``gcs vehicle-emulator``
+as real child processes over real UDP on loopback, or the controller against a test socket
+that plays the vehicle (stream checks and fuzzing)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import signal
+import socket
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs.vehicles import _mav
+from tests.e2e.conftest import (
+    REPO,
+    BusClient,
+    Vehicle,
+    child_env,
+    gcs_command,
+    start_vehicle,
+    stop_process,
+)
+
+HOVER_TIMEOUT_S = 25.0
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def _emulator(port: int, log_dir: Path, *args: str) -> Iterator[subprocess.Popen[Any]]:
+    log_dir.mkdir(parents=True, exist_ok=True)
+    with (log_dir / f"emulator-{port}.err").open("wb") as err:
+        proc = subprocess.Popen(
+            gcs_command("vehicle-emulator", "--listen", f"udpin:127.0.0.1:{port}", *args),
+            cwd=REPO,
+            env=child_env(),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
+        try:
+            yield proc
+        finally:
+            stop_process(proc)
+
+
+@contextlib.contextmanager
+def _flight(
+    log_dir: Path, autopilot: str, *, emulator: tuple[str, ...] = (), controller: tuple[str, ...] = ()
+) -> Iterator[tuple[Vehicle, subprocess.Popen[Any]]]:
+    """An emulator and a controller flying it, connected to a bus client."""
+    port = _free_udp_port()
+    with _emulator(port, log_dir, "--autopilot", autopilot, *emulator) as emu:
+        args = [
+            "--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}",
+            "--autopilot", autopilot, "--operator-timeout", "0", *controller,
+        ]  # fmt: skip
+        if "--mocap-hold" not in controller:
+            # Two shared cores: a process can lose 50 ms now and then, which is the mocap
+            # failsafe's real threshold; only the mocap test below flies with that default.
+            args += ["--mocap-hold", "0.25"]
+        gen = start_vehicle(f"mav-{autopilot}", args, log_dir)
+        vehicle = next(gen)
+        try:
+            yield vehicle, emu
+        finally:
+            with contextlib.suppress(StopIteration):
+                next(gen)
+
+
+def _arm(bus: BusClient, timeout: float = 15.0) -> None:
+    """Arms as soon as the controller allows it (link up, parameters confirmed, mocap fresh)."""
+    deadline = time.monotonic() + timeout
+    error = ""
+    for _ in range(200):
+        reply = bus.command("arm")
+        if reply.ok:
+            return
+        error = reply.error or ""
+        if time.monotonic() > deadline:
+            break
+        time.sleep(0.25)
+    pytest.fail(f"arm refused for {timeout:g} s: {error}")
+
+
+def _event_names(bus: BusClient) -> list[str]:
+    return [e.name for e in bus.snapshot_events()]
+
+
+def _wait_event(bus: BusClient, name: str, timeout: float) -> Any:
+    found = bus.wait_for(lambda: next((e for e in bus.events if e.name == name), None), timeout)
+    assert found is not None, f"no {name} event within {timeout:g} s: {_event_names(bus)}"
+    return found
+
+
+def _hover(bus: BusClient) -> None:
+    _arm(bus)
+    _wait_event(bus, "vehicle_ready", 10.0)
+    bus.ok("takeoff", {"height": 1.0})
+    bus.wait_state("HOVER", HOVER_TIMEOUT_S)
+
+
+def _hold_error_mm(bus: BusClient, seconds: float) -> np.ndarray:
+    time.sleep(seconds)
+    tel = [t for _, t in bus.snapshot_telemetry()[-round(seconds * 120) :]]
+    err = np.array([np.subtract(t.state.pos, t.ref.pos) for t in tel])
+    return np.sqrt((err**2).mean(axis=0)) * 1e3
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "mode", "sign"),
+    [("px4", "OFFBOARD", "normal"), ("ardupilot", "GUIDED_NOGPS", "normal"),
+     ("px4", "OFFBOARD", "mirrored")],
+)  # fmt: skip
+def test_arm_mode_hover_and_land(autopilot: str, mode: str, sign: str, log_dir: Path) -> None:
+    emulator = ("--mirrored",) if sign == "mirrored" else ()
+    with _flight(
+        log_dir, autopilot, emulator=emulator, controller=("--attitude-sign", sign)
+    ) as (v, _):
+        bus = v.bus
+        st = bus.wait_status(lambda s: s.link_age_s is not None and s.link_age_s < 0.5, 10.0)
+        assert st is not None and st.plant == "mavlink"
+        _hover(bus)
+        names = _event_names(bus)
+        # The parameter the autopilot needs was set or confirmed before arming was accepted.
+        need = "COM_RCL_EXCEPT" if autopilot == "px4" else "GUID_OPTIONS"
+        ok = next(i for i, e in enumerate(bus.snapshot_events()) if need in e.detail and
+                  e.name == "param_ok")  # fmt: skip
+        arm = next(
+            i for i, e in enumerate(bus.snapshot_events()) if e.name == "arm" and e.ok
+        )
+        assert ok < arm
+        acks = [e.detail for e in bus.snapshot_events() if e.name == "command_ack"]
+        assert acks[:2] == ["DO_SET_MODE: ACCEPTED", "COMPONENT_ARM_DISARM: ACCEPTED"], acks
+        texts = [e.detail for e in bus.snapshot_events() if e.name == "statustext"]
+        assert f"mode {mode}" in texts and "Armed" in texts
+        assert names.index("vehicle_ready") < names.index("takeoff")
+        rms = _hold_error_mm(bus, 3.0)
+        assert np.all(rms < 30.0), f"hover RMS error {rms} mm"
+        bus.ok("land")
+        bus.wait_state("DISARMED", 20.0)
+        _wait_event(bus, "vehicle_disarmed", 5.0)
+        assert not [e for e in bus.snapshot_events() if e.kind == "fault"], [
+            (e.t, e.name, e.detail, e.data) for e in bus.snapshot_events() if e.kind == "fault"
+        ]
+
+
+def test_vehicle_killed_mid_flight_is_link_lost_and_the_loop_goes_on(log_dir: Path) -> None:
+    with _flight(log_dir, "px4") as (v, emu):
+        bus = v.bus
+        _hover(bus)
+        emu.kill()
+        emu.wait(5.0)
+        killed = time.monotonic()
+        ev = _wait_event(bus, "link_lost", 5.0)
+        lag = time.monotonic() - killed
+        assert lag < 2.5, f"link loss noticed after {lag:.2f} s"
+        assert ev.kind == "fault"
+        st = bus.wait_status(lambda s: "link_lost" in s.faults, 3.0)
+        assert st is not None and st.flight_state == "LANDING"
+        assert st.link_age_s is not None and st.link_age_s > 1.0
+        n0 = len(bus.snapshot_telemetry())
+        time.sleep(1.0)
+        rate = len(bus.snapshot_telemetry()) - n0
+        assert rate > 100, f"the loop stalled: {rate} ticks in 1 s without the vehicle"
+
+
+def test_mocap_stops_hold_then_descent_then_resumes(log_dir: Path) -> None:
+    with _flight(log_dir, "px4", controller=("--mocap-hold", "0.05")) as (v, emu):
+        bus = v.bus
+        _hover(bus)
+        emu.send_signal(signal.SIGUSR1)  # the pose stream stops; heartbeats go on
+        stale = _wait_event(bus, "mocap_stale", 3.0)
+        lost = _wait_event(bus, "mocap_lost", 3.0)
+        assert 0.3 <= lost.t - stale.t <= 0.7
+        tel = [t for _, t in bus.snapshot_telemetry() if stale.t + 0.02 < t.t < lost.t - 0.02]
+        assert tel, "no telemetry during the hold"
+        for t in tel:  # level attitude at hover thrust (m g = 4.9 N)
+            assert t.cmd.roll == 0.0 and t.cmd.pitch == 0.0
+            assert t.cmd.thrust_n == pytest.approx(4.9)
+        st = bus.wait_status(lambda s: s.flight_state == "LANDING", 3.0)
+        assert st is not None and "mocap_lost" in st.faults
+        emu.send_signal(signal.SIGUSR2)
+        _wait_event(bus, "failsafe_cleared", 3.0)
+        bus.wait_state("DISARMED", 20.0)
+
+
+def test_wind_out_of_the_fence_holds_then_lands(log_dir: Path) -> None:
+    with _flight(log_dir, "ardupilot", emulator=("--wind", "4,0,0")) as (v, _):
+        bus = v.bus
+        _arm(bus)
+        _wait_event(bus, "vehicle_ready", 10.0)
+        bus.ok("takeoff", {"height": 1.0})
+        ev = _wait_event(bus, "geofence", 15.0)
+        assert ev.data["failsafe"] == "fence_hold"
+        land = _wait_event(bus, "geofence", 15.0)
+        st = bus.wait_status(lambda s: s.flight_state == "LANDING", 6.0)
+        assert st is not None and "geofence" in st.faults, land
+
+
+# ---- the controller against a socket that plays the vehicle --------------------------
+def _mavlink() -> Any:
+    return _mav.mavutil().mavlink
+
+
+def _parse_all(parser: Any, data: bytes) -> list[Any]:
+    out = []
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:
+        return out
+    for m in msgs:
+        if m.get_type() != "BAD_DATA":
+            out.append(m)
+    return out
+
+
+def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
+    mavlink = _mavlink()
+    port = _free_udp_port()
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", port))
+    vehicle.settimeout(0.2)
+    args = ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}", "--autopilot",
+            "ardupilot", "--operator-timeout", "0"]  # fmt: skip
+    gen = start_vehicle("mav-fuzz", args, log_dir)
+    v = next(gen)
+    try:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        me = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+        def collect(seconds: float) -> tuple[list[Any], Any]:
+            got: list[Any] = []
+            addr = None
+            end = time.monotonic() + seconds
+            for _ in range(100_000):
+                if time.monotonic() > end:
+                    break
+                try:
+                    data, addr = vehicle.recvfrom(4096)
+                except TimeoutError:
+                    continue
+                got += [(time.monotonic(), m) for m in _parse_all(parser, data)]
+            return got, addr
+
+        got, controller = collect(2.0)
+        targets = [m for _, m in got if m.get_type() == "SET_ATTITUDE_TARGET"]
+        assert 200 <= len(targets) <= 260, f"{len(targets)} setpoints in 2 s (120 Hz wanted)"
+        for m in targets:
+            assert m.type_mask == 7
+            assert m.target_system == 1 and m.target_component == 1
+            assert all(np.isfinite(m.q)) and np.dot(m.q, m.q) == pytest.approx(1.0, abs=1e-6)
+            assert m.thrust == 0.0  # disarmed: level, no thrust
+        beats = [m for _, m in got if m.get_type() == "HEARTBEAT"]
+        assert 1 <= len(beats) <= 3 and beats[0].type == mavlink.MAV_TYPE_GCS
+        assert beats[0].get_srcSystem() == 255
+        reads = {m.param_id for _, m in got if m.get_type() == "PARAM_REQUEST_READ"}
+        assert reads == {"GUID_OPTIONS"}
+        assert controller is not None
+
+        # Fuzz: garbage, truncated frames, a wrong system id, unexpected messages.
+        rng = random.Random(5)
+        good = me.heartbeat_encode(2, 3, 0, 0, 3).pack(me)
+        for i in range(300):
+            kind = i % 4
+            if kind == 0:
+                payload = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300)))
+            elif kind == 1:
+                payload = good[: rng.randrange(1, len(good))]
+            elif kind == 2:
+                stranger = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+                payload = stranger.heartbeat_encode(2, 3, 0, 0, 3).pack(stranger)
+            else:
+                payload = me.gps_raw_int_encode(0, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(me)
+            vehicle.sendto(payload, controller)
+            if i % 30 == 0:
+                vehicle.sendto(os.urandom(2000), controller)
+        got, _ = collect(1.5)
+        targets = [m for _, m in got if m.get_type() == "SET_ATTITUDE_TARGET"]
+        assert len(targets) >= 150, f"setpoints stalled under fuzzing: {len(targets)} in 1.5 s"
+        assert all(np.isfinite(m.q).all() and np.isfinite(m.thrust) for m in targets)
+        st = v.bus.wait_status(
+            lambda s: {"mavlink_bad_data", "mavlink_foreign_system", "mavlink_unexpected"}
+            <= set(s.faults),
+            5.0,
+        )
+        assert st is not None, v.bus.latest_status()
+        counts = {e.name: e.data["count"] for e in v.bus.snapshot_events()
+                  if e.name.startswith("mavlink_")}  # fmt: skip
+        assert counts["mavlink_foreign_system"] >= 1 and counts["mavlink_unexpected"] >= 1
+        assert counts["mavlink_bad_data"] >= 1
+        assert v.proc.alive()
+        # Arming is refused with a reason (the stranger's heartbeats were not the vehicle's).
+        reply = v.bus.command("arm")
+        assert not reply.ok and "no link to the ardupilot vehicle" in (reply.error or "")
+    finally:
+        vehicle.close()
+        with contextlib.suppress(StopIteration):
+            next(gen)
+
+
+def test_plant_switch_from_the_ui_command(log_dir: Path) -> None:
+    port = _free_udp_port()
+    with _emulator(port, log_dir, "--autopilot", "px4"):
+        args = ["--plant", "sim", "--mavlink", f"udpout:127.0.0.1:{port}", "--operator-timeout",
+                "0"]  # fmt: skip
+        gen = start_vehicle("mav-switch", args, log_dir)
+        v = next(gen)
+        try:
+            bus = v.bus
+            assert bus.latest_status().plant == "sim"
+            assert bus.ok("plant", {"plant": "mavlink"}).data == {"plant": "mavlink"}
+            st = bus.wait_status(
+                lambda s: s.plant == "mavlink" and s.link_age_s is not None, 5.0
+            )
+            assert st is not None and bus.config()["plant"]["kind"] == "mavlink"
+            _arm(bus)
+            refused = bus.command("plant", {"plant": "sim"})
+            assert not refused.ok and "DISARMED" in (refused.error or "")
+            bus.ok("disarm")
+            assert bus.ok("plant", {"plant": "sim"}).data == {"plant": "sim"}
+            st = bus.wait_status(lambda s: s.plant == "sim" and s.link_age_s is None, 5.0)
+            assert st is not None
+        finally:
+            with contextlib.suppress(StopIteration):
+                next(gen)
+
+
+@pytest.mark.slow
+def test_circle_through_mavlink(log_dir: Path) -> None:
+    with _flight(log_dir, "px4") as (v, _):
+        bus = v.bus
+        _hover(bus)
+        bus.ok("trajectory", {"name": "circle", "params": {"laps": 1}})
+        bus.ok("start")
+        bus.wait_status(lambda s: s.trajectory is not None and s.trajectory.progress > 0.2, 20)
+        t0 = bus.latest_status().t
+        bus.wait_state("HOVER", 20.0)
+        tel = [t for _, t in bus.snapshot_telemetry() if t.t > t0 and t.flight_state == "TRACKING"]
+        assert len(tel) > 600
+        err = np.array([np.subtract(t.state.pos, t.ref.pos) for t in tel])
+        rmse = np.sqrt((err**2).mean(axis=0)) * 1e3
+        # The sim plant flies this circle at about 12, 18, 0.3 mm (gcs bench mavlink).
+        assert rmse[0] < 25.0 and rmse[1] < 35.0 and rmse[2] < 5.0, rmse
