@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from gcs.vehicles._mav import AutopilotKind
+
 __all__ = ["bench_mavlink", "format_mavlink"]
 
 SET_ATTITUDE_TARGET_ID = 82
@@ -133,7 +135,7 @@ def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
     }
 
 
-def bench_mavlink(*, laps: int = 3, autopilot: str = "px4") -> dict[str, Any]:
+def bench_mavlink(*, laps: int = 3, autopilot: AutopilotKind = "px4") -> dict[str, Any]:
     """Runs the benchmark; returns its figures."""
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.vehicles.mavlink import MavlinkConfig
@@ -143,13 +145,30 @@ def bench_mavlink(*, laps: int = 3, autopilot: str = "px4") -> dict[str, Any]:
     emu_port, relay_port = _free_udp_port(), _free_udp_port()
     stamps_path = Path(f"/tmp/gcs-bench-mavlink-{os.getpid()}.json")
     emulator = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "vehicle-emulator", "--listen",
-         f"udpin:127.0.0.1:{emu_port}", "--autopilot", autopilot],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "gcs.cli",
+            "vehicle-emulator",
+            "--listen",
+            f"udpin:127.0.0.1:{emu_port}",
+            "--autopilot",
+            autopilot,
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     relay = subprocess.Popen(
-        [sys.executable, "-m", "gcs.bench.mavlink", "--relay", str(relay_port), str(emu_port),
-         str(stamps_path)],
+        [
+            sys.executable,
+            "-m",
+            "gcs.bench.mavlink",
+            "--relay",
+            str(relay_port),
+            str(emu_port),
+            str(stamps_path),
+        ],
         env=env,
     )
     tick_ns: list[int] = []

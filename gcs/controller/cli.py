@@ -226,7 +226,6 @@ def _refuse_duplicate(session: Any, vehicle: str, *, wait: bool) -> None:
 
 def _node_config(args: Any) -> Any:
     from gcs.controller.node import NodeConfig
-
     from gcs.vehicles.failsafe import FailsafeConfig
 
     mavlink = _mavlink_config(args)

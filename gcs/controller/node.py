@@ -62,7 +62,7 @@ from gcs.core.trajectories import Trajectory, WaypointSpline, make_trajectory
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 from gcs.sim.settings import ControllerSettings
-from gcs.vehicles.failsafe import FAULT_OF, FailsafeConfig, Failsafes, FailsafeState
+from gcs.vehicles.failsafe import FAULT_OF, FailsafeConfig, Failsafes
 
 if TYPE_CHECKING:
     from gcs.vehicles.hardware import HardwarePlant
@@ -692,7 +692,9 @@ class ControllerNode:
                 self._fault(fault, f"failsafe {new.value}", data=data)
             else:
                 self._event(
-                    "info", "failsafe_cleared", detail=f"{before_fs.value} ended",
+                    "info",
+                    "failsafe_cleared",
+                    detail=f"{before_fs.value} ended",
                     data={"failsafe": new.value, "from": before_fs.value},
                 )
         if action is None:

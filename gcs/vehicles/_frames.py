@@ -136,7 +136,9 @@ class AttitudeSigns:
     def __post_init__(self) -> None:
         for name in ("roll", "pitch"):
             if getattr(self, name) not in (1, -1):
-                raise ValueError(f"attitude sign {name} must be 1 or -1, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"attitude sign {name} must be 1 or -1, got {getattr(self, name)!r}"
+                )
 
     @classmethod
     def named(cls, name: str) -> AttitudeSigns:
@@ -172,9 +174,7 @@ class ThrustMap:
 
     def __post_init__(self) -> None:
         check_range("thrust", "weight", self.weight, lo=0.0, hi=1000.0, lo_open=True, unit="N")
-        check_range(
-            "thrust", "hover_throttle", self.hover_throttle, lo=0.05, hi=0.95, unit=""
-        )
+        check_range("thrust", "hover_throttle", self.hover_throttle, lo=0.05, hi=0.95, unit="")
         check_range("thrust", "exponent", self.exponent, lo=0.5, hi=3.0, unit="")
         check_range("thrust", "throttle_min", self.throttle_min, lo=0.0, hi=1.0, unit="")
         check_range("thrust", "throttle_max", self.throttle_max, lo=0.0, hi=1.0, unit="")
@@ -189,15 +189,15 @@ class ThrustMap:
         if not math.isfinite(thrust):
             thrust = self.weight
         ratio = max(thrust, 0.0) / self.weight
-        throttle = self.hover_throttle * ratio ** (1.0 / self.exponent)
-        return min(max(throttle, self.throttle_min), self.throttle_max)
+        throttle = self.hover_throttle * float(ratio ** (1.0 / self.exponent))
+        return float(min(max(throttle, self.throttle_min), self.throttle_max))
 
     def to_newtons(self, throttle: float) -> float:
         """Normalised throttle to thrust u1, N (the inverse, for emulators and logs)."""
         if not math.isfinite(throttle):
             return 0.0
         throttle = min(max(throttle, 0.0), 1.0)
-        return self.weight * (throttle / self.hover_throttle) ** self.exponent
+        return self.weight * float((throttle / self.hover_throttle) ** self.exponent)
 
 
 def attitude_target(

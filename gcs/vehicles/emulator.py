@@ -255,8 +255,10 @@ class VehicleEmulator:
                 custom = _mav.px4_custom_mode(int(msg.param2), int(msg.param3))
             else:
                 custom = int(msg.param2)
-            result = _mav.MAV_RESULT_ACCEPTED if self._set_mode(custom, now) else (
-                _mav.MAV_RESULT_DENIED
+            result = (
+                _mav.MAV_RESULT_ACCEPTED
+                if self._set_mode(custom, now)
+                else (_mav.MAV_RESULT_DENIED)
             )
         self.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
 
@@ -274,8 +276,13 @@ class VehicleEmulator:
         if self.px4 and custom == self.profile.attitude_mode and not self._streaming(now):
             self._text(4, "Switching to Offboard is currently not available")
             return False
-        if custom not in (self.profile.attitude_mode, PX4_POSCTL, PX4_AUTO_LAND, AP_STABILIZE,
-                          AP_LAND):
+        if custom not in (
+            self.profile.attitude_mode,
+            PX4_POSCTL,
+            PX4_AUTO_LAND,
+            AP_STABILIZE,
+            AP_LAND,
+        ):
             return False
         self.mode = custom
         self.failsafe = False
@@ -329,9 +336,7 @@ class VehicleEmulator:
         value, ptype = self.params[name]
         names = list(self.params)
         raw = _mav.encode_param(value, ptype, bytewise=self.profile.bytewise_params)
-        self.mav.param_value_send(
-            name.encode(), raw, ptype, len(names), names.index(name)
-        )
+        self.mav.param_value_send(name.encode(), raw, ptype, len(names), names.index(name))
 
     def _text(self, severity: int, text: str) -> None:
         self.mav.statustext_send(severity, text[:50].encode())
@@ -343,7 +348,7 @@ class VehicleEmulator:
     def _thrust_for_climb(self, vz_d: float) -> float:
         s = self.plant.state
         tilt = max(math.cos(s[PHI]) * math.cos(s[THETA]), 0.5)
-        return self.mass * (self.plant.vehicle.gravity + CLIMB_KP * (vz_d - s[VZ])) / tilt
+        return float(self.mass * (self.plant.vehicle.gravity + CLIMB_KP * (vz_d - s[VZ])) / tilt)
 
     def _command(self, now: float) -> None:
         """The model's command (φd, θd, yaw rate, u1) from the mode and the setpoint."""

@@ -81,7 +81,11 @@ class FailsafeConfig:
     def __post_init__(self) -> None:
         check_range("failsafe", "mocap_hold_s", self.mocap_hold_s, lo=0.005, hi=10.0, unit="s")
         check_range(
-            "failsafe", "mocap_descent_s", self.mocap_descent_s, lo=self.mocap_hold_s, hi=60.0,
+            "failsafe",
+            "mocap_descent_s",
+            self.mocap_descent_s,
+            lo=self.mocap_hold_s,
+            hi=60.0,
             unit="s",
         )
         check_range("failsafe", "descent_thrust", self.descent_thrust, lo=0.5, hi=1.0)
@@ -150,12 +154,13 @@ class Failsafes:
         if new != before:
             self.state = new
             self._since = t
-            action = {
+            actions: dict[FailsafeState, Action] = {
                 FailsafeState.MOCAP_HOLD: "hold",
                 FailsafeState.MOCAP_DESCENT: "land",
                 FailsafeState.LINK_LOST: "land",
                 FailsafeState.FENCE_HOLD: "hold",
-            }.get(new)
+            }
+            action = actions.get(new)
             return new, action
         if new == FailsafeState.FENCE_HOLD and t - self._since >= c.fence_hold_s:
             self.state = FailsafeState.FENCE_LAND

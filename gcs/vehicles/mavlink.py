@@ -108,11 +108,15 @@ class MavlinkConfig:
         for name in ("system_id", "target_system"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 255:
-                raise ValueError(f"mavlink {name} must be a whole number in [1, 255], got {value!r}")
+                raise ValueError(
+                    f"mavlink {name} must be a whole number in [1, 255], got {value!r}"
+                )
         for name in ("component_id", "target_component"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
-                raise ValueError(f"mavlink {name} must be a whole number in [0, 255], got {value!r}")
+                raise ValueError(
+                    f"mavlink {name} must be a whole number in [0, 255], got {value!r}"
+                )
         check_range(
             "mavlink", "heartbeat_timeout_s", self.heartbeat_timeout_s, lo=0.1, hi=60.0, unit="s"
         )
@@ -252,7 +256,7 @@ class MavlinkLink:
         """
         deadline = time.perf_counter() + budget_s
         n = 0
-        for n in range(1, limit + 1):  # noqa: B007 (n is the count handled)
+        for n in range(1, limit + 1):
             try:
                 msg = self.conn.recv_msg()
             except Exception:  # a frame the parser chokes on, or a closed socket
@@ -550,15 +554,19 @@ class MavlinkLink:
                 continue  # a PARAM_SET is on its way; its PARAM_VALUE will tell
             if got is None:
                 self.mav.param_request_read_send(
-                    self.config.target_system, self.config.target_component,
-                    req.name.encode(), -1,
+                    self.config.target_system,
+                    self.config.target_component,
+                    req.name.encode(),
+                    -1,
                 )
             else:
                 value, ptype = got
                 wanted = req.wanted(value)
                 self._param_state[req.name] = "setting"
                 self.events.append(
-                    LinkEvent("info", "param_set", f"{req.name}: {value:g} -> {wanted:g} ({req.why})")
+                    LinkEvent(
+                        "info", "param_set", f"{req.name}: {value:g} -> {wanted:g} ({req.why})"
+                    )
                 )
                 self.mav.param_set_send(
                     self.config.target_system,
@@ -640,8 +648,10 @@ class MavlinkLink:
         counts = self.snapshot_counts()
         for what in ("bad_data", "foreign_system", "unexpected"):
             n = counts.get(what, 0)
-            if n and n != self._announced.get(what) and now >= self._announced.get(
-                what + "_next", 0
+            if (
+                n
+                and n != self._announced.get(what)
+                and now >= self._announced.get(what + "_next", 0)
             ):
                 self._announced[what] = n
                 self._announced[what + "_next"] = now + 1_000_000_000
@@ -676,8 +686,7 @@ class MavlinkLink:
                     LinkEvent(
                         "fault",
                         "vehicle_mode",
-                        f"the vehicle left {self.profile.attitude_mode_name} "
-                        f"(custom mode {mode})",
+                        f"the vehicle left {self.profile.attitude_mode_name} (custom mode {mode})",
                     )
                 )
 

@@ -57,7 +57,11 @@ def _emulator(port: int, log_dir: Path, *args: str) -> Iterator[subprocess.Popen
 
 @contextlib.contextmanager
 def _flight(
-    log_dir: Path, autopilot: str, *, emulator: tuple[str, ...] = (), controller: tuple[str, ...] = ()
+    log_dir: Path,
+    autopilot: str,
+    *,
+    emulator: tuple[str, ...] = (),
+    controller: tuple[str, ...] = (),
 ) -> Iterator[tuple[Vehicle, subprocess.Popen[Any]]]:
     """An emulator and a controller flying it, connected to a bus client."""
     port = _free_udp_port()
@@ -125,9 +129,10 @@ def _hold_error_mm(bus: BusClient, seconds: float) -> np.ndarray:
 )  # fmt: skip
 def test_arm_mode_hover_and_land(autopilot: str, mode: str, sign: str, log_dir: Path) -> None:
     emulator = ("--mirrored",) if sign == "mirrored" else ()
-    with _flight(
-        log_dir, autopilot, emulator=emulator, controller=("--attitude-sign", sign)
-    ) as (v, _):
+    with _flight(log_dir, autopilot, emulator=emulator, controller=("--attitude-sign", sign)) as (
+        v,
+        _,
+    ):
         bus = v.bus
         st = bus.wait_status(lambda s: s.link_age_s is not None and s.link_age_s < 0.5, 10.0)
         assert st is not None and st.plant == "mavlink"
@@ -137,9 +142,7 @@ def test_arm_mode_hover_and_land(autopilot: str, mode: str, sign: str, log_dir: 
         need = "COM_RCL_EXCEPT" if autopilot == "px4" else "GUID_OPTIONS"
         ok = next(i for i, e in enumerate(bus.snapshot_events()) if need in e.detail and
                   e.name == "param_ok")  # fmt: skip
-        arm = next(
-            i for i, e in enumerate(bus.snapshot_events()) if e.name == "arm" and e.ok
-        )
+        arm = next(i for i, e in enumerate(bus.snapshot_events()) if e.name == "arm" and e.ok)
         assert ok < arm
         acks = [e.detail for e in bus.snapshot_events() if e.name == "command_ack"]
         assert acks[:2] == ["DO_SET_MODE: ACCEPTED", "COMPONENT_ARM_DISARM: ACCEPTED"], acks
@@ -292,8 +295,10 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
         assert len(targets) >= 150, f"setpoints stalled under fuzzing: {len(targets)} in 1.5 s"
         assert all(np.isfinite(m.q).all() and np.isfinite(m.thrust) for m in targets)
         st = v.bus.wait_status(
-            lambda s: {"mavlink_bad_data", "mavlink_foreign_system", "mavlink_unexpected"}
-            <= set(s.faults),
+            lambda s: (
+                {"mavlink_bad_data", "mavlink_foreign_system", "mavlink_unexpected"}
+                <= set(s.faults)
+            ),
             5.0,
         )
         assert st is not None, v.bus.latest_status()
@@ -322,9 +327,7 @@ def test_plant_switch_from_the_ui_command(log_dir: Path) -> None:
             bus = v.bus
             assert bus.latest_status().plant == "sim"
             assert bus.ok("plant", {"plant": "mavlink"}).data == {"plant": "mavlink"}
-            st = bus.wait_status(
-                lambda s: s.plant == "mavlink" and s.link_age_s is not None, 5.0
-            )
+            st = bus.wait_status(lambda s: s.plant == "mavlink" and s.link_age_s is not None, 5.0)
             assert st is not None and bus.config()["plant"]["kind"] == "mavlink"
             _arm(bus)
             refused = bus.command("plant", {"plant": "sim"})

@@ -75,8 +75,16 @@ def test_zenoh_source_feeds_the_slot_and_counts_garbage() -> None:
             key = keys.mocap("v7")
             half = math.sqrt(0.5)
             for _ in range(50):  # until the peers have met (bounded)
-                bridge.put(key, encode(Pose(stamp_ns=time.time_ns(), pos=(1.0, 2.0, 0.5),
-                                            quat=(half, 0.0, 0.0, half))))
+                bridge.put(
+                    key,
+                    encode(
+                        Pose(
+                            stamp_ns=time.time_ns(),
+                            pos=(1.0, 2.0, 0.5),
+                            quat=(half, 0.0, 0.0, half),
+                        )
+                    ),
+                )
                 if slot.take()[0] is not None:
                     break
                 time.sleep(0.05)

@@ -33,7 +33,7 @@ tilt = st.floats(-1.4, 1.4)
 
 
 def _target(phi: float, theta: float, psi: float, signs: AttitudeSigns | None = None) -> tuple:
-    q, thr, _ = attitude_target(
+    q, _thr, _ = attitude_target(
         phi, theta, psi, 4.9, thrust_map=MAP, signs=signs or AttitudeSigns(), tilt_max=TILT
     )
     return quat_to_euler(*q)
