@@ -1,0 +1,176 @@
+"""The emulator on the wire, in-process, over real UDP on loopback: what each autopilot
+accepts and refuses, as a test client speaking raw pymavlink sees it."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from gcs.vehicles import _mav
+from gcs.vehicles._frames import euler_to_quat
+from gcs.vehicles.emulator import PX4_AUTO_LAND, EmulatorConfig, VehicleEmulator
+
+
+def _port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Client:
+    """The ground side: a pymavlink udpout connection, read without a thread."""
+
+    def __init__(self, port: int) -> None:
+        mavutil = _mav.mavutil()
+        self.mavlink = mavutil.mavlink
+        self.conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190
+        )
+        self.got: list[Any] = []
+
+    def pump(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        for _ in range(100_000):
+            if time.monotonic() > end:
+                return
+            m = self.conn.recv_msg()
+            if m is None:
+                time.sleep(0.001)
+            elif m.get_type() != "BAD_DATA":
+                self.got.append(m)
+
+    def target(self, mask: int = 7, thrust: float = 0.5, roll: float = 0.0) -> None:
+        self.conn.mav.set_attitude_target_send(
+            0, 1, 1, mask, euler_to_quat(roll, 0.0, 0.0), 0, 0, 0, thrust
+        )
+
+    def stream(self, seconds: float, **kw: Any) -> None:
+        for _ in range(round(seconds * 50)):
+            self.target(**kw)
+            self.pump(0.02)
+
+    def command(self, command: int, *params: float) -> int:
+        p = [*params, 0, 0, 0, 0, 0, 0, 0][:7]
+        self.conn.mav.command_long_send(1, 1, command, 0, *p)
+        for _ in range(50):
+            self.pump(0.02)
+            acks = [m for m in self.got if m.get_type() == "COMMAND_ACK" and m.command == command]
+            if acks:
+                self.got.remove(acks[-1])
+                return int(acks[-1].result)
+        raise AssertionError("no COMMAND_ACK")
+
+    def texts(self) -> list[str]:
+        return [m.text for m in self.got if m.get_type() == "STATUSTEXT"]
+
+
+@pytest.fixture(params=["px4", "ardupilot"])
+def pair(request: pytest.FixtureRequest) -> Iterator[tuple[VehicleEmulator, Client]]:
+    port = _port()
+    emu = VehicleEmulator(EmulatorConfig(listen=f"udpin:127.0.0.1:{port}", autopilot=request.param))
+    thread = threading.Thread(target=emu.run, kwargs={"duration": 30.0}, daemon=True)
+    thread.start()
+    client = Client(port)
+    try:
+        client.conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # udpin answers once it heard us
+        client.pump(0.2)
+        yield emu, client
+    finally:
+        emu.stop()
+        thread.join(5.0)
+        emu.close()
+        client.conn.close()
+
+
+def _mode(emu: VehicleEmulator) -> tuple[float, float]:
+    return emu.profile.set_mode_params
+
+
+def test_streams_pose_and_heartbeat(pair: tuple[VehicleEmulator, Client]) -> None:
+    emu, c = pair
+    c.got.clear()
+    c.pump(1.2)
+    kinds = [m.get_type() for m in c.got]
+    assert 100 <= kinds.count("ATTITUDE") <= 160  # 120 Hz for 1.2 s
+    assert kinds.count("LOCAL_POSITION_NED") == kinds.count("ATTITUDE")
+    assert kinds.count("ODOMETRY") >= 100
+    beat = next(m for m in c.got if m.get_type() == "HEARTBEAT")
+    assert beat.autopilot == emu.profile.autopilot_id and beat.type == 2
+
+
+def test_parameters_read_and_set(pair: tuple[VehicleEmulator, Client]) -> None:
+    emu, c = pair
+    req = emu.profile.params[0]
+    c.conn.mav.param_request_read_send(1, 1, req.name.encode(), -1)
+    c.pump(0.2)
+    value = next(m for m in c.got if m.get_type() == "PARAM_VALUE")
+    assert value.param_id == req.name and value.param_type == _mav.MAV_PARAM_TYPE_INT32
+    raw = _mav.encode_param(req.bits, value.param_type, bytewise=emu.profile.bytewise_params)
+    c.conn.mav.param_set_send(1, 1, req.name.encode(), raw, value.param_type)
+    c.pump(0.2)
+    assert emu.params[req.name][0] == req.bits
+    if emu.px4:  # PX4 carries integers byte-wise: the float field is not the number
+        assert raw != float(req.bits)
+
+
+def test_mode_and_arming_rules(pair: tuple[VehicleEmulator, Client]) -> None:
+    emu, c = pair
+    p2, p3 = _mode(emu)
+    ok, denied = _mav.MAV_RESULT_ACCEPTED, _mav.MAV_RESULT_DENIED
+    if emu.px4:
+        assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == denied  # no setpoints yet
+        assert "Switching to Offboard is currently not available" in c.texts()
+        c.stream(1.3)
+    assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == ok
+    assert c.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ok
+    assert emu.armed and emu.mode == emu.profile.attitude_mode
+    assert c.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ok
+    assert c.command(12345) == _mav.MAV_RESULT_UNSUPPORTED
+
+
+def _arm(emu: VehicleEmulator, c: Client) -> None:
+    p2, p3 = _mode(emu)
+    c.stream(1.3)
+    assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == _mav.MAV_RESULT_ACCEPTED
+    assert c.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == _mav.MAV_RESULT_ACCEPTED
+
+
+def test_thrust_climbs_and_setpoint_loss_is_the_firmwares(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
+    emu, c = pair
+    _arm(emu, c)
+    if not emu.px4:
+        # GUID_OPTIONS = 0: thrust 0.5 is a climb-rate demand of zero: it stays down.
+        c.stream(1.0, thrust=0.5)
+        assert emu.plant.state[2] < 0.05
+        c.stream(1.0, mask=3, thrust=0.9)  # a quaternion with a yaw rate: rejected
+        assert any("type mask 3 rejected" in t for t in c.texts())
+        emu.params["GUID_OPTIONS"] = (8.0, _mav.MAV_PARAM_TYPE_INT32)
+    c.stream(1.5, thrust=0.6)  # 0.6 / 0.5 of m g: climbs
+    assert emu.plant.state[2] > 0.3
+    c.pump(emu._param("COM_OF_LOSS_T" if emu.px4 else "GUID_TIMEOUT") + 0.5)
+    assert emu.failsafe
+    if emu.px4:
+        assert emu.mode == PX4_AUTO_LAND
+        assert "Failsafe: offboard lost, landing" in c.texts()
+    else:
+        assert any("timed out" in t for t in c.texts())
+        c.pump(1.5)
+        assert abs(emu.plant.state[5]) < 0.2  # level, holding altitude
+
+
+def test_targets_for_another_system_and_garbage_are_counted(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
+    emu, c = pair
+    c.conn.mav.set_attitude_target_send(0, 7, 1, 7, (1, 0, 0, 0), 0, 0, 0, 0.9)
+    c.conn.write(b"\xfd\x09garbage" * 5)
+    c.pump(0.3)
+    assert emu.foreign_rx == 1 and emu.setpoints == 0
+    assert emu.bad_rx >= 1
