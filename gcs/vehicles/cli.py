@@ -100,6 +100,13 @@ def main(argv: Sequence[str]) -> int:
         emulator.run(duration=args.duration)
     finally:
         emulator.close()
+        # What it took in, for whoever ran it (tests read this line).
+        print(
+            f"gcs vehicle-emulator: setpoints {emulator.setpoints} mocap_rx {emulator.mocap_rx} "
+            f"bad_rx {emulator.bad_rx} foreign_rx {emulator.foreign_rx}",
+            file=sys.stderr,
+            flush=True,
+        )
         for s, h in previous.items():
             signal.signal(s, h)
     return 0

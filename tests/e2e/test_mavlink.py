@@ -357,3 +357,56 @@ def test_circle_through_mavlink(log_dir: Path) -> None:
         rmse = np.sqrt((err**2).mean(axis=0)) * 1e3
         # The sim plant flies this circle at about 12, 18, 0.3 mm (gcs bench mavlink).
         assert rmse[0] < 25.0 and rmse[1] < 35.0 and rmse[2] < 5.0, rmse
+
+
+def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(log_dir: Path) -> None:
+    import zenoh
+
+    from gcs.bus import keys
+    from gcs.bus.messages import Pose, encode
+    from gcs.bus.session import default_config
+
+    port = _free_udp_port()
+    with _emulator(port, log_dir, "--autopilot", "px4") as emu:
+        args = ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}", "--mocap", "zenoh",
+                "--forward-mocap", "att_pos_mocap", "--operator-timeout", "0"]  # fmt: skip
+        gen = start_vehicle("mav-zenoh", args, log_dir)
+        v = next(gen)
+        try:
+            error = ""
+            for _ in range(40):  # link and parameters come first; then only the mocap is missing
+                refused = v.bus.command("arm")
+                assert not refused.ok
+                error = refused.error or ""
+                if "mocap" in error:
+                    break
+                time.sleep(0.25)
+            assert "arm: no fresh mocap pose (none yet" in error, error
+            stop = time.monotonic() + 30.0
+            bridge = zenoh.open(default_config(connect=[v.proc.endpoint]))
+            sent = 0
+            try:
+                key = keys.mocap(v.vehicle)
+                armed = False
+                for i in range(3000):  # a bridge at 100 Hz: the vehicle still on the ground
+                    pose = Pose(stamp_ns=time.time_ns(), pos=(0.0, 0.0, 0.0), quat=(1, 0, 0, 0))
+                    bridge.put(key, encode(pose))
+                    sent += 1
+                    time.sleep(0.01)
+                    if i % 25 == 24 and not armed:
+                        armed = v.bus.command("arm").ok
+                    if (armed and sent > 300) or time.monotonic() > stop:
+                        break
+                assert armed, "never armed on Zenoh mocap"
+                st = v.bus.latest_status()  # published while the poses were streaming
+                assert st is not None and st.mocap_age_s is not None and st.mocap_age_s < 0.1
+                v.bus.ok("disarm")
+            finally:
+                bridge.close()
+        finally:
+            with contextlib.suppress(StopIteration):
+                next(gen)
+        stop_process(emu)
+    text = (log_dir / f"emulator-{port}.err").read_text()
+    rx = int(text.split("mocap_rx ")[1].split()[0])
+    assert rx >= 0.8 * sent - 50, f"the vehicle got {rx} of {sent} forwarded poses"
