@@ -123,16 +123,21 @@ def _hold_error_mm(bus: BusClient, seconds: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    ("autopilot", "mode", "sign"),
-    [("px4", "OFFBOARD", "normal"), ("ardupilot", "GUIDED_NOGPS", "normal"),
-     ("px4", "OFFBOARD", "mirrored")],
+    ("autopilot", "mode", "sign", "controller"),
+    [("px4", "OFFBOARD", "normal", "smc"), ("ardupilot", "GUIDED_NOGPS", "normal", "smc-pid"),
+     ("px4", "OFFBOARD", "mirrored", "smc")],
 )  # fmt: skip
-def test_arm_mode_hover_and_land(autopilot: str, mode: str, sign: str, log_dir: Path) -> None:
+def test_arm_mode_hover_and_land(
+    autopilot: str, mode: str, sign: str, controller: str, log_dir: Path
+) -> None:
+    # smc-pid is the paper's hardware arrangement, smc its all-SMC future work.
     emulator = ("--mirrored",) if sign == "mirrored" else ()
-    with _flight(log_dir, autopilot, emulator=emulator, controller=("--attitude-sign", sign)) as (
-        v,
-        _,
-    ):
+    with _flight(
+        log_dir,
+        autopilot,
+        emulator=emulator,
+        controller=("--attitude-sign", sign, "--controller", controller),
+    ) as (v, _):
         bus = v.bus
         st = bus.wait_status(lambda s: s.link_age_s is not None and s.link_age_s < 0.5, 10.0)
         assert st is not None and st.plant == "mavlink"

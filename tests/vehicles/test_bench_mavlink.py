@@ -1,0 +1,20 @@
+"""``gcs bench mavlink`` end to end (three processes, one lap): it measures what it says."""
+
+from __future__ import annotations
+
+import pytest
+
+from gcs.bench.mavlink import bench_mavlink, format_mavlink
+
+
+@pytest.mark.slow
+def test_bench_mavlink_one_lap() -> None:
+    f = bench_mavlink(laps=1)
+    assert f["ticks_matched"] > 1000
+    lat = f["latency_ms"]
+    assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"]
+    assert lat["p99"] < 5.0  # the target is 1 ms; a loaded CI machine gets slack
+    assert f["mavlink"]["samples"] > 500 and f["sim"]["samples"] > 500
+    assert 0.7 < f["rmse_ratio"] < 1.5
+    text = format_mavlink(f)
+    assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
