@@ -78,7 +78,7 @@ def _relay(listen_port: int, emulator_port: int, out_path: str) -> None:
     Path(out_path).write_text(json.dumps(stamps))
 
 
-def _wait(predicate: Any, timeout: float, what: str) -> None:
+def _wait(predicate: Any, timeout: float, what: str, node: Any = None) -> None:
     deadline = time.monotonic() + timeout
     for _ in range(int(timeout / 0.02) + 2):
         if predicate():
@@ -86,7 +86,8 @@ def _wait(predicate: Any, timeout: float, what: str) -> None:
         if time.monotonic() > deadline:
             break
         time.sleep(0.02)
-    raise RuntimeError(f"bench mavlink: {what} not within {timeout:g} s")
+    where = "" if node is None else f" (flight {node.flight.state.value}, faults {node.faults})"
+    raise RuntimeError(f"bench mavlink: {what} not within {timeout:g} s{where}")
 
 
 def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
@@ -111,16 +112,16 @@ def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
 
     try:
         if hardware:
-            _wait(lambda: json.loads(node.submit("arm", b"{}"))["ok"], 20.0, "arming")
-            _wait(lambda: node.hardware.link.ready, 10.0, "the vehicle's ready")
+            _wait(lambda: json.loads(node.submit("arm", b"{}"))["ok"], 20.0, "arming", node)
+            _wait(lambda: node.hardware.link.ready, 10.0, "the vehicle's ready", node)
         else:
             ok("arm")
         ok("takeoff", {"height": 1.0})
-        _wait(lambda: node.flight.state == FlightState.HOVER, 20.0, "hover")
+        _wait(lambda: node.flight.state == FlightState.HOVER, 20.0, "hover", node)
         ok("trajectory", {"name": "circle", "params": {"laps": laps}})
         ok("start")
         duration = 10.0 * laps + 15.0
-        _wait(lambda: node.flight.trajectory_progress(node.t) >= 1.0, duration, "the circle")
+        _wait(lambda: node.flight.trajectory_progress(node.t) >= 1.0, duration, "the circle", node)
     finally:
         node.stop()
         runner.join(timeout=5.0)
@@ -135,8 +136,19 @@ def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
     }
 
 
-def bench_mavlink(*, laps: int = 3, autopilot: AutopilotKind = "px4") -> dict[str, Any]:
-    """Runs the benchmark; returns its figures."""
+def bench_mavlink(
+    *, laps: int = 3, autopilot: AutopilotKind = "px4", mocap_hold_s: float = 0.05
+) -> dict[str, Any]:
+    """Runs the benchmark; returns its figures.
+
+    Args:
+        laps: Laps of the circle (10 s each).
+        autopilot: Which autopilot the emulator plays.
+        mocap_hold_s: The mocap-stale failsafe's threshold (a test on a loaded machine may
+            widen it: a 50 ms stall of any of the three processes trips it).
+    """
+    from gcs.vehicles.failsafe import FailsafeConfig
+
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.vehicles.mavlink import MavlinkConfig
 
@@ -180,6 +192,7 @@ def bench_mavlink(*, laps: int = 3, autopilot: AutopilotKind = "px4") -> dict[st
             mavlink=MavlinkConfig(url=f"udpout:127.0.0.1:{relay_port}", autopilot=autopilot),
             operator_timeout_s=0.0,
             loop_stats_window=120 * (10 * laps + 60),
+            failsafe=FailsafeConfig(mocap_hold_s=mocap_hold_s),
         )
         node = ControllerNode(config)
         inner = node.loop._tick

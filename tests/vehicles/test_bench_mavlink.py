@@ -9,7 +9,7 @@ from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
 @pytest.mark.slow
 def test_bench_mavlink_one_lap() -> None:
-    f = bench_mavlink(laps=1)
+    f = bench_mavlink(laps=1, mocap_hold_s=0.25)  # slack for a loaded machine
     assert f["ticks_matched"] > 1000
     lat = f["latency_ms"]
     assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"]
