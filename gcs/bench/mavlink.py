@@ -147,9 +147,8 @@ def bench_mavlink(
         mocap_hold_s: The mocap-stale failsafe's threshold (a test on a loaded machine may
             widen it: a 50 ms stall of any of the three processes trips it).
     """
-    from gcs.vehicles.failsafe import FailsafeConfig
-
     from gcs.controller.node import ControllerNode, NodeConfig
+    from gcs.vehicles.failsafe import FailsafeConfig
     from gcs.vehicles.mavlink import MavlinkConfig
 
     sys.setswitchinterval(0.001)  # as gcs controller does
