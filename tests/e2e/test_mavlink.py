@@ -7,9 +7,11 @@ from __future__ import annotations
 import contextlib
 import os
 import random
+import select
 import signal
 import socket
 import subprocess
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -55,6 +57,49 @@ def _emulator(port: int, log_dir: Path, *args: str) -> Iterator[subprocess.Popen
             stop_process(proc)
 
 
+class _Relay:
+    """Sits on the wire between controller and emulator (a thread: the test is not the
+    one under time pressure) and keeps every SET_ATTITUDE_TARGET it forwards."""
+
+    def __init__(self, emulator_port: int) -> None:
+        self.port = _free_udp_port()
+        self.targets: list[tuple[float, Any]] = []
+        self._a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._a.bind(("127.0.0.1", self.port))
+        self._b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._b.bind(("127.0.0.1", 0))
+        self._to = ("127.0.0.1", emulator_port)
+        self._stop = threading.Event()
+        self._parser = _mavlink().MAVLink(None)
+        self._parser.robust_parsing = True
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        back: Any = None
+        for _ in range(10_000_000):
+            if self._stop.is_set():
+                return
+            ready, _, _ = select.select([self._a, self._b], [], [], 0.1)
+            for sock in ready:
+                data, addr = sock.recvfrom(4096)
+                if sock is self._a:
+                    back = addr
+                    self._b.sendto(data, self._to)
+                    now = time.monotonic()
+                    for m in _parse_all(self._parser, data):
+                        if m.get_type() == "SET_ATTITUDE_TARGET":
+                            self.targets.append((now, m))
+                elif back is not None:
+                    self._a.sendto(data, back)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self._a.close()
+        self._b.close()
+
+
 @contextlib.contextmanager
 def _flight(
     log_dir: Path,
@@ -62,12 +107,18 @@ def _flight(
     *,
     emulator: tuple[str, ...] = (),
     controller: tuple[str, ...] = (),
+    relays: list[_Relay] | None = None,
 ) -> Iterator[tuple[Vehicle, subprocess.Popen[Any]]]:
-    """An emulator and a controller flying it, connected to a bus client."""
+    """An emulator and a controller flying it, connected to a bus client (through a
+    sniffing relay, appended to ``relays``, when that list is given)."""
     port = _free_udp_port()
     with _emulator(port, log_dir, "--autopilot", autopilot, *emulator) as emu:
+        relay = _Relay(port) if relays is not None else None
+        if relay is not None and relays is not None:
+            relays.append(relay)
         args = [
-            "--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}",
+            "--plant", "mavlink", "--mavlink",
+            f"udpout:127.0.0.1:{relay.port if relay is not None else port}",
             "--autopilot", autopilot, "--operator-timeout", "0", *controller,
         ]  # fmt: skip
         if "--mocap-hold" not in controller:
@@ -81,6 +132,8 @@ def _flight(
         finally:
             with contextlib.suppress(StopIteration):
                 next(gen)
+            if relay is not None:
+                relay.close()
 
 
 def _arm(bus: BusClient, timeout: float = 15.0) -> None:
@@ -96,6 +149,12 @@ def _arm(bus: BusClient, timeout: float = 15.0) -> None:
             break
         time.sleep(0.25)
     pytest.fail(f"arm refused for {timeout:g} s: {error}")
+
+
+def _frames_euler(q: Any) -> tuple[float, float, float]:
+    from gcs.vehicles._frames import quat_to_euler
+
+    return quat_to_euler(*q)
 
 
 def _event_names(bus: BusClient) -> list[str]:
@@ -132,11 +191,13 @@ def test_arm_mode_hover_and_land(
 ) -> None:
     # smc-pid is the paper's hardware arrangement, smc its all-SMC future work.
     emulator = ("--mirrored",) if sign == "mirrored" else ()
+    relays: list[_Relay] = []
     with _flight(
         log_dir,
         autopilot,
         emulator=emulator,
         controller=("--attitude-sign", sign, "--controller", controller),
+        relays=relays,
     ) as (v, _):
         bus = v.bus
         st = bus.wait_status(lambda s: s.link_age_s is not None and s.link_age_s < 0.5, 10.0)
@@ -156,6 +217,16 @@ def test_arm_mode_hover_and_land(
         assert names.index("vehicle_ready") < names.index("takeoff")
         rms = _hold_error_mm(bus, 3.0)
         assert np.all(rms < 30.0), f"hover RMS error {rms} mm"
+        # The stream on the wire, in hover: rate, mask, unit quaternion, thrust near hover.
+        wire = relays[0].targets
+        last = [m for t, m in wire if t > wire[-1][0] - 2.0]
+        assert 220 <= len(last) <= 250, f"{len(last)} setpoints in 2 s"
+        assert {m.type_mask for m in last} == {7}
+        for m in last:
+            assert np.dot(m.q, m.q) == pytest.approx(1.0, abs=1e-6)
+            roll, pitch, _ = _frames_euler(m.q)
+            assert abs(roll) < 0.1 and abs(pitch) < 0.1  # a hover is nearly level
+            assert 0.4 < m.thrust < 0.6  # about the hover throttle, 0.5
         bus.ok("land")
         bus.wait_state("DISARMED", 20.0)
         _wait_event(bus, "vehicle_disarmed", 5.0)
@@ -364,7 +435,12 @@ def test_circle_through_mavlink(log_dir: Path) -> None:
         assert rmse[0] < 25.0 and rmse[1] < 35.0 and rmse[2] < 5.0, rmse
 
 
-def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(log_dir: Path) -> None:
+@pytest.mark.parametrize(
+    ("autopilot", "forward"), [("px4", "att_pos_mocap"), ("ardupilot", "vision")]
+)
+def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(
+    autopilot: str, forward: str, log_dir: Path
+) -> None:
     import zenoh
 
     from gcs.bus import keys
@@ -372,9 +448,10 @@ def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(log_dir: Path) -> None
     from gcs.bus.session import default_config
 
     port = _free_udp_port()
-    with _emulator(port, log_dir, "--autopilot", "px4") as emu:
+    with _emulator(port, log_dir, "--autopilot", autopilot) as emu:
         args = ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}", "--mocap", "zenoh",
-                "--forward-mocap", "att_pos_mocap", "--operator-timeout", "0"]  # fmt: skip
+                "--forward-mocap", forward, "--autopilot", autopilot,
+                "--operator-timeout", "0"]  # fmt: skip
         gen = start_vehicle("mav-zenoh", args, log_dir)
         v = next(gen)
         try:
