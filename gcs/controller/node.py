@@ -732,11 +732,17 @@ class ControllerNode:
             self._event("info", "link_back", detail="vehicle heartbeats resumed")
 
     def _link_fault(self, name: str, detail: str, data: dict[str, Any]) -> None:
-        if name in ("arm_failed", "mode_failed") and self.flight.state == FlightState.ARMED:
-            before = self.flight.state
-            self.flight.disarm(self.t)
-            self._state_event(before)
+        """A fault the vehicle link reported; some change the flight to match the vehicle."""
         self._fault(name, detail, data=data)
+        before = state = self.flight.state
+        if name in ("arm_failed", "mode_failed") and state == FlightState.ARMED:
+            self.flight.disarm(self.t)
+        elif name == "vehicle_disarmed" and state != FlightState.DISARMED:
+            self.flight.estop(self.t)  # the motors are off whatever we ask: say so
+        elif name == "vehicle_mode" and state in (FlightState.HOVER, FlightState.TRACKING):
+            self.flight.land(self.t)  # its own failsafe flies now; if it hands back, land
+        if self.flight.state != before:
+            self._state_event(before)
 
     def _check_operator(self, t: float) -> None:
         timeout = self.config.operator_timeout_s

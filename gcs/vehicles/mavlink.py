@@ -18,10 +18,12 @@ Frames are converted here only (:mod:`gcs.vehicles._frames`).
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import logging
 import math
 import select
+import socket
 import threading
 import time
 from typing import Any, Literal
@@ -68,6 +70,7 @@ ACK_RETRIES = 3
 PARAM_RETRY_S = 1.0
 POLL_LIMIT = 64  # messages parsed per tick at most (the vehicle streams ~3 per tick)
 POLL_BUDGET_S = 0.002  # and at most this long before checking the tick guard again
+RECEIVE_BUFFER_BYTES = 1 << 20
 TICK_GUARD_NS = 400_000  # the receiver keeps off the GIL this long before a tick
 
 
@@ -198,6 +201,11 @@ class MavlinkLink:
         except Exception as exc:
             raise ValueError(f"mavlink {config.url!r}: cannot open ({exc})") from None
         self.mav = self.conn.mav
+        port = getattr(self.conn, "port", None)
+        if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
+            # ~3 s of the vehicle's stream: a stalled process loses no ack or status text.
+            with contextlib.suppress(OSError):
+                port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self.opened_ns = time.monotonic_ns()
         self.yaw_sp = 0.0
         self.sent = 0

@@ -492,3 +492,27 @@ def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(
     text = (log_dir / f"emulator-{port}.err").read_text()
     rx = int(text.split("mocap_rx ")[1].split()[0])
     assert rx >= 0.8 * sent - 50, f"the vehicle got {rx} of {sent} forwarded poses"
+
+
+def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path) -> None:
+    """The controller process freezes for 1.6 s (SIGSTOP): PX4 (the emulator) sees its
+    setpoints stop for more than COM_OF_LOSS_T and lands on its own; the controller, when it
+    wakes, reports the mode change and follows with a landing."""
+    with _flight(log_dir, "px4") as (v, _):
+        bus = v.bus
+        _hover(bus)
+        v.proc.signal(signal.SIGSTOP)
+        try:
+            time.sleep(1.6)
+        finally:
+            v.proc.signal(signal.SIGCONT)
+        ev = _wait_event(bus, "vehicle_mode", 5.0)
+        auto_land = (4 << 16) | (6 << 24)  # PX4 main mode AUTO, sub mode LAND
+        assert f"left OFFBOARD (custom mode {auto_land})" in ev.detail
+        # Its own words, queued while we were frozen (the link's receive buffer holds ~3 s).
+        text = _wait_event(bus, "statustext", 0.1)  # the first is "mode OFFBOARD"
+        assert text is not None
+        failsafe = bus.wait_for(lambda: any("offboard lost" in e.detail for e in bus.events), 2.0)
+        assert failsafe, [e.detail for e in bus.snapshot_events() if e.name == "statustext"]
+        st = bus.wait_status(lambda s: s.flight_state in ("LANDING", "ESTOP", "DISARMED"), 5.0)
+        assert st is not None, bus.latest_status()
