@@ -211,7 +211,12 @@ def test_arm_mode_hover_and_land(
         arm = next(i for i, e in enumerate(bus.snapshot_events()) if e.name == "arm" and e.ok)
         assert ok < arm
         acks = [e.detail for e in bus.snapshot_events() if e.name == "command_ack"]
-        assert acks[:2] == ["DO_SET_MODE: ACCEPTED", "COMPONENT_ARM_DISARM: ACCEPTED"], acks
+        # Mode first, then arming, each acknowledged (a loaded machine may add a retry, or
+        # PX4 a refusal of OFFBOARD while it still counts the stream: both are retried).
+        mode_ok = acks.index("DO_SET_MODE: ACCEPTED")
+        arm_ok = acks.index("COMPONENT_ARM_DISARM: ACCEPTED")
+        assert mode_ok < arm_ok, acks
+        assert all(a.startswith("DO_SET_MODE") for a in acks[:mode_ok]), acks
         texts = [e.detail for e in bus.snapshot_events() if e.name == "statustext"]
         assert f"mode {mode}" in texts and "Armed" in texts
         assert names.index("vehicle_ready") < names.index("takeoff")
