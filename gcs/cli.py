@@ -156,7 +156,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus", "logs", "ui"))
+    p.add_argument("what", choices=("core", "loop", "bus", "logs", "mavlink", "ui"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -181,6 +181,12 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         "--no-interpreted",
         action="store_true",
         help="core: skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="mavlink: which autopilot the emulator plays",
     )
     args = p.parse_args(argv)
     if args.seconds is not None:
@@ -215,6 +221,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
             seconds=seconds, rounds=1 if args.quick else 3, rt_priority=args.rt_priority
         )
         text = format_logs(figures)
+    elif args.what == "mavlink":
+        from gcs.bench.mavlink import bench_mavlink, format_mavlink
+
+        figures = bench_mavlink(laps=1 if args.quick else 3, autopilot=args.autopilot)
+        text = format_mavlink(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 
@@ -228,6 +239,12 @@ def _cmd_controller(argv: Sequence[str]) -> int:
     from gcs.controller.cli import main as controller_main
 
     return controller_main(argv)
+
+
+def _cmd_vehicle_emulator(argv: Sequence[str]) -> int:
+    from gcs.vehicles.cli import main as emulator_main
+
+    return emulator_main(argv)
 
 
 def _cmd_ui(argv: Sequence[str]) -> int:
@@ -262,17 +279,22 @@ COMMANDS = {
     "demo": _cmd_demo,
     "logs": _cmd_logs,
     "replay": _cmd_replay,
+    "vehicle-emulator": _cmd_vehicle_emulator,
 }
-USAGE = """usage: gcs {demo,ui,sim,controller,bench,logs,replay} ...
+USAGE = """usage: gcs {demo,ui,sim,controller,vehicle-emulator,bench,logs,replay} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   ui                       the browser ground station for the vehicles on the bus
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
   controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
+  vehicle-emulator --listen URL [--autopilot px4|ardupilot]
+                           a MAVLink vehicle on the wire, the paper's model underneath
   logs list|summary|export flight logs: list a folder, RMSE and gains of a file, CSV
   replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle
-  bench core|loop|bus|logs|ui  speed: kernels, the 120 Hz loop, the bus, recording, the UI"""
+  bench core|loop|bus|logs|mavlink|ui
+                           speed: kernels, the 120 Hz loop, the bus, recording, the
+                           MAVLink setpoint on the wire, the UI"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
