@@ -49,7 +49,9 @@ def _stop_on_signals(stop: threading.Event) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _open_session(*, zenoh_file: str | None, listen: list[str], connect: list[str]) -> Any:
+def _open_session(
+    *, zenoh_file: str | None, listen: list[str], connect: list[str], mode: str = "peer"
+) -> Any:
     from gcs.bus.session import BusError, default_config, load_config, open_session
 
     if zenoh_file and (listen or connect):
@@ -58,7 +60,7 @@ def _open_session(*, zenoh_file: str | None, listen: list[str], connect: list[st
         if zenoh_file:
             config = load_config(zenoh_file)
         else:
-            config = default_config(listen=listen, connect=connect)
+            config = default_config(listen=listen, connect=connect, mode=mode)  # type: ignore[arg-type]
             # A controller may start after the UI, or restart: keep trying to reach it.
             config.insert_json5("connect/exit_on_failure", '{"peer": false, "client": false}')
             config.insert_json5("connect/timeout_ms", '{"peer": -1, "client": -1}')
@@ -115,6 +117,10 @@ def _demo_parser() -> Parser:
         help="arm, take off and fly the circle at once (for a lecture hall)",
     )  # fmt: skip
     p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    p.add_argument(
+        "--mavlink", choices=("px4", "ardupilot"), nargs="?", const="px4", default=None,
+        help="hardware mode without hardware: each vehicle is a MAVLink emulator (px4 default)",
+    )  # fmt: skip
     return p
 
 
@@ -122,6 +128,12 @@ def _free_port() -> int:
     from gcs.bus.session import free_tcp_port
 
     return int(free_tcp_port())
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def _wait_port(port: int, proc: subprocess.Popen[bytes], deadline: float) -> None:
@@ -177,16 +189,41 @@ def main_demo(argv: Sequence[str]) -> int:
         raise UsageError(str(exc)) from None
     hub_port = _free_port()
     hub = f"tcp/127.0.0.1:{hub_port}"
-    session = _open_session(zenoh_file=None, listen=[hub], connect=[])
+    # A router, so that a script (or a second UI) that connects to the hub reaches every
+    # vehicle through it; controllers only connect, they do not listen.
+    session = _open_session(zenoh_file=None, listen=[hub], connect=[], mode="router")
     procs: list[subprocess.Popen[bytes]] = []
-    vehicles = [f"sim{i + 1}" for i in range(args.vehicles)]
+    prefix = "mav" if args.mavlink else "sim"
+    vehicles = [f"{prefix}{i + 1}" for i in range(args.vehicles)]
     try:
         for v in vehicles:
             cmd = [sys.executable, "-m", "gcs.cli", "controller", "--vehicle", v,
                    "--connect", hub, "--controller", args.controller]  # fmt: skip
+            if args.mavlink:
+                # One emulator per vehicle on its own loopback UDP port, flying the
+                # paper's autopilot model; the controller commands it over MAVLink.
+                udp = _free_udp_port()
+                procs.append(
+                    subprocess.Popen(
+                        [
+                            sys.executable,
+                            "-m",
+                            "gcs.cli",
+                            "vehicle-emulator",
+                            "--listen",
+                            f"udpin:127.0.0.1:{udp}",
+                            "--autopilot",
+                            args.mavlink,
+                        ],
+                        stdin=subprocess.DEVNULL,
+                    )
+                )
+                cmd += ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{udp}",
+                        "--autopilot", args.mavlink]  # fmt: skip
             procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+        kind = f"MAVLink ({args.mavlink} emulator)" if args.mavlink else "sim"
         print(
-            f"gcs demo: starting {len(vehicles)} sim vehicle(s): {', '.join(vehicles)}",
+            f"gcs demo: starting {len(vehicles)} {kind} vehicle(s): {', '.join(vehicles)}",
             file=sys.stderr,
         )
         if args.autostart:

@@ -151,3 +151,77 @@ def test_demo_starts_controllers_and_ctrl_c_stops_everything() -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.slow
+def test_demo_mavlink_flies_an_emulated_vehicle_through_the_ui_bus(tmp_path: Path) -> None:
+    """``gcs demo --mavlink``: controller, emulator and UI; the vehicle reports the MAVLink
+    plant and takes off through the UI's own bus client."""
+    from gcs.bus.session import default_config, open_session
+    from gcs.ui._bus import BusClient as UiBus
+
+    port = free_tcp_port()
+    proc = subprocess.Popen(
+        gcs_command("demo", "--port", str(port), "--mavlink", "px4"),
+        cwd=REPO, env=child_env(), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    session = None
+    bus = None
+    try:
+        assert proc.stderr is not None
+        seen = ""
+        deadline = time.monotonic() + 60
+        while "open http://" not in seen and time.monotonic() < deadline:
+            seen += proc.stderr.readline()
+        assert "MAVLink (px4 emulator)" in seen and "mav1" in seen, seen
+        hub = next(
+            line.split(" on ")[-1].strip()
+            for line in [*seen.splitlines(), *_more(proc, 30.0)]
+            if line.startswith("gcs controller: vehicle mav1 on ")
+        )
+        # The demo's hub is a router: a client session reaches every vehicle through it.
+        session = open_session(default_config(connect=[hub], mode="client"))
+        bus = UiBus(session, operator="e2e")
+        feed = wait_until(
+            lambda: (
+                (f := bus.vehicles.get("mav1")) and f.status and f.status.plant == "mavlink" and f
+            ),
+            30.0,
+            "mav1 on the MAVLink plant",
+        )
+        assert feed.status.link_age_s is not None
+        # Arming waits for the emulator's heartbeat and the offboard parameter checks.
+        wait_until(lambda: bus.command("mav1", "arm").ok, 20.0, "arm over MAVLink", step=0.5)
+        wait_until(
+            lambda: bus.command("mav1", "takeoff", {"height": 0.8}).ok,
+            20.0,
+            "takeoff once the vehicle is armed in OFFBOARD",
+            step=0.5,
+        )
+        wait_until(lambda: feed.status.flight_state == "HOVER", 40.0, "HOVER over MAVLink")
+        bus.command("mav1", "land")
+    finally:
+        if bus is not None:
+            bus.close()
+        if session is not None:
+            session.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _more(proc: subprocess.Popen[str], timeout: float) -> Iterator[str]:
+    """Further stderr lines of ``proc`` until one names the controller's endpoint."""
+    assert proc.stderr is not None
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            return
+        yield line
+        if line.startswith("gcs controller: vehicle"):
+            return
