@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.bench.bus import spawn_controller
+from gcs.bench.bus import _ms, spawn_controller
 
 __all__ = ["bench_ui", "format_ui"]
 
@@ -55,16 +55,8 @@ _COUNT_REDRAWS = """
 """
 
 
-def _stats_ms(samples: list[float]) -> dict[str, float]:
-    a = np.asarray(samples)
-    if a.size == 0:
-        return {"n": 0}
-    return {
-        "n": int(a.size),
-        "p50_ms": float(np.percentile(a, 50)),
-        "p99_ms": float(np.percentile(a, 99)),
-        "max_ms": float(a.max()),
-    }
+def _stats_ms(samples_ms: list[float]) -> dict[str, float]:
+    return _ms([v / 1e3 for v in samples_ms])
 
 
 def _cpu_s(pid: int) -> float:

@@ -220,45 +220,37 @@ class BusClient:
         timeout: float = COMMAND_TIMEOUT_S,
     ) -> Reply:
         """Sends one command and returns the controller's reply (or why there was none)."""
-        payload = dict(body or {})
-        payload["requester"] = self.operator
-        try:
-            data = json.dumps(payload, allow_nan=False).encode()
-        except ValueError:
-            return Reply(ok=False, error=f"{name}: values must be finite numbers")
-        try:
-            replies = list(self.session.get(keys.cmd(vehicle, name), payload=data, timeout=timeout))
-        except Exception as exc:
-            return Reply(ok=False, error=f"{name}: bus error ({exc})")
-        for reply in replies:
-            if reply.ok is not None:
-                try:
-                    return decode_reply(reply.ok.payload)
-                except BadMessage as exc:
-                    return Reply(ok=False, error=f"{name}: unreadable reply ({exc})")
-        err = replies[0].err if replies else None
-        if err is not None:
-            return Reply(ok=False, error=f"{name}: {err.payload.to_string()}")
-        return Reply(
-            ok=False, error=f"{name}: no reply from vehicle {vehicle} within {timeout:g} s"
-        )
+        return self._request(keys.cmd(vehicle, name), name, vehicle, body, timeout)
 
     def replay(self, vehicle: str, body: dict[str, Any]) -> Reply:
         """Sends a playback request (pause, resume, seek, speed, info) to a ``gcs replay``."""
-        data = json.dumps({**body, "requester": self.operator}, allow_nan=False).encode()
+        return self._request(keys.replay(vehicle), "replay", vehicle, body, COMMAND_TIMEOUT_S)
+
+    def _request(
+        self, key: str, what: str, vehicle: str, body: dict[str, Any] | None, timeout: float
+    ) -> Reply:
+        """One query signed by this operator; its reply, or a reply that says why not."""
+        payload = {**(body or {}), "requester": self.operator}
         try:
-            replies = list(
-                self.session.get(keys.replay(vehicle), payload=data, timeout=COMMAND_TIMEOUT_S)
-            )
+            data = json.dumps(payload, allow_nan=False).encode()
+        except ValueError:
+            return Reply(ok=False, error=f"{what}: values must be finite numbers")
+        try:
+            replies = list(self.session.get(key, payload=data, timeout=timeout))
         except Exception as exc:
-            return Reply(ok=False, error=f"replay: bus error ({exc})")
+            return Reply(ok=False, error=f"{what}: bus error ({exc})")
         for reply in replies:
             if reply.ok is not None:
                 try:
                     return decode_reply(reply.ok.payload)
                 except BadMessage as exc:
-                    return Reply(ok=False, error=f"replay: unreadable reply ({exc})")
-        return Reply(ok=False, error=f"replay: no reply from {vehicle}")
+                    return Reply(ok=False, error=f"{what}: unreadable reply ({exc})")
+        err = replies[0].err if replies else None
+        if err is not None:
+            return Reply(ok=False, error=f"{what}: {err.payload.to_string()}")
+        return Reply(
+            ok=False, error=f"{what}: no reply from vehicle {vehicle} within {timeout:g} s"
+        )
 
     def fetch_config(self, vehicle: str) -> dict[str, Any] | None:
         """Asks a vehicle for its configuration and keeps it in its feed."""

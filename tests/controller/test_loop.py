@@ -258,7 +258,10 @@ def test_stall_counts_overruns_and_causes_no_burst() -> None:
     assert s.ticks == 20
     assert s.overruns >= 3  # 30 ms spans at least three 8.3 ms deadlines
     i = rec.k.index(stall_at)
-    assert rec.k[i + 1] - rec.k[i] == s.overruns + 1  # k skips the missed deadlines
+    # k skips the deadlines the stall missed, and each is counted as an overrun; a loaded
+    # machine may add overruns elsewhere in the run, never fewer at the stall.
+    skipped = rec.k[i + 1] - rec.k[i] - 1
+    assert 3 <= skipped <= s.overruns
     assert rec.t == [k / RATE for k in rec.k]  # t stays on the wall timeline
     gaps = np.diff(rec.start_ns[i:])
     assert gaps[0] >= 0.030e9
