@@ -31,14 +31,17 @@ __all__ = [
 
 def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     """``--controller``, ``--set NAME=VALUE`` (repeatable) and ``--gains FILE.toml``."""
-    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    # Not argparse choices: a controller plugin's name is known only once plugins load.
+    p.add_argument(
+        "--controller", default="smc", metavar="NAME", help="smc, smc-pid, pid or a plugin's"
+    )
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a gain (lambda_x ... epsilon, kp_xy ...) or option (xy_drag, z_drag, "
-        "tilt_max_deg, thrust_min, thrust_max)",
+        help="a gain (lambda_x ... epsilon, kp_xy ...), an option (xy_drag, z_drag, "
+        "tilt_max_deg, thrust_min, thrust_max) or a chosen plugin's parameter",
     )
     p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
 

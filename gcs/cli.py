@@ -26,6 +26,7 @@ from gcs._simargs import (
     settings_from_args,
     trajectory_args,
 )
+from gcs.plugins._cli import add_plugin_arguments, choose_plugins
 
 __all__ = ["main"]
 
@@ -34,8 +35,9 @@ def _sim_parser() -> Parser:
     from gcs.sim.scenarios import SCENARIO_NAMES
 
     p = Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
-    p.add_argument("scenario", choices=SCENARIO_NAMES)
+    p.add_argument("scenario", choices=(*SCENARIO_NAMES, "plugin"))
     add_trajectory_arguments(p)
+    add_plugin_arguments(p)
     p.add_argument("--waypoints", help="waypoint file (.toml, .json or .csv)")
     p.add_argument("--plant", choices=("autopilot", "identified", "full"), default="autopilot")
     add_controller_arguments(p)
@@ -87,9 +89,14 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     from gcs.sim.runner import Scenario, simulate
     from gcs.sim.scenarios import build_trajectory
 
+    chosen = choose_plugins(args)
     settings = settings_from_args(args)
     knobs = trajectory_args(args)
-    if args.scenario == "waypoints":
+    if args.scenario == "plugin" or chosen.trajectory is not None:
+        if args.scenario != "plugin" or chosen.trajectory is None:
+            raise UsageError("--trajectory NAME goes with the scenario plugin (gcs sim plugin)")
+        trajectory: Any = chosen.trajectory.trajectory(chosen.of(chosen.trajectory))
+    elif args.scenario == "waypoints":
         if not args.waypoints:
             raise UsageError("gcs sim waypoints: needs --waypoints FILE")
         trajectory = _waypoint_trajectory(args.waypoints)
@@ -101,11 +108,20 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
     if not 0.0 <= args.eval_from < 1.0:
         raise UsageError(f"--eval-from must be in [0, 1), got {args.eval_from:g}")
+    controller: Any = args.controller
+    if chosen.controller is not None:
+        from gcs.core.controller import KernelController
+
+        fallback = KernelController(
+            "smc", gains=settings.gains, pid_gains=settings.pid_gains, options=settings.options
+        )
+        controller = chosen.controller.controller(chosen.of(chosen.controller), fallback=fallback)
+    plant_options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
     scenario = Scenario(
         name=args.scenario,
         trajectory=trajectory,
         duration=args.duration,
-        controller=args.controller,
+        controller=controller,
         gains=settings.gains,
         pid_gains=settings.pid_gains,
         options=settings.options,
@@ -116,8 +132,25 @@ def _cmd_sim(argv: Sequence[str]) -> int:
         eval_from=args.eval_from,
     )
     progress = _progress_printer() if scenario.flight_time > 600 else None
-    result = simulate(scenario, progress=progress)
+    if plant_options:
+        from gcs.plugins import simulate_with_plugins
+
+        result = simulate_with_plugins(scenario, plant_options=plant_options)
+    else:
+        result = simulate(scenario, progress=progress)
     summary = result.summary()
+    guarded = [controller, trajectory, *plant_options]
+    faults = [g.fault for g in guarded if getattr(g, "fault", None)]
+    if chosen.controller or chosen.trajectory or plant_options:
+        summary["plugins"] = {
+            "controller": chosen.controller.name if chosen.controller else None,
+            "trajectory": chosen.trajectory.name if chosen.trajectory else None,
+            "plant_options": [p.name for p in chosen.plant_options],
+            "values": chosen.values,
+            "faults": faults,
+        }
+    for fault in faults:
+        print(f"gcs: warning: {fault}; the built-in took over", file=sys.stderr)
     if args.scenario == "step":
         summary.update(result.step_response())
     summary["settings"] = scenario.settings()
@@ -134,7 +167,33 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     if args.json:
         print(json.dumps(summary, allow_nan=False))
     else:
-        print(summary_table(summary))
+        text = summary_table(summary)
+        if "plugins" in summary:
+            used = summary["plugins"]
+            names = [used["controller"], used["trajectory"], *used["plant_options"]]
+            text += "\n  plugins               " + ", ".join(n for n in names if n)
+        print(text)
+    return 0
+
+
+def _cmd_plugins(argv: Sequence[str]) -> int:
+    p = Parser(prog="gcs plugins", description="The plugins found, their parameters, and problems.")
+    p.add_argument("--plugins", action="append", default=[], metavar="DIR")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    from gcs.plugins import discover
+
+    registry = discover(args.plugins)
+    found = [plugin.describe() for plugin in registry.plugins.values()]
+    if args.json:
+        print(json.dumps({"plugins": found, "problems": registry.problems}))
+        return 0
+    for d in found:
+        params = ", ".join(f"{q['name']}={q['default']}" for q in d["params"])
+        print(f"{d['kind']:<10} {d['name']:<16} {d['summary']}")
+        print(f"{'':<27} {params or '(no parameters)'}  [{d['source']}]")
+    for problem in registry.problems:
+        print(f"skipped: {problem}")
     return 0
 
 
@@ -248,6 +307,12 @@ def _cmd_logs(argv: Sequence[str]) -> int:
     return logs_main(argv)
 
 
+def _cmd_lesson(argv: Sequence[str]) -> int:
+    from gcs.ui.cli import main_lesson
+
+    return main_lesson(argv)
+
+
 def _cmd_replay(argv: Sequence[str]) -> int:
     from gcs.logs.cli import replay_main
 
@@ -262,16 +327,20 @@ COMMANDS = {
     "demo": _cmd_demo,
     "logs": _cmd_logs,
     "replay": _cmd_replay,
+    "plugins": _cmd_plugins,
+    "lesson": _cmd_lesson,
 }
-USAGE = """usage: gcs {demo,ui,sim,controller,bench,logs,replay} ...
+USAGE = """usage: gcs {demo,lesson,ui,sim,controller,plugins,bench,logs,replay} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
+  lesson NAME              the demo, set up for a lesson (gcs lesson --help lists them)
   ui                       the browser ground station for the vehicles on the bus
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
   controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
   logs list|summary|export flight logs: list a folder, RMSE and gains of a file, CSV
   replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle
+  plugins [--plugins DIR]  the trajectory, controller and plant plugins found
   bench core|loop|bus|logs|ui  speed: kernels, the 120 Hz loop, the bus, recording, the UI"""
 
 

@@ -70,6 +70,9 @@ def _parser() -> Parser:
     )
     p.add_argument("--operator-action", choices=("hold", "land", "none"), default="hold")
     add_sim_arguments(p)
+    from gcs.plugins._cli import add_plugin_arguments
+
+    add_plugin_arguments(p, trajectory=False)
     p.add_argument(
         "--scenario",
         choices=[n for n in SCENARIO_NAMES if n != "waypoints"],
@@ -144,7 +147,8 @@ def _node_config(args: Any) -> Any:
     settings = settings_from_args(args)
     return NodeConfig(
         vehicle_id=args.vehicle,
-        controller=args.controller,
+        # A plugin flies through the node's ``law``; the built-in smc is its fallback.
+        controller=args.controller if args.controller in ("smc", "smc-pid", "pid") else "smc",
         rate_hz=args.rate,
         clock=args.clock,
         plant_model=args.plant_model,
@@ -162,6 +166,9 @@ def _node_config(args: Any) -> Any:
 def main(argv: Sequence[str]) -> int:
     """Runs ``gcs controller``; returns the exit status."""
     args = _parser().parse_args(argv)
+    from gcs.plugins._cli import choose_plugins
+
+    chosen = choose_plugins(args)  # takes the plugins' --set pairs out of args.set
     config = _node_config(args)
     from gcs.controller._memory import freeze_startup_objects
     from gcs.controller.node import ControllerNode
@@ -181,7 +188,7 @@ def main(argv: Sequence[str]) -> int:
     try:
         if session is not None:
             _refuse_duplicate(session, config.vehicle_id, wait=bool(args.connect or args.zenoh))
-        node = ControllerNode(config, session=session)
+        node = _plugin_node(ControllerNode, config, session, chosen)
         freeze_startup_objects()
         if args.scenario:
             return _fly_scenario(node, args, stop, recorders)
@@ -207,6 +214,27 @@ def main(argv: Sequence[str]) -> int:
             session.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
+    """The node, flying the chosen plugins (if any) behind their guards."""
+    from gcs.core.controller import KernelController
+    from gcs.plugins._node import PluginWatch
+
+    law = None
+    if chosen.controller is not None:
+        law = chosen.controller.controller(
+            chosen.of(chosen.controller), fallback=KernelController("smc"), rate_hz=config.rate_hz
+        )
+    options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
+    watch = PluginWatch(law=law, plant_options=options)
+    node = factory(
+        config, session=session, law=law, make_trajectory=watch.make_trajectory(chosen.registry)
+    )
+    if law is not None:
+        law.fallback = node.controller  # the one the gain commands and ramps drive
+    node.on_tick.insert(0, watch)
+    return node
 
 
 def _start_recorder(node: Any, args: Any) -> Any:

@@ -17,6 +17,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any, Literal
@@ -49,7 +50,7 @@ from gcs.controller._publisher import BackgroundPublisher
 from gcs.controller.flight import AIRBORNE, Flight, FlightLimits, FlightState, Refused
 from gcs.controller.gains import FLIGHT_GAIN_LIMITS, GainRamp, apply_gain_request
 from gcs.controller.loop import FixedRateLoop, LoopStats
-from gcs.core.controller import ControllerName, KernelController
+from gcs.core.controller import Controller, ControllerName, KernelController
 from gcs.core.estimator import (
     ESTIMATOR_SIZE,
     MocapNoise,
@@ -58,7 +59,8 @@ from gcs.core.estimator import (
     lowpass_alpha,
 )
 from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, STATE_SIZE
-from gcs.core.trajectories import Trajectory, WaypointSpline, make_trajectory
+from gcs.core.trajectories import Trajectory, WaypointSpline
+from gcs.core.trajectories import make_trajectory as _core_make_trajectory
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 from gcs.sim.settings import ControllerSettings
@@ -178,6 +180,10 @@ class ControllerNode:
         config: How to run.
         session: An open Zenoh session; None runs without the bus (tests, scenarios).
         initial_state: Where the sim vehicle starts (default: on the ground at the origin).
+        law: The controller that flies, if not the built-in one (a guarded plugin, which
+            falls back to the built-in; see :mod:`gcs.plugins`).
+        make_trajectory: Builds a named trajectory (default: the core's generators; the
+            plugin registry's adds the plugins').
     """
 
     def __init__(
@@ -186,6 +192,8 @@ class ControllerNode:
         *,
         session: Any = None,
         initial_state: FloatArray | None = None,
+        law: Controller | None = None,
+        make_trajectory: Callable[..., Trajectory] | None = None,
     ) -> None:
         self.config = config
         self.vehicle = config.vehicle_id
@@ -198,6 +206,8 @@ class ControllerNode:
             options=self.settings.options,
             rate_hz=config.rate_hz,
         )
+        self.law: Controller = self.controller if law is None else law
+        self._make_trajectory = make_trajectory or _core_make_trajectory
         gains, pid = self.controller.live_gains()
         self._ramps = (GainRamp.holding(gains), GainRamp.holding(pid))
         self.gains_rev = 0
@@ -429,7 +439,7 @@ class ControllerNode:
             return {"duration": traj.duration}
         if name == "arm":
             flight.arm(t, est)
-            self.controller.reset()  # no integrator carries over from the last flight
+            self.law.reset()  # no integrator carries over from the last flight
         elif name == "disarm":
             flight.disarm(t)
         elif name == "takeoff":
@@ -451,7 +461,7 @@ class ControllerNode:
             flight.reset_done(est)  # refuses unless DISARMED or ESTOP
             self.plant.reset(self._state0)
             self._new_mocap(self._state0)
-            self.controller.reset()
+            self.law.reset()
             return {"detail": "sim vehicle back on the ground"}
         if flight.state != before:
             self._state_event(before)
@@ -479,7 +489,7 @@ class ControllerNode:
         safe on any thread)."""
         traj: Trajectory  # the bus already checked that exactly one of the two is given
         if request.name is not None:
-            traj = make_trajectory(request.name, **request.params)
+            traj = self._make_trajectory(request.name, **request.params)
             name, params = request.name, dict(request.params)
         else:
             assert request.waypoints is not None
@@ -520,7 +530,7 @@ class ControllerNode:
         self._state0 = np.array(state, dtype=np.float64)
         self.plant.reset(self._state0)
         self._new_mocap(self._state0)
-        self.controller.reset()
+        self.law.reset()
 
     # ---- per tick --------------------------------------------------------------------
     def _new_mocap(self, state0: FloatArray) -> None:
@@ -546,7 +556,7 @@ class ControllerNode:
         self._ramps[0].at(t)
         self._ramps[1].at(t)
         if self.flight.motors_on:
-            cmd, diag = self.controller.step(self.estimate, self.reference)
+            cmd, diag = self.law.step(self.estimate, self.reference)
             self.command[:] = cmd
             self.diag[:] = diag
             if diag[16] > 0.5 and "guard" not in self.faults:
@@ -689,7 +699,7 @@ class ControllerNode:
             armed=self.flight.state not in (FlightState.DISARMED, FlightState.ESTOP),
             flight_state=self.flight.state.value,
             plant="sim",
-            controller=self.controller.name,
+            controller=self.law.name,
             gains={**self.settings.gains.as_dict(), **self.settings.pid_gains.as_dict()},
             gains_rev=self.gains_rev,
             trajectory=info,
@@ -711,7 +721,7 @@ class ControllerNode:
         return {
             "schema": 1,
             "vehicle": self.vehicle,
-            "controller": c.controller,
+            "controller": self.law.name,
             "rate_hz": c.rate_hz,
             "clock": c.clock,
             "plant": {"kind": "sim", "model": c.plant_model, "wind_n": list(c.wind)},
@@ -735,7 +745,7 @@ class ControllerNode:
     def run(self, *, ticks: int | None = None, stop: threading.Event | None = None) -> None:
         """Runs the loop on this thread until ``ticks`` ran, ``stop`` is set or
         :meth:`stop` is called."""
-        self._event("info", "started", detail=f"{self.controller.name} on the sim plant")
+        self._event("info", "started", detail=f"{self.law.name} on the sim plant")
         self.loop.run(ticks=ticks, stop=stop)
 
     def stop(self) -> None:

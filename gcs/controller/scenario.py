@@ -66,7 +66,7 @@ def fly_scenario(
         name=name,
         duration=duration,
         trajectory=trajectory,
-        controller=c.controller,
+        controller=c.controller if node.law is node.controller else node.law,
         gains=node.settings.gains,
         pid_gains=node.settings.pid_gains,
         options=node.settings.options,

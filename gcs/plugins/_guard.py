@@ -99,7 +99,7 @@ class GuardedController:
         self._diag = np.zeros(DIAG_SIZE)
 
     @property
-    def name(self) -> str:  # type: ignore[override]
+    def name(self) -> str:
         """The plugin's name while it flies, the fallback's once stopped."""
         return self.plugin if self.fault is None else self.fallback.name
 
@@ -123,7 +123,9 @@ class GuardedController:
         if self.fault is None:
             start = self.clock()
             try:
-                cmd, diag = as_command(self.plugin, self.law.step(estimate.copy(), reference.copy()))
+                cmd, diag = as_command(
+                    self.plugin, self.law.step(estimate.copy(), reference.copy())
+                )
             except PluginFault as exc:
                 self._stop(str(exc).split(": ", 1)[1])
             except Exception as exc:  # anything the plugin raises stops the plugin, not us
@@ -173,7 +175,9 @@ class GuardedTrajectory:
                 f"got shape {probe.shape}"
             )
         if state0.shape != (STATE_SIZE,) or not np.all(np.isfinite(state0)):
-            raise PluginFault(f"trajectory {name}: initial_state() must return {STATE_SIZE} finite values")
+            raise PluginFault(
+                f"trajectory {name}: initial_state() must return {STATE_SIZE} finite values"
+            )
         self._duration = duration
         self._state0 = state0
         self._last = probe[0].copy()

@@ -38,7 +38,11 @@ class Param:
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (a vector as a list)."""
         d = self.default
-        return {"name": self.name, "kind": self.kind, "default": list(d) if self.kind == "vector3" else d}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "default": list(d) if self.kind == "vector3" else d,
+        }
 
 
 def _kind_of(name: str, default: Any) -> ParamKind:
@@ -163,9 +167,7 @@ def _shape(param: Param) -> str:
     return {"vector3": "3 numbers X,Y,Z", "int": "a whole number"}.get(param.kind, "a number")
 
 
-def check_params(
-    owner: str, params: Iterable[Param], values: Mapping[str, Any]
-) -> dict[str, Any]:
+def check_params(owner: str, params: Iterable[Param], values: Mapping[str, Any]) -> dict[str, Any]:
     """Every value checked and converted; unknown names refused, naming what is allowed."""
     by_name = {p.name: p for p in params}
     out: dict[str, Any] = {}

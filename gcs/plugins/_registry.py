@@ -38,7 +38,7 @@ from gcs.plugins._guard import (
     PluginFault,
     as_command,
 )
-from gcs.plugins._params import RESERVED, Param, check_params, parameters_of
+from gcs.plugins._params import Param, check_params, parameters_of
 
 __all__ = [
     "GROUPS",
@@ -115,7 +115,9 @@ class Plugin:
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{self.kind} {self.name}: {str(exc).splitlines()[0]}") from None
         except Exception as exc:
-            raise ValueError(f"{self.kind} {self.name}: constructor raised {type(exc).__name__}") from None
+            raise ValueError(
+                f"{self.kind} {self.name}: constructor raised {type(exc).__name__}"
+            ) from None
 
     def trajectory(self, values: Mapping[str, Any] | None = None) -> GuardedTrajectory:
         """A trajectory plugin, built and guarded (:class:`GuardedTrajectory`)."""
@@ -284,7 +286,9 @@ def _load_file(registry: Registry, path: Path) -> None:
             _consider(registry, kind, name, obj, f"file {path}")
     if not found:
         tables = ", ".join(TABLES.values())
-        registry.problems.append(f"plugin file {path.name} ({path}): skipped, defines none of {tables}")
+        registry.problems.append(
+            f"plugin file {path.name} ({path}): skipped, defines none of {tables}"
+        )
 
 
 def _load_entry_points(registry: Registry) -> None:

@@ -63,7 +63,9 @@ def split_assignments(
             param = plugin.param(pname)
             if param is None:
                 allowed = ", ".join(p.name for p in plugin.params) or "none"
-                raise ValueError(f"--set {name}: {owner} has no parameter {pname!r}; allowed: {allowed}")
+                raise ValueError(
+                    f"--set {name}: {owner} has no parameter {pname!r}; allowed: {allowed}"
+                )
             out[owner][pname] = parse_value(param, text)
             continue
         owners = [p for p in plugins if p.param(name) is not None]

@@ -1,0 +1,76 @@
+"""Plugins in the controller process: a guarded controller, plugin trajectories, plant forces.
+
+Everything here runs on the loop thread, in a tick observer that the node calls after the
+controller's step and before the plant's: a stopped plugin is reported once and the vehicle
+is put in HOVER (hold) under the built-in controller.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from gcs.plugins._guard import GuardedController, GuardedPlantOption, GuardedTrajectory
+
+__all__ = ["PluginWatch"]
+
+_log = logging.getLogger(__name__)
+
+
+class PluginWatch:
+    """Watches a node's plugins each tick (``node.on_tick``) and applies plant forces.
+
+    Args:
+        law: The guarded controller plugin the node flies, if any.
+        plant_options: Guarded plant plugins whose forces push the sim vehicle.
+    """
+
+    def __init__(
+        self,
+        *,
+        law: GuardedController | None = None,
+        plant_options: list[GuardedPlantOption] | None = None,
+    ) -> None:
+        self.law = law
+        self.plant_options = plant_options or []
+        self.trajectories: list[GuardedTrajectory] = []
+        self.reported: set[str] = set()
+        self._base: Any = None
+
+    def make_trajectory(self, registry: Any) -> Any:
+        """The node's ``make_trajectory`` hook: the registry's, remembering plugin ones."""
+
+        def build(name: str, **params: object) -> Any:
+            traj = registry.make_trajectory(name, **params)
+            if isinstance(traj, GuardedTrajectory):
+                self.trajectories = [t for t in self.trajectories if t.fault is None][-4:]
+                self.trajectories.append(traj)
+            return traj
+
+        return build
+
+    def __call__(self, node: Any) -> None:
+        """The tick observer."""
+        faults = [g.fault for g in (self.law, *self.trajectories) if g is not None and g.fault]
+        for fault in faults:
+            if fault in self.reported:
+                continue
+            self.reported.add(fault)
+            node.raise_fault("plugin", f"{fault}; the built-in controller holds the vehicle")
+            try:
+                node.flight.hold(node.t)
+            except Exception:  # not airborne (or already holding): nothing to hold
+                _log.debug("hold after a plugin fault refused", exc_info=True)
+        if self.plant_options:
+            plant = node.plant
+            if self._base is None:
+                self._base = np.array(plant.wind, dtype=np.float64)
+            force = self._base.copy()
+            for option in self.plant_options:
+                force += option.force(node.t, plant.state, node.command)
+                if option.fault and option.fault not in self.reported:
+                    self.reported.add(option.fault)
+                    node.raise_fault("plugin", f"{option.fault}; its force is off")
+            plant.wind[:] = force  # held over the coming tick, as the command is

@@ -1,0 +1,177 @@
+"""A plugin that raises, returns non-finite values or runs slow is stopped; the built-in
+takes over and the vehicle holds. The controller never goes down."""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.bus.messages import decode_reply
+from gcs.controller.node import ControllerNode, NodeConfig
+from gcs.core.controller import KernelController
+from gcs.core.trajectories import Hover
+from gcs.plugins import GuardedController, GuardedPlantOption, GuardedTrajectory, discover
+from gcs.plugins._node import PluginWatch
+from gcs.sim.runner import Scenario, simulate
+
+
+class Flaky:
+    """Flies level hover thrust, then fails at tick ``after`` in the way ``how`` says."""
+
+    def __init__(self, how: str, after: int = 5) -> None:
+        self.how, self.after, self.k = how, after, 0
+
+    def step(self, est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        self.k += 1
+        if self.k > self.after:
+            if self.how == "raise":
+                raise ZeroDivisionError("student bug")
+            if self.how == "nan":
+                return np.array([np.nan, 0.0, 0.0, 4.9, 0.0])
+        return np.array([0.0, 0.0, 0.0, 4.9, 0.0])
+
+
+def _state() -> tuple[np.ndarray, np.ndarray]:
+    est, ref = np.zeros(12), np.zeros(12)
+    est[2] = ref[2] = 1.0
+    return est, ref
+
+
+@pytest.mark.parametrize(
+    ("how", "words"), [("raise", "raised ZeroDivisionError: student bug"), ("nan", "non-finite")]
+)
+def test_a_raising_or_non_finite_plugin_is_stopped_and_the_fallback_flies(
+    how: str, words: str
+) -> None:
+    fallback = KernelController("smc")
+    guard = GuardedController("flaky", Flaky(how), fallback=fallback)
+    est, ref = _state()
+    for _ in range(5):
+        cmd, _ = guard.step(est, ref)
+        assert guard.fault is None and cmd[3] == 4.9
+    cmd, _ = guard.step(est, ref)
+    assert guard.fault is not None and words in guard.fault and "flaky" in guard.fault
+    assert np.all(np.isfinite(cmd)) and cmd[3] == pytest.approx(0.5 * 9.8, rel=1e-3)
+    assert guard.name == "smc"
+
+
+def test_a_plugin_over_its_time_budget_three_ticks_running_is_stopped() -> None:
+    now = [0.0]
+
+    class Slow:
+        def step(self, est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+            now[0] += 0.005  # 5 ms a tick on the injected clock
+            return np.array([0.0, 0.0, 0.0, 4.9, 0.0])
+
+    guard = GuardedController("slow", Slow(), fallback=KernelController(), clock=lambda: now[0])
+    est, ref = _state()
+    guard.step(est, ref)
+    guard.step(est, ref)
+    assert guard.fault is None  # one or two slow ticks may be the host, not the plugin
+    guard.step(est, ref)
+    assert guard.fault is not None and "3 ticks in a row" in guard.fault
+
+
+def test_a_faulty_trajectory_holds_its_last_good_point() -> None:
+    class Bad(Hover):
+        def sample(self, t):  # type: ignore[no-untyped-def]
+            times = np.asarray(t, dtype=float).reshape(-1)
+            if np.any(times > 2.0):
+                raise RuntimeError("off the end")
+            return super().sample(times)
+
+    traj = GuardedTrajectory("bad", Bad(position=(1.0, 0.0, 1.0), duration=1.0))
+    ok = traj.sample(np.array([1.5]))
+    rows = traj.sample(np.array([3.0]))
+    assert traj.fault is not None and "off the end" in traj.fault
+    np.testing.assert_allclose(rows[0, 0:3], ok[0, 0:3])
+
+
+def test_a_faulty_plant_option_is_switched_off() -> None:
+    class Bad:
+        def force(self, t: float, state: np.ndarray, command: np.ndarray) -> list[float]:
+            return [np.inf, 0.0, 0.0]
+
+    option = GuardedPlantOption("bad", Bad())
+    assert np.all(option.force(0.0, np.zeros(12), np.zeros(5)) == 0.0)
+    assert option.fault is not None and "finite" in option.fault
+
+
+def test_a_plugin_failing_mid_simulation_leaves_a_finite_flight() -> None:
+    guard = GuardedController("flaky", Flaky("raise", after=120), fallback=KernelController())
+    res = simulate(Scenario(name="h", trajectory=Hover(duration=3.0), controller=guard))
+    assert guard.fault is not None and np.all(np.isfinite(res.truth))
+    assert res.summary()["max_error_mm"] < 50.0
+
+
+@pytest.fixture
+def flaky_node() -> Iterator[tuple[ControllerNode, GuardedController]]:
+    guard = GuardedController("flaky", Flaky("nan", after=10**9), fallback=KernelController())
+    watch = PluginWatch(law=guard)
+    n = ControllerNode(NodeConfig(clock="sim"), law=guard)
+    guard.fallback = n.controller
+    n.on_tick.insert(0, watch)
+    stop = threading.Event()
+    thread = threading.Thread(target=n.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    try:
+        yield n, guard
+    finally:
+        stop.set()
+        thread.join(5)
+
+
+def _cmd(n: ControllerNode, command: str, /, **payload: object) -> bool:
+    return decode_reply(n.submit(command, json.dumps(payload).encode())).ok
+
+
+def _wait_for(n: ControllerNode, seconds: float) -> None:
+    t_end = n.t + seconds
+    for _ in range(200_000):
+        if n.t >= t_end:
+            return
+        threading.Event().wait(0.001)
+    raise AssertionError("the loop did not advance")
+
+
+def test_in_the_node_a_faulty_controller_plugin_sends_the_vehicle_to_hold(
+    flaky_node: tuple[ControllerNode, GuardedController],
+) -> None:
+    n, guard = flaky_node
+    assert n.status().controller == "flaky"
+    assert _cmd(n, "arm") and _cmd(n, "takeoff", height=1.0)
+    _wait_for(n, 0.5)
+    assert n.flight.state.value == "TAKEOFF"
+    guard.law.after = guard.law.k  # fail from the next tick
+    _wait_for(n, 1.0)
+    assert n.flight.state.value == "HOVER"
+    status = n.status()
+    assert "plugin" in status.faults and status.controller == "smc"
+    assert n.loop.stats().rate_hz > 0 and np.all(np.isfinite(n.plant.state))
+    _wait_for(n, 5.0)  # the built-in brings it to its hover point
+    assert abs(n.plant.state[2] - n.reference[2]) < 0.05
+
+
+def test_the_controller_command_flies_a_plugin_and_reports_its_name(tmp_path: Path) -> None:
+    from gcs.cli import main
+
+    # The checkout's pd controller, in the controller process's own scenario mode.
+    assert main(["controller", "--vehicle", "v1", "--clock", "sim", "--no-bus", "--no-log",
+                 "--scenario", "hover", "--duration", "2", "--controller", "pd",
+                 "--set", "kp=5", "--json"]) == 0  # fmt: skip
+
+
+def test_plant_forces_reach_the_node_s_vehicle() -> None:
+    reg = discover(entry_points=False)
+    gust = reg.get("plant", "gust").plant_option({"peak": 0.5, "start": 0.0, "length": 2.0})
+    n = ControllerNode(NodeConfig(clock="sim"))
+    watch = PluginWatch(plant_options=[gust])
+    n.on_tick.insert(0, watch)
+    n.t = 1.0
+    watch(n)
+    np.testing.assert_allclose(n.plant.wind, [0.5, 0.0, 0.0])
