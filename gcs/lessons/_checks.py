@@ -105,7 +105,9 @@ def _wind() -> tuple[dict[str, Any], bool]:
         gains = SlidingModeGains(epsilon=eps)
         r = _fly(trajectory=Hover(duration=20.0), wind=(0.2, 0.0, 0.0), gains=gains, mocap=quiet)
         noisy = _fly(trajectory=Hover(duration=10.0), wind=(0.2, 0.0, 0.0), gains=gains)
-        out[f"offset_x_mm_eps_{eps:g}"] = 1e3 * float(np.mean(r.truth[-600:, 0] - r.reference[-600:, 0]))
+        out[f"offset_x_mm_eps_{eps:g}"] = 1e3 * float(
+            np.mean(r.truth[-600:, 0] - r.reference[-600:, 0])
+        )
         out[f"predicted_mm_eps_{eps:g}"] = 1e3 * predicted_wind_offset_m(0.2, eps, gains)
         out[f"chatter_deg_per_tick_eps_{eps:g}"] = noisy.summary()["chatter_deg_per_tick"]
     o5, o1 = out["offset_x_mm_eps_0.5"], out["offset_x_mm_eps_0.1"]
