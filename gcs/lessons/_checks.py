@@ -7,6 +7,7 @@ curious teacher (``gcs lesson NAME --check``) read the same numbers.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -46,17 +47,16 @@ def _fly(**kwargs: Any) -> SimResult:
 
 
 def _surface() -> tuple[dict[str, Any], bool]:
-    settle = {}
+    settle: dict[str, Any] = {}
     for lam in (0.5, 1.0, 2.0, 4.0):
         r = _fly(
             trajectory=Step(offset=(0.5, 0.0, 0.0), duration=12.0),
             gains=SlidingModeGains(lambda_x=lam),
         )
         settle[f"settle_s_lambda_{lam:g}"] = r.step_response()["settle_time_s"]["x"]
-    s = list(settle.values())
+    s = [float("inf") if v is None else float(v) for v in settle.values()]
     holds = (
-        all(v is not None for v in s)
-        and s[0] > s[1] > s[2]
+        s[0] > s[1] > s[2]
         and s[3] > 0.8 * s[2]  # the reaching phase now limits: λ = 4 gains little
     )
     return settle, holds
@@ -70,7 +70,7 @@ def _chattering() -> tuple[dict[str, Any], bool]:
         out[f"rmse_x_mm_eps_{eps:g}"] = r["rmse_mm"]["x"]
     c = list(out[k] for k in out if k.startswith("chatter"))
     rmse = list(out[k] for k in out if k.startswith("rmse"))
-    rising = all(a < b for a, b in zip(c[:4], c[1:4], strict=False))
+    rising = all(a < b for a, b in itertools.pairwise(c[:4]))
     return out, rising and c[4] > 3.0 * c[0] and rmse[4] > 10.0 * rmse[0]
 
 

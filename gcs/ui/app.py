@@ -18,7 +18,7 @@ from typing import Any
 
 import viser
 
-from gcs.core.trajectories import Trajectory, make_trajectory
+from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._rmse import error_units
@@ -49,6 +49,8 @@ class UiConfig:
         preset_dir: Folder of named gain presets.
         operator: Name the UI signs commands and heartbeats with.
         render_hz: Scene and plot refresh rate, Hz (40: above the 30 Hz target with margin).
+        plugin_dirs: Plugin folders besides the checkout's ``plugins/`` (``--plugins``).
+        lesson: The lesson to open on, first among the tabs (``gcs lesson NAME``).
     """
 
     host: str = "127.0.0.1"
@@ -56,6 +58,8 @@ class UiConfig:
     preset_dir: Path = dataclasses.field(default_factory=default_preset_dir)
     operator: str = dataclasses.field(default_factory=lambda: f"ui-{os.getpid()}")
     render_hz: float = 40.0
+    plugin_dirs: tuple[str, ...] = ()
+    lesson: str | None = None
 
     def __post_init__(self) -> None:
         if not 1 <= self.port <= 65535:
@@ -93,6 +97,11 @@ class GroundStation:
         self._changed = threading.Event()
         self.bus = BusClient(session, operator=config.operator, on_change=self._changed.set)
         self._parts = load_vehicle_model()
+        from gcs.plugins import discover
+
+        self.plugins = discover(config.plugin_dirs)
+        for problem in self.plugins.problems:
+            _log.warning("plugin skipped: %s", problem)
         self.views: dict[str, VehicleView] = {}
         self._references: dict[str, Trajectory] = {}
         self._reference_key: dict[str, Any] = {}
@@ -130,6 +139,8 @@ class GroundStation:
         self.replay = ReplayControls(gui, self.bus, vehicle=self.selected, notify=self.notify)
         self.status = StatusPanel(gui)
         tabs = gui.add_tab_group()
+        if self.config.lesson is not None:
+            self._lessons_tab(gui, tabs)  # gcs lesson NAME: the lesson is the first tab
         with tabs.add_tab("RMSE"):
             self.rmse = RmsePanel(gui)
             self.events = gui.add_markdown("")
@@ -141,7 +152,7 @@ class GroundStation:
         with tabs.add_tab("Trajectory"):
             self.editor = TrajectoryEditor(
                 server, gui, self.bus, vehicle=self.selected, notify=self.notify,
-                on_uploaded=self._uploaded,
+                on_uploaded=self._uploaded, plugins=self.plugins,
             )  # fmt: skip
         with tabs.add_tab("View"):
             # Each 3D frame costs the browser a full WebGL render; on a machine without a
@@ -152,12 +163,22 @@ class GroundStation:
                 initial_value="live",
                 hint="live: every frame; 10 Hz or paused leave the browser to the plots",
             )
+        if self.config.lesson is None:
+            self._lessons_tab(gui, tabs)
         panel = gui.add_panel()
         with panel.add_tab("Live plots"):
             self.plots = LivePlots(gui)
         panel.dock_left()
         panel.set_width(420)
         server.on_client_connect(self._client_connected)
+
+    def _lessons_tab(self, gui: Any, tabs: Any) -> None:
+        from gcs.ui.lessons import LessonPanel
+
+        with tabs.add_tab("Lessons"):
+            self.lessons = LessonPanel(
+                gui, self.bus, notify=self.notify, initial=self.config.lesson
+            )
 
     def _client_connected(self, client: Any) -> None:
         feed = self.selected_feed()
@@ -257,6 +278,7 @@ class GroundStation:
             self.commands.update(chosen)
             self.replay.update(chosen)
             self.rmse.update()
+            self.lessons.update(feeds)
             if chosen is not None:
                 if chosen.status is not None:
                     self.gains.sync(dict(chosen.status.gains))
@@ -313,7 +335,7 @@ class GroundStation:
             return
         self._reference_key[feed.vehicle] = key
         try:
-            traj = make_trajectory(info.name, **info.params)
+            traj = self.plugins.make_trajectory(info.name, **info.params)
         except (ValueError, TypeError):
             return
         self._references[feed.vehicle] = traj

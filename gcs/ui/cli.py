@@ -15,7 +15,7 @@ from typing import Any
 
 from gcs._cliutil import Parser, UsageError, whole
 
-__all__ = ["main_demo", "main_ui"]
+__all__ = ["main_demo", "main_lesson", "main_ui"]
 
 DEFAULT_CONTROLLER = "tcp/127.0.0.1:7447"
 CONTROLLER_START_S = 90.0  # a first start compiles the kernels (about 20 s here)
@@ -25,6 +25,10 @@ def _ui_arguments(p: Parser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="interface to serve on (default loopback)")
     p.add_argument("--port", type=whole(1, 65535), default=8080, help="HTTP port (default 8080)")
     p.add_argument("--presets", metavar="DIR", help="folder of gain presets")
+    p.add_argument(
+        "--plugins", action="append", default=[], metavar="DIR",
+        help="a folder of plugin files (plugins/ of the checkout is always read)",
+    )  # fmt: skip
 
 
 def _ui_parser() -> Parser:
@@ -79,6 +83,8 @@ def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> in
             host=args.host,
             port=args.port,
             preset_dir=Path(args.presets) if args.presets else default_preset_dir(),
+            plugin_dirs=tuple(args.plugins),
+            lesson=getattr(args, "lesson", None),
         )
         station = GroundStation(session, config=config)
     except (PortBusy, ValueError) as exc:
@@ -109,12 +115,18 @@ def main_ui(argv: Sequence[str]) -> int:
 def _demo_parser() -> Parser:
     p = Parser(prog="gcs demo", description="Sim vehicles and the browser UI, on this machine.")
     _ui_arguments(p)
-    p.add_argument("--vehicles", type=whole(1, 8), default=1, help="sim vehicles, 1 to 8")
+    p.add_argument("--vehicles", type=whole(1, 8), default=None, help="sim vehicles, 1 to 8")
     p.add_argument(
         "--autostart", action="store_true",
         help="arm, take off and fly the circle at once (for a lecture hall)",
     )  # fmt: skip
-    p.add_argument("--controller", choices=("smc", "smc-pid", "pid"), default="smc")
+    p.add_argument(
+        "--controller", default="smc", metavar="NAME", help="smc, smc-pid, pid or a plugin's"
+    )
+    p.add_argument(
+        "--lesson", metavar="NAME", default=None,
+        help="start its vehicles, open the UI on it and set it up (gcs lesson --help)",
+    )  # fmt: skip
     return p
 
 
@@ -167,6 +179,15 @@ def _autostart(session: Any, vehicles: list[str], stop: threading.Event) -> None
 
 def main_demo(argv: Sequence[str]) -> int:
     args = _demo_parser().parse_args(argv)
+    lesson = None
+    if args.lesson is not None:
+        from gcs.lessons import get_lesson
+
+        lesson = get_lesson(args.lesson)
+        if args.autostart:
+            raise UsageError("--lesson sets its vehicles up itself; drop --autostart")
+    if args.vehicles is None:
+        args.vehicles = len(lesson.vehicles) if lesson is not None else 1
     stop = threading.Event()
     _stop_on_signals(stop)
     from gcs.ui.app import PortBusy, check_port_free
@@ -181,9 +202,13 @@ def main_demo(argv: Sequence[str]) -> int:
     procs: list[subprocess.Popen[bytes]] = []
     vehicles = [f"sim{i + 1}" for i in range(args.vehicles)]
     try:
-        for v in vehicles:
+        for i, v in enumerate(vehicles):
             cmd = [sys.executable, "-m", "gcs.cli", "controller", "--vehicle", v,
                    "--connect", hub, "--controller", args.controller]  # fmt: skip
+            if lesson is not None and i < len(lesson.vehicles):
+                cmd += lesson.vehicles[i].controller_args()  # later options win in argparse
+            for folder in args.plugins:
+                cmd += ["--plugins", folder]
             procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
         print(
             f"gcs demo: starting {len(vehicles)} sim vehicle(s): {', '.join(vehicles)}",
@@ -192,6 +217,10 @@ def main_demo(argv: Sequence[str]) -> int:
         if args.autostart:
             threading.Thread(
                 target=_autostart_when_up, args=(session, vehicles, stop), daemon=True
+            ).start()
+        if lesson is not None:
+            threading.Thread(
+                target=_lesson_when_up, args=(session, vehicles, lesson.name, stop), daemon=True
             ).start()
         return _serve(session, args, stop, banner="gcs demo")
     finally:
@@ -219,3 +248,82 @@ def _autostart_when_up(session: Any, vehicles: list[str], stop: threading.Event)
             return
         stop.wait(0.5)
     print("gcs demo: autostart gave up: not every vehicle came up in time", file=sys.stderr)
+
+
+def _lesson_when_up(session: Any, vehicles: list[str], lesson: str, stop: threading.Event) -> None:
+    """Once every vehicle is up, sets the lesson up on each (take-off included)."""
+    from gcs.bus import keys
+    from gcs.lessons import get_lesson
+    from gcs.ui._bus import BusClient
+    from gcs.ui.lessons import set_up_lesson
+
+    deadline = time.monotonic() + CONTROLLER_START_S
+    while not stop.is_set() and time.monotonic() < deadline:
+        up = [v for v in vehicles if list(session.liveliness().get(keys.alive(v), timeout=0.5))]
+        if len(up) == len(vehicles):
+            break
+        stop.wait(0.5)
+    else:
+        print("gcs lesson: not every vehicle came up in time; press Set up", file=sys.stderr)
+        return
+    bus = BusClient(session, operator="lesson-setup")
+    try:
+        for _ in range(100):  # statuses come at 2 Hz: know each state before acting
+            if all(bus.vehicles.get(v) and bus.vehicles[v].status for v in vehicles):
+                break
+            stop.wait(0.1)
+        results: dict[str, tuple[bool, str]] = {}
+        threads = [
+            threading.Thread(
+                target=lambda v=v: results.__setitem__(v, set_up_lesson(bus, v, get_lesson(lesson)))
+            )
+            for v in vehicles
+        ]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        for _v, (ok, text) in sorted(results.items()):
+            print(f"gcs lesson: {text}" if ok else f"gcs lesson: refused: {text}", file=sys.stderr)
+    finally:
+        bus.close()
+
+
+def _lesson_parser() -> Parser:
+    from gcs.lessons import LESSONS
+
+    lines = "\n".join(f"  {n:<12} {lesson.title}" for n, lesson in LESSONS.items())
+    p = Parser(
+        prog="gcs lesson",
+        description=f"The demo, straight into a lesson. Lessons:\n{lines}",
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    p.add_argument("name", metavar="NAME", help=", ".join(LESSONS))
+    _ui_arguments(p)
+    p.add_argument(
+        "--check", action="store_true",
+        help="fly the lesson's claim in the simulator and print what it measured (no UI)",
+    )  # fmt: skip
+    return p
+
+
+def main_lesson(argv: Sequence[str]) -> int:
+    """``gcs lesson NAME``: ``gcs demo --lesson NAME`` (or ``--check`` its claim)."""
+    args = _lesson_parser().parse_args(argv)
+    from gcs.lessons import check_lesson, get_lesson
+
+    lesson = get_lesson(args.name)
+    if args.check:
+        finding = check_lesson(lesson.name)
+        print(f"{lesson.title}\n  claim: {finding.claim}")
+        for key, value in finding.measured.items():
+            shown = f"{value:.3f}" if isinstance(value, float) else str(value)
+            print(f"  {key:<34} {shown}")
+        print(f"  holds: {'yes' if finding.holds else 'NO'}")
+        return 0 if finding.holds else 1
+    rest = ["--host", args.host, "--port", str(args.port), "--lesson", lesson.name]
+    if args.presets:
+        rest += ["--presets", args.presets]
+    for folder in args.plugins:
+        rest += ["--plugins", folder]
+    return main_demo(rest)

@@ -72,6 +72,8 @@ class TrajectoryEditor:
         vehicle: Returns the selected vehicle id (or None).
         notify: Shows a one-line result to the client that acted.
         on_uploaded: Called with (vehicle, trajectory) once a vehicle accepted one.
+        plugins: Trajectory plugins (a :class:`gcs.plugins.Registry`): each becomes a
+            source with an input per declared parameter.
     """
 
     def __init__(
@@ -83,6 +85,7 @@ class TrajectoryEditor:
         vehicle: Callable[[], str | None],
         notify: Callable[[Any, str, bool], None],
         on_uploaded: Callable[[str, Trajectory], None],
+        plugins: Any = None,
     ) -> None:
         self.server = server
         self.scene = server.scene
@@ -104,8 +107,10 @@ class TrajectoryEditor:
         self.last_result = ""
         self.uploads: list[tuple[str, bool, str]] = []
 
+        self.plugins = plugins
+        self.plugin_names = tuple(plugins.of("trajectory")) if plugins is not None else ()
         self.source = gui.add_dropdown(
-            "Source", ("waypoints", *PRESET_NAMES), initial_value="waypoints"
+            "Source", ("waypoints", *PRESET_NAMES, *self.plugin_names), initial_value="waypoints"
         )
         self.source.on_update(lambda e: self._show_source())
         # Preset parameters, one folder per preset, only the chosen one visible.
@@ -119,6 +124,15 @@ class TrajectoryEditor:
                 for f in preset_fields(name):
                     inputs[f.name] = self._field_input(name, f)
             self.preset_inputs[name] = inputs
+        for name in self.plugin_names:
+            # A plugin's inputs come from the parameters it declared (its constructor's).
+            plugin = plugins.get("trajectory", name)
+            folder = gui.add_folder(f"{name} parameters", visible=False)
+            self.preset_folders[name] = folder
+            with folder:
+                if plugin.summary:
+                    gui.add_markdown(f"*{plugin.summary}*")
+                self.preset_inputs[name] = {p.name: self._param_input(p) for p in plugin.params}
         self.preset_buttons = gui.add_button_group(
             "Preset", ("Preview", "Edit as waypoints"), visible=False
         )
@@ -182,6 +196,18 @@ class TrajectoryEditor:
         unit = {"yaw": " (rad)", "duration": " (s)", "period": " (s)"}.get(f.name, "")
         return gui.add_number(label + unit, initial_value=float(default), step=0.01)
 
+    def _param_input(self, param: Any) -> Any:
+        gui = self.server.gui
+        if param.kind == "vector3":
+            return gui.add_vector3(param.name, initial_value=param.default, step=0.01)
+        if param.kind == "bool":
+            return gui.add_checkbox(param.name, initial_value=param.default)
+        if param.kind == "str":
+            return gui.add_text(param.name, initial_value=param.default)
+        if param.kind == "int":
+            return gui.add_number(param.name, initial_value=param.default, step=1)
+        return gui.add_number(param.name, initial_value=param.default, step=0.01)
+
     def preset_params(self, name: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for key, handle in self.preset_inputs[name].items():
@@ -191,6 +217,8 @@ class TrajectoryEditor:
 
     def preset_trajectory(self, name: str) -> Trajectory:
         """The preset with the panel's parameters (ValueError names a bad one)."""
+        if name in self.plugin_names:
+            return self.plugins.make_trajectory(name, **self.preset_params(name))  # type: ignore[no-any-return]
         return make_trajectory(name, **self.preset_params(name))
 
     def _show_source(self) -> None:
