@@ -79,7 +79,7 @@ class Lesson:
 
 
 _CIRCLE = {"name": "circle", "params": {"center": [0.0, 0.0, 1.0], "laps": 100}}
-_HOVER = {"name": "hover", "params": {"position": [0.0, 0.0, 1.0], "duration": 3600.0}}
+_HOVER = {"name": "hover", "params": {"position": [0.0, 0.0, 1.0], "duration": 1800.0}}
 
 LESSONS: Mapping[str, Lesson] = types.MappingProxyType(
     {

@@ -34,12 +34,17 @@ def lesson_assets() -> Path:
     return Path(__file__).resolve().parents[2] / "web_assets" / "lessons"
 
 
-def lesson_page(lesson: Lesson) -> str:
-    """The lesson's markdown (or a line saying the page is missing)."""
+def lesson_page(lesson: Lesson) -> tuple[str, str]:
+    """The lesson's markdown as (text, pictures): the picture lines apart, because viser
+    inlines an image by a greedy match that would swallow the text after it."""
     try:
-        return (lesson_assets() / lesson.page).read_text(encoding="utf-8")
+        text = (lesson_assets() / lesson.page).read_text(encoding="utf-8")
     except OSError:
-        return f"# {lesson.title}\n\n(page {lesson.page} not found)\n\n{lesson.expect}"
+        return f"# {lesson.title}\n\n(page {lesson.page} not found)\n\n{lesson.expect}", ""
+    lines = text.splitlines()
+    pictures = [line for line in lines if line.startswith("![")]
+    body = [line for line in lines if not line.startswith("![")]
+    return "\n".join(body), "\n\n".join(pictures)
 
 
 def lesson_metric(lesson: Lesson, rows: Any) -> str:
@@ -150,7 +155,9 @@ class LessonPanel:
                 group.on_click(self._variant)
                 self.variants[name] = group
         self.metric = gui.add_markdown("")
-        self.page = gui.add_markdown(lesson_page(get_lesson(first)), image_root=lesson_assets())
+        text, pictures = lesson_page(get_lesson(first))
+        self.page = gui.add_markdown(text)
+        self.picture = gui.add_markdown(pictures, image_root=lesson_assets())
         self.results: list[tuple[bool, str]] = []
         self._busy = threading.Lock()
         self.select.on_update(lambda e: self._show())
@@ -165,7 +172,7 @@ class LessonPanel:
         lesson = self.lesson
         for name, group in self.variants.items():
             group.visible = name == lesson.name
-        self.page.content = lesson_page(lesson)
+        self.page.content, self.picture.content = lesson_page(lesson)
         self.metric.content = ""
 
     def _vehicles(self) -> list[str]:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from gcs.controller.flight import Flight, FlightLimits
 from gcs.lessons import LESSONS, check_lesson, get_lesson
 from gcs.plugins import discover
 
@@ -45,6 +46,7 @@ def test_every_lesson_has_its_page_and_a_trajectory_the_vehicle_knows(name: str)
     registry = discover(entry_points=False)
     traj = registry.make_trajectory(lesson.trajectory["name"], **lesson.trajectory["params"])
     assert traj.duration > 60.0  # long enough to watch
+    Flight(FlightLimits()).check_trajectory(traj)  # and one the controller accepts
 
 
 def test_an_unknown_lesson_names_the_lessons_there_are() -> None:

@@ -1,0 +1,190 @@
+"""Plugins and lessons in a real browser: the inputs a plugin's parameters declare, an
+upload of a plugin trajectory to a real controller, and a lesson set up with one click."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import textwrap
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.bus.session import default_config, free_tcp_port, open_session
+from gcs.ui.app import GroundStation, UiConfig
+
+from .conftest import BusClient, ControllerProcess
+from .ui_harness import browser, open_page, save, wait_until
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+ZIGZAG = '''
+"""A student's trajectory: back and forth along x."""
+import dataclasses
+import numpy as np
+from gcs.core.trajectories import TrajectoryBase
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Zigzag(TrajectoryBase):
+    """Back and forth along x at a fixed height."""
+
+    amplitude: float = 0.4
+    period: float = 8.0
+    turns: int = 3
+    height: float = 1.0
+
+    @property
+    def duration(self) -> float:
+        return self.period * self.turns
+
+    def sample(self, t):
+        t = np.clip(np.asarray(t, float).reshape(-1), 0.0, self.duration)
+        w = 2 * np.pi / self.period
+        out = np.zeros((t.size, 12))
+        out[:, 0] = self.amplitude * np.sin(w * t)
+        out[:, 2] = self.height
+        out[:, 3] = self.amplitude * w * np.cos(w * t)
+        out[:, 6] = -self.amplitude * w * w * np.sin(w * t)
+        return out
+
+
+TRAJECTORIES = {"zigzag": Zigzag}
+'''
+
+
+class PluginStack:
+    """A controller and a ground station that both read a tmp plugins folder."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.plugins = tmp / "plugins"
+        self.plugins.mkdir()
+        (self.plugins / "zigzag.py").write_text(textwrap.dedent(ZIGZAG), encoding="utf-8")
+        (self.plugins / "broken.py").write_text("import not_here\n", encoding="utf-8")
+        self.vehicle = "pl1"
+        self.controller = ControllerProcess(
+            self.vehicle, "--operator-timeout", "0", "--plugins", str(self.plugins),
+            log_dir=tmp / "logs",
+        )  # fmt: skip
+        self.controller.wait_listening()
+        self.session = open_session(default_config(connect=[self.controller.endpoint]))
+        self.station = GroundStation(
+            self.session,
+            config=UiConfig(
+                port=free_tcp_port(), preset_dir=tmp / "presets", operator="ui-test",
+                plugin_dirs=(str(self.plugins),),
+            ),
+        )  # fmt: skip
+        self.station.start()
+        self.probe = BusClient(self.controller.endpoint, self.vehicle)
+        wait_until(
+            lambda: (f := self.station.bus.vehicles.get(self.vehicle)) and f.status,
+            30.0,
+            "the vehicle in the UI",
+        )
+        wait_until(lambda: self.station.selected() == self.vehicle, 10.0, "the vehicle selected")
+
+    def state(self) -> str | None:
+        st = self.probe.latest_status()
+        return st.flight_state if st else None
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.probe.close()
+        with contextlib.suppress(Exception):
+            self.station.close()
+        with contextlib.suppress(Exception):
+            self.session.close()
+        self.controller.stop()
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PluginStack]:
+    s = PluginStack(tmp_path_factory.mktemp("plugins-ui"))
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+@pytest.fixture
+def page(stack: PluginStack) -> Iterator[Any]:
+    with browser() as b:
+        p = open_page(b, stack.station.url)
+        try:
+            yield p
+        finally:
+            p.close()
+
+
+def _choose(page: Any, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).first.click()
+
+
+def test_a_plugin_s_parameters_become_inputs_and_its_trajectory_flies(
+    page: Any, stack: PluginStack
+) -> None:
+    # The broken file was reported and skipped; the good one loaded, in both processes.
+    assert any("broken.py" in p for p in stack.station.plugins.problems)
+    page.get_by_role("tab", name="Trajectory").first.click()
+    _choose(page, "Source", "zigzag")
+    # One input per declared parameter, built from the dataclass's fields.
+    for name in ("amplitude", "period", "turns", "height"):
+        page.get_by_label(name, exact=True).first.wait_for(state="visible", timeout=5000)
+    page.get_by_text("Back and forth along x at a fixed height.").first.wait_for()
+    box = page.get_by_label("amplitude", exact=True).first
+    box.fill("0.3")
+    box.press("Enter")
+    editor = stack.station.editor
+    wait_until(lambda: editor.preset_params("zigzag")["amplitude"] == 0.3, 5.0, "amplitude 0.3")
+    save(page, "plugins-01-zigzag-inputs")
+    page.get_by_role("button", name="Upload to vehicle").click()
+    wait_until(
+        lambda: (
+            (s := stack.probe.latest_status())
+            and s.trajectory
+            and s.trajectory.name == "zigzag"
+            and s.trajectory.params.get("amplitude") == 0.3
+        ),
+        10.0,
+        "the controller to accept the plugin trajectory",
+    )
+    # The checkout's examples are sources too.
+    _choose(page, "Source", "lissajous")
+    page.get_by_label("ratio", exact=True).first.wait_for(state="visible", timeout=5000)
+
+
+def _chatter(page: Any) -> float | None:
+    text = page.get_by_text(re.compile(r"chatter \(mean")).first.inner_text(timeout=2000)
+    m = re.search(r"([0-9.]+) °/tick", text)
+    return float(m.group(1)) if m else None
+
+
+def test_a_lesson_sets_up_with_one_click_and_shows_its_metric(
+    page: Any, stack: PluginStack
+) -> None:
+    page.get_by_role("tab", name="Lessons").first.click()
+    _choose(page, "Lesson", "chattering")
+    page.get_by_text("What you should see").first.wait_for()
+    page.get_by_role("button", name="Set up this lesson").click()
+    wait_until(lambda: stack.state() == "TRACKING", 40.0, "the lesson's hover to be flown")
+    wait_until(
+        lambda: (s := stack.probe.latest_status()) and s.gains["epsilon"] == 0.5, 5.0, "ε = 0.5"
+    )
+    time.sleep(3.0)  # two seconds of the metric's window, at ε = 0.5
+    calm = wait_until(lambda: _chatter(page), 10.0, "the chatter metric")
+    page.get_by_role("button", name="ε = 1e-3").click()
+    wait_until(
+        lambda: (s := stack.probe.latest_status()) and s.gains["epsilon"] == 0.001,
+        5.0,
+        "ε = 1e-3",
+    )
+    time.sleep(3.0)
+    rough = wait_until(lambda: _chatter(page), 10.0, "the chatter metric")
+    save(page, "plugins-02-lesson-chattering")
+    assert rough > 2.0 * calm, (calm, rough)  # the lesson's claim, live
+    stack.probe.ok("estop")
