@@ -41,9 +41,11 @@ class VehicleSpec:
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     label: str = ""
 
-    def controller_args(self) -> list[str]:
-        """The ``gcs controller`` options that make this vehicle."""
-        args = ["--controller", self.controller, "--plant-model", self.plant_model]
+    def controller_args(self, *, controller: str | None = None) -> list[str]:
+        """The ``gcs controller`` options that make this vehicle (``controller``: the
+        user's choice, which replaces the lesson's default SMC)."""
+        chosen = controller if controller and self.controller == "smc" else self.controller
+        args = ["--controller", chosen, "--plant-model", self.plant_model]
         if any(self.wind):
             args += ["--wind", ",".join(f"{w:g}" for w in self.wind)]
         return args

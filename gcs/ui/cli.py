@@ -206,7 +206,8 @@ def main_demo(argv: Sequence[str]) -> int:
             cmd = [sys.executable, "-m", "gcs.cli", "controller", "--vehicle", v,
                    "--connect", hub, "--controller", args.controller]  # fmt: skip
             if lesson is not None and i < len(lesson.vehicles):
-                cmd += lesson.vehicles[i].controller_args()  # later options win in argparse
+                # Later options win in argparse; a student's --controller replaces the SMC.
+                cmd += lesson.vehicles[i].controller_args(controller=args.controller)
             for folder in args.plugins:
                 cmd += ["--plugins", folder]
             procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
