@@ -26,12 +26,12 @@ from gcs._simargs import (
     settings_from_args,
     trajectory_args,
 )
-from gcs.plugins._cli import add_plugin_arguments, choose_plugins
 
 __all__ = ["main"]
 
 
 def _sim_parser() -> Parser:
+    from gcs.plugins._cli import add_plugin_arguments
     from gcs.sim.scenarios import SCENARIO_NAMES
 
     p = Parser(prog="gcs sim", description="Fly one of the paper's scenarios headless.")
@@ -85,6 +85,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
     if argv and argv[0] == "compare":
         return _cmd_compare(argv[1:])
     args = _sim_parser().parse_args(argv)
+    from gcs.plugins._cli import choose_plugins
     from gcs.sim.report import summary_table, write_csv, write_plot
     from gcs.sim.runner import Scenario, simulate
     from gcs.sim.scenarios import build_trajectory
