@@ -45,6 +45,11 @@ class PluginWatch:
         def build(name: str, **params: object) -> Any:
             traj = registry.make_trajectory(name, **params)
             if isinstance(traj, GuardedTrajectory):
+                # Sampled whole here (20 Hz, as the flight's own check), so a plugin that
+                # fails somewhere along its length is refused at upload, not mid-flight.
+                traj.sample(np.linspace(0.0, traj.duration, int(traj.duration * 20.0) + 2))
+                if traj.fault is not None:
+                    raise ValueError(traj.fault)
                 self.trajectories = [t for t in self.trajectories if t.fault is None][-4:]
                 self.trajectories.append(traj)
             return traj

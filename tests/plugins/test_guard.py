@@ -175,3 +175,59 @@ def test_plant_forces_reach_the_node_s_vehicle() -> None:
     n.t = 1.0
     watch(n)
     np.testing.assert_allclose(n.plant.wind, [0.5, 0.0, 0.0])
+
+
+LATE_FAILURE = '''
+import dataclasses
+from gcs.core.trajectories import Hover
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Fragile(Hover):
+    """Hovers, but its sample raises once asked about times after ``fail_after``."""
+
+    fail_after: float = 1e9
+
+    def sample(self, t):
+        import numpy as np
+
+        times = np.asarray(t, dtype=float).reshape(-1)
+        if np.any(times > self.fail_after):
+            raise RuntimeError("student bug")
+        return super().sample(times)
+
+
+TRAJECTORIES = {"fragile": Fragile}
+'''
+
+
+def test_in_the_node_a_plugin_trajectory_is_refused_at_upload_or_held_in_flight(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / "fragile.py").write_text(LATE_FAILURE)
+    registry = discover([tmp_path], entry_points=False, checkout=False)
+    watch = PluginWatch()
+    n = ControllerNode(NodeConfig(clock="sim"), make_trajectory=watch.make_trajectory(registry))
+    n.on_tick.insert(0, watch)
+    stop = threading.Event()
+    thread = threading.Thread(target=n.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    try:
+        body = {"name": "fragile", "params": {"fail_after": 5.0, "duration": 20.0}}
+        bad = decode_reply(n.submit("trajectory", json.dumps(body).encode()))
+        assert not bad.ok and "fragile" in (bad.error or "") and "student bug" in (bad.error or "")
+        assert _cmd(n, "trajectory", name="fragile", params={"position": [0.0, 0.0, 1.0]})
+        assert _cmd(n, "arm") and _cmd(n, "takeoff", height=1.0)
+        _wait_for(n, 6.0)
+        assert _cmd(n, "start")
+        _wait_for(n, 1.0)
+        assert n.flight.state.value == "TRACKING"
+        # The plugin breaks in flight (as a student's edit might, were it live code).
+        traj = watch.trajectories[-1]
+        object.__setattr__(traj.inner, "fail_after", 0.0)
+        _wait_for(n, 1.0)
+        assert n.flight.state.value == "HOVER" and "plugin" in n.status().faults
+        assert np.all(np.isfinite(n.reference)) and np.all(np.isfinite(n.plant.state))
+    finally:
+        stop.set()
+        thread.join(5)
