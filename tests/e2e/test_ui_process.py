@@ -189,7 +189,8 @@ def test_demo_mavlink_flies_an_emulated_vehicle_through_the_ui_bus(tmp_path: Pat
             30.0,
             "mav1 on the MAVLink plant",
         )
-        assert feed.status.link_age_s is not None
+        # The first status can come before the emulator's first message.
+        wait_until(lambda: feed.status.link_age_s is not None, 10.0, "the MAVLink link's age")
         # Arming waits for the emulator's heartbeat and the offboard parameter checks.
         wait_until(lambda: bus.command("mav1", "arm").ok, 20.0, "arm over MAVLink", step=0.5)
         wait_until(
