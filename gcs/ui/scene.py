@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ WEB_ASSETS = Path(__file__).resolve().parents[2] / "web_assets"
 VEHICLE_MODEL = WEB_ASSETS / "vehicle" / "hummingbird.toml"
 TRAIL_S = 8.0
 TRAIL_POINTS = 240  # 30 per second over the trail: smooth, and cheap to resend
+TRAIL_INTERVAL_S = 0.1
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -159,6 +161,7 @@ class VehicleView:
             cast_shadow=False, receive_shadow=False,
         )  # fmt: skip
         self.trail: Any = None
+        self._trail_drawn = 0.0
         self.reference: Any = None
         self.lost = False
 
@@ -188,6 +191,12 @@ class VehicleView:
         self.body.position = (last[COL["x"]], last[COL["y"]], last[COL["z"]])
         self.body.wxyz = quat_from_euler(last[COL["phi"]], last[COL["theta"]], last[COL["psi"]])
         self.setpoint.position = (last[COL["xd"]], last[COL["yd"]], last[COL["zd"]])
+        # The trail is 8 s of history: redrawn at 10 Hz it looks the same and costs a
+        # quarter of the serialising (measured with gcs bench ui).
+        now = time.monotonic()
+        if now - self._trail_drawn < TRAIL_INTERVAL_S:
+            return
+        self._trail_drawn = now
         recent = rows[rows[:, COL["t"]] >= last[COL["t"]] - TRAIL_S]
         if len(recent) < 3:
             return

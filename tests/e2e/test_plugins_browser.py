@@ -3,7 +3,6 @@ upload of a plugin trajectory to a real controller, and a lesson set up with one
 
 from __future__ import annotations
 
-import contextlib
 import re
 import textwrap
 import time
@@ -13,11 +12,7 @@ from typing import Any
 
 import pytest
 
-from gcs.bus.session import default_config, free_tcp_port, open_session
-from gcs.ui.app import GroundStation, UiConfig
-
-from .conftest import BusClient, ControllerProcess
-from .ui_harness import browser, open_page, save, wait_until
+from .ui_harness import UiStack, browser, open_page, save, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -56,7 +51,7 @@ TRAJECTORIES = {"zigzag": Zigzag}
 '''
 
 
-class PluginStack:
+class PluginStack(UiStack):
     """A controller and a ground station that both read a tmp plugins folder."""
 
     def __init__(self, tmp: Path) -> None:
@@ -64,41 +59,7 @@ class PluginStack:
         self.plugins.mkdir()
         (self.plugins / "zigzag.py").write_text(textwrap.dedent(ZIGZAG), encoding="utf-8")
         (self.plugins / "broken.py").write_text("import not_here\n", encoding="utf-8")
-        self.vehicle = "pl1"
-        self.controller = ControllerProcess(
-            self.vehicle, "--operator-timeout", "0", "--plugins", str(self.plugins),
-            log_dir=tmp / "logs",
-        )  # fmt: skip
-        self.controller.wait_listening()
-        self.session = open_session(default_config(connect=[self.controller.endpoint]))
-        self.station = GroundStation(
-            self.session,
-            config=UiConfig(
-                port=free_tcp_port(), preset_dir=tmp / "presets", operator="ui-test",
-                plugin_dirs=(str(self.plugins),),
-            ),
-        )  # fmt: skip
-        self.station.start()
-        self.probe = BusClient(self.controller.endpoint, self.vehicle)
-        wait_until(
-            lambda: (f := self.station.bus.vehicles.get(self.vehicle)) and f.status,
-            30.0,
-            "the vehicle in the UI",
-        )
-        wait_until(lambda: self.station.selected() == self.vehicle, 10.0, "the vehicle selected")
-
-    def state(self) -> str | None:
-        st = self.probe.latest_status()
-        return st.flight_state if st else None
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.probe.close()
-        with contextlib.suppress(Exception):
-            self.station.close()
-        with contextlib.suppress(Exception):
-            self.session.close()
-        self.controller.stop()
+        super().__init__(tmp, vehicle="pl1", plugin_dirs=(str(self.plugins),))
 
 
 @pytest.fixture(scope="module")

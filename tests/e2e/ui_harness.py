@@ -53,18 +53,29 @@ class UiStack:
     """One sim controller and one ground station talking over loopback Zenoh."""
 
     def __init__(
-        self, tmp: Path, *, vehicle: str = "ui1", controller_args: tuple[str, ...] = ()
+        self,
+        tmp: Path,
+        *,
+        vehicle: str = "ui1",
+        controller_args: tuple[str, ...] = (),
+        plugin_dirs: tuple[str, ...] = (),
     ) -> None:
         self.vehicle = vehicle
+        plugins = [arg for d in plugin_dirs for arg in ("--plugins", d)]
         self.controller = ControllerProcess(
-            vehicle, "--operator-timeout", "0", *controller_args, log_dir=tmp / "logs"
+            vehicle, "--operator-timeout", "0", *plugins, *controller_args, log_dir=tmp / "logs"
         )
         self.controller.wait_listening()
         self.session = open_session(default_config(connect=[self.controller.endpoint]))
         self.port = free_tcp_port()
         self.station = GroundStation(
             self.session,
-            config=UiConfig(port=self.port, preset_dir=tmp / "presets", operator="ui-test"),
+            config=UiConfig(
+                port=self.port,
+                preset_dir=tmp / "presets",
+                operator="ui-test",
+                plugin_dirs=plugin_dirs,
+            ),
         )
         self.station.start()
         self.url = self.station.url
