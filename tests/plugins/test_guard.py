@@ -153,8 +153,15 @@ def test_in_the_node_a_faulty_controller_plugin_sends_the_vehicle_to_hold(
     status = n.status()
     assert "plugin" in status.faults and status.controller == "smc"
     assert n.loop.stats().rate_hz > 0 and np.all(np.isfinite(n.plant.state))
-    _wait_for(n, 5.0)  # the built-in brings it to its hover point
+    # The built-in brings it to its hover point. How far it has to come depends on when the
+    # fault struck (the sim clock races ahead of this thread): up to 0.4 m behind the climb,
+    # which takes it about 9 s; allow 20 s of flight, checked every 0.25 s.
+    for _ in range(80):
+        if abs(n.plant.state[2] - n.reference[2]) < 0.05:
+            break
+        _wait_for(n, 0.25)
     assert abs(n.plant.state[2] - n.reference[2]) < 0.05
+    assert n.flight.state.value == "HOVER"
 
 
 def test_the_controller_command_flies_a_plugin_and_reports_its_name(tmp_path: Path) -> None:
