@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.core.estimator import ESTIMATOR_SIZE, estimator_init, estimator_update, lowpass_alpha
+from gcs.core.estimator import lowpass_alpha
 from gcs.core.layout import CMD_SIZE, DIAG_SIZE, STATE_SIZE
 from gcs.plugins._guard import GuardedController, GuardedPlantOption, GuardedTrajectory
 from gcs.plugins._params import parse_value
@@ -128,7 +128,7 @@ def simulate_with_plugins(
     t = np.arange(ticks, dtype=np.float64) * dt
     refs = np.ascontiguousarray(scenario.trajectory.sample(t), dtype=np.float64)
     state0 = np.ascontiguousarray(scenario.trajectory.initial_state(), dtype=np.float64)
-    from gcs.sim.runner import _kernel_controller
+    from gcs.sim.runner import _kernel_controller, _python_loop
 
     controller = _kernel_controller(scenario)
     plant = _ForcedPlant(
@@ -146,18 +146,7 @@ def simulate_with_plugins(
     cmd = np.zeros((ticks, CMD_SIZE))
     diag = np.zeros((ticks, DIAG_SIZE))
     start = time.perf_counter()
-    controller.reset()
-    plant.reset(state0)
-    memory = np.empty(ESTIMATOR_SIZE)
-    estimator_init(state0, dt, memory)
-    for k in range(ticks):
-        truth[k] = plant.state
-        pose, valid = mocap.sample(truth[k])
-        estimator_update(pose, valid, alpha, dt, memory, est[k])
-        c, d = controller.step(est[k], refs[k])
-        cmd[k] = c
-        diag[k] = d
-        plant.step(cmd[k], dt)
+    _python_loop(controller, plant, refs, mocap, state0, dt, alpha, truth, est, cmd, diag)
     return SimResult(scenario, t, truth, est, refs, cmd, diag, time.perf_counter() - start)
 
 
