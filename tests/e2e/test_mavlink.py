@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcs.logs import read_log
 from gcs.vehicles import _mav
 from tests.e2e.conftest import (
     REPO,
@@ -187,8 +188,9 @@ def _hold_error_mm(bus: BusClient, seconds: float) -> np.ndarray:
      ("px4", "OFFBOARD", "mirrored", "smc")],
 )  # fmt: skip
 def test_arm_mode_hover_and_land(
-    autopilot: str, mode: str, sign: str, controller: str, log_dir: Path
+    autopilot: str, mode: str, sign: str, controller: str, log_dir: Path, tmp_path: Path
 ) -> None:
+    flight_logs = tmp_path / "flight-logs"
     # smc-pid is the paper's hardware arrangement, smc its all-SMC future work.
     emulator = ("--mirrored",) if sign == "mirrored" else ()
     relays: list[_Relay] = []
@@ -196,7 +198,14 @@ def test_arm_mode_hover_and_land(
         log_dir,
         autopilot,
         emulator=emulator,
-        controller=("--attitude-sign", sign, "--controller", controller),
+        controller=(
+            "--attitude-sign",
+            sign,
+            "--controller",
+            controller,
+            "--log-dir",
+            str(flight_logs),
+        ),
         relays=relays,
     ) as (v, _):
         bus = v.bus
@@ -204,12 +213,6 @@ def test_arm_mode_hover_and_land(
         assert st is not None and st.plant == "mavlink"
         _hover(bus)
         names = _event_names(bus)
-        # The parameter the autopilot needs was set or confirmed before arming was accepted.
-        need = "COM_RCL_EXCEPT" if autopilot == "px4" else "GUID_OPTIONS"
-        ok = next(i for i, e in enumerate(bus.snapshot_events()) if need in e.detail and
-                  e.name == "param_ok")  # fmt: skip
-        arm = next(i for i, e in enumerate(bus.snapshot_events()) if e.name == "arm" and e.ok)
-        assert ok < arm
         acks = [e.detail for e in bus.snapshot_events() if e.name == "command_ack"]
         # Mode first, then arming, each acknowledged (a loaded machine may add a retry, or
         # PX4 a refusal of OFFBOARD while it still counts the stream: both are retried).
@@ -238,6 +241,15 @@ def test_arm_mode_hover_and_land(
         assert not [e for e in bus.snapshot_events() if e.kind == "fault"], [
             (e.t, e.name, e.detail, e.data) for e in bus.snapshot_events() if e.kind == "fault"
         ]
+    # The parameter the autopilot needs was set or confirmed before arming was accepted.
+    # The controller may confirm it before this test's subscriber joins the bus, so the
+    # order is read from the flight logs, which hold every event from the process start.
+    need = "COM_RCL_EXCEPT" if autopilot == "px4" else "GUID_OPTIONS"
+    logged = [e for f in sorted(flight_logs.glob("*.mcap")) for e in read_log(f).events()]
+    logged.sort(key=lambda e: e.t)
+    ok = next((i for i, e in enumerate(logged) if e.name == "param_ok" and need in e.detail), None)
+    arm = next((i for i, e in enumerate(logged) if e.name == "arm" and e.ok), None)
+    assert ok is not None and arm is not None and ok < arm, [(e.name, e.detail) for e in logged]
 
 
 def test_vehicle_killed_mid_flight_is_link_lost_and_the_loop_goes_on(log_dir: Path) -> None:

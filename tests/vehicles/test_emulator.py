@@ -97,7 +97,8 @@ def test_streams_pose_and_heartbeat(pair: tuple[VehicleEmulator, Client]) -> Non
     c.pump(1.2)
     kinds = [m.get_type() for m in c.got]
     assert 100 <= kinds.count("ATTITUDE") <= 160  # 120 Hz for 1.2 s
-    assert kinds.count("LOCAL_POSITION_NED") == kinds.count("ATTITUDE")
+    # One of each per tick; the window's two ends can cut a tick's group in half.
+    assert abs(kinds.count("LOCAL_POSITION_NED") - kinds.count("ATTITUDE")) <= 1
     assert kinds.count("ODOMETRY") >= 100
     beat = next(m for m in c.got if m.get_type() == "HEARTBEAT")
     assert beat.autopilot == emu.profile.autopilot_id and beat.type == 2
