@@ -359,7 +359,9 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
   controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
   vehicle-emulator --listen URL [--autopilot px4|ardupilot]
                            a MAVLink vehicle on the wire, the paper's model underneath
-  logs list|summary|export flight logs: list a folder, RMSE and gains of a file, CSV
+  logs list|summary|export|calibrate
+                           flight logs: list a folder, RMSE and gains of a file, CSV,
+                           the hover throttle from a logged MAVLink hover
   replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle
   plugins [--plugins DIR]  the trajectory, controller and plant plugins found
   bench core|loop|bus|logs|mavlink|ui

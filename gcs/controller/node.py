@@ -249,6 +249,7 @@ class ControllerNode:
         self._outbox: collections.deque[Event] = collections.deque(maxlen=1000)
         self._rmse = _RollingRmse(round(RMSE_WINDOW_S * config.rate_hz))
         self._status_every = max(1, round(config.rate_hz / config.status_hz))
+        self._next_status_k = 0
         self._status_dirty = True
         self._last_heartbeat_ns: int | None = None
         self._tracking_since_ns: int | None = None
@@ -685,7 +686,7 @@ class ControllerNode:
                     self._event("info", ev.name, detail=ev.detail, data=ev.data)
         if self._session is not None:
             self._publish(k, t)
-        elif self.on_status and (self._status_dirty or k % self._status_every == 0):
+        elif self.on_status and self._status_due(k):
             self._status_dirty = False
             status = self.status()
             for observer in self.on_status:
@@ -820,6 +821,19 @@ class ControllerNode:
         """Raises fault ``name`` (a status fault and a fault event); loop thread only."""
         self._fault(name, detail)
 
+    def hold(self) -> bool:
+        """Puts an airborne vehicle in HOVER where it is, with its state event; loop thread
+        only. Returns False (and changes nothing) when it is not airborne or already
+        holding."""
+        before = self.flight.state
+        try:
+            self.flight.hold(self.t)
+        except Refused:
+            return False
+        if self.flight.state != before:
+            self._state_event(before)
+        return True
+
     def _fault(self, name: str, detail: str, *, data: dict[str, Any] | None = None) -> None:
         if name not in self.faults:
             self.faults.append(name)
@@ -880,12 +894,23 @@ class ControllerNode:
         )
         while self._outbox:
             out.put(self._pub_events, encode(self._outbox.popleft()), droppable=False)
-        if self._status_dirty or k % self._status_every == 0:
+        if self._status_due(k):
             status = self.status()
             for observer in self.on_status:
                 observer(status)
             out.put(self._pub_status, encode(status), droppable=False)
             self._status_dirty = False
+
+    def _status_due(self, k: int) -> bool:
+        # By deadline, not k % every: an overrun skips deadlines, and a skipped multiple of
+        # `every` would otherwise drop that period's status.
+        every = self._status_every
+        if k < self._next_status_k - every:  # a new run counts k from 0 again
+            self._next_status_k = 0
+        if k >= self._next_status_k:
+            self._next_status_k = (k // every + 1) * every
+            return True
+        return self._status_dirty
 
     # ---- views -----------------------------------------------------------------------
     def status(self) -> Status:
@@ -948,6 +973,9 @@ class ControllerNode:
         if c.mavlink is not None:
             out["kind"] = self.plant_kind
             out["mavlink"] = dataclasses.asdict(c.mavlink)
+            # What the thrust map divides by: `gcs logs calibrate` rebuilds the throttle sent.
+            out["weight_n"] = self.controller.vehicle.hover_thrust
+            out["gravity"] = self.controller.vehicle.gravity
             out["mocap_source"] = c.mocap_source
         out["failsafe"] = dataclasses.asdict(c.failsafe)
         return out

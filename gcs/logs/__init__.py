@@ -11,6 +11,7 @@ from gcs.logs._analysis import (
     live_rmse_at_statuses,
     summarize,
 )
+from gcs.logs._calibrate import HoverFit, calibrate_hover, format_hover_fit
 from gcs.logs._reader import FlightLog, LogError, LogMessage, read_log
 from gcs.logs._recorder import DEFAULT_LOG_DIR_ENV, FlightRecorder, default_log_dir
 from gcs.logs._schemas import (
@@ -27,12 +28,15 @@ __all__ = [
     "CommandRecord",
     "FlightLog",
     "FlightRecorder",
+    "HoverFit",
     "LogError",
     "LogMessage",
     "MocapRecord",
     "VehicleRecord",
+    "calibrate_hover",
     "default_log_dir",
     "export_csv",
+    "format_hover_fit",
     "format_list",
     "format_summary",
     "json_schema",

@@ -1,4 +1,4 @@
-"""``gcs logs list|summary|export`` and ``gcs replay``."""
+"""``gcs logs list|summary|export|calibrate`` and ``gcs replay``."""
 
 from __future__ import annotations
 
@@ -45,6 +45,15 @@ def logs_main(argv: Sequence[str]) -> int:
     ex = sub.add_parser("export", help="one CSV per channel")
     ex.add_argument("file")
     ex.add_argument("--csv", required=True, metavar="DIR", help="folder for the CSV files")
+    cal = sub.add_parser(
+        "calibrate", help="the hover throttle of a MAVLink vehicle, from a logged hover"
+    )
+    cal.add_argument("file")
+    cal.add_argument(
+        "--settle", type=finite_float, default=1.0, metavar="S",
+        help="leave out the first S seconds of each hover (default 1)",
+    )  # fmt: skip
+    cal.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     from gcs.logs import LogError, export_csv, format_list, format_summary, list_logs, summarize
 
@@ -58,7 +67,20 @@ def logs_main(argv: Sequence[str]) -> int:
             _warn(line)
         print(json.dumps(rows, allow_nan=False) if args.json else format_list(rows))
         return 0
+    if args.what == "calibrate":
+        flag_range("--settle", args.settle, 0.0, 60.0, "s")
     log = _read(args.file)
+    if args.what == "calibrate":
+        import dataclasses
+
+        from gcs.logs import calibrate_hover, format_hover_fit
+
+        try:
+            fit = calibrate_hover(log, settle_s=args.settle)
+        except LogError as exc:
+            raise UsageError(str(exc)) from None
+        print(json.dumps(dataclasses.asdict(fit)) if args.json else format_hover_fit(fit))
+        return 0
     if args.what == "summary":
         s = summarize(log)
         print(json.dumps(s, allow_nan=False) if args.json else format_summary(s))

@@ -64,10 +64,8 @@ class PluginWatch:
                 continue
             self.reported.add(fault)
             node.raise_fault("plugin", f"{fault}; the built-in controller holds the vehicle")
-            try:
-                node.flight.hold(node.t)
-            except Exception:  # not airborne (or already holding): nothing to hold
-                _log.debug("hold after a plugin fault refused", exc_info=True)
+            if not node.hold():  # not airborne (or already holding): nothing to hold
+                _log.debug("hold after a plugin fault: nothing to hold")
         if self.plant_options:
             plant = node.plant
             if self._base is None:

@@ -157,20 +157,22 @@ def test_status_reflects_the_flight(running: ControllerNode) -> None:
     assert _cmd(n, "start")["ok"]
     _wait(n, 8.0)  # 1.9 s approach, then 6 s of the 10 s circle
     s = n.status()
-    assert s.flight_state == "TRACKING" and s.armed
-    assert s.trajectory is not None and 0.5 < s.trajectory.progress < 1.0
+    # The sim clock races ahead of this thread (~270x): a stall here of 15 ms is 4 s of
+    # flight, and the circle may have ended into HOVER.
+    assert s.flight_state in ("TRACKING", "HOVER") and s.armed
+    assert s.trajectory is not None and 0.5 < s.trajectory.progress <= 1.0
     assert 1.0 < s.rmse_mm.x < 40.0 and s.rmse_mm.z < 5.0
     assert s.loop.overruns == 0
     config = json.loads(n._config_bytes)
     assert config["gain_limits"]["lambda_x"] == [0.1, 20.0]
 
 
-def _tracking_on_the_real_clock(action: str) -> ControllerNode:
-    """A vehicle already TRACKING a circle (placed on it), operator timeout 0.3 s."""
+def _tracking_on_the_real_clock(action: str, *, timeout_s: float = 0.3) -> ControllerNode:
+    """A vehicle already TRACKING a circle (placed on it), operator timeout ``timeout_s``."""
     from gcs.core.trajectories import Circle
 
     n = ControllerNode(
-        NodeConfig(clock="real", operator_timeout_s=0.3, operator_action=action)  # type: ignore[arg-type]
+        NodeConfig(clock="real", operator_timeout_s=timeout_s, operator_action=action)  # type: ignore[arg-type]
     )
     circle = Circle()
     n.place(circle.initial_state())
@@ -180,10 +182,11 @@ def _tracking_on_the_real_clock(action: str) -> ControllerNode:
 
 @pytest.mark.parametrize(("action", "state"), [("hold", "HOVER"), ("land", "LANDING")])
 def test_operator_loss_acts_once_after_the_timeout(action: str, state: str) -> None:
-    n = _tracking_on_the_real_clock(action)
+    # The timeout is on the wall clock: 1 s leaves a loaded machine 0.8 s of stalls.
+    n = _tracking_on_the_real_clock(action, timeout_s=1.0)
     n.run(ticks=24)  # 0.2 s: within the timeout, no heartbeat yet
     assert n.flight.state.value == "TRACKING" and "operator_lost" not in n.faults
-    n.run(ticks=36)  # 0.5 s in all
+    n.run(ticks=132)  # 1.3 s in all
     assert n.flight.state.value == state
     faults = [e for e in n._outbox if e.kind == "fault" and e.name == "operator_lost"]
     assert len(faults) == 1
@@ -229,3 +232,16 @@ def test_an_unexpected_error_in_a_command_replies_and_keeps_ticking(
     t = n.t
     _wait(n, 0.5)
     assert n.t > t and "command_error" in n.faults
+
+
+def test_a_status_every_period_even_when_overruns_skip_its_deadline() -> None:
+    n = ControllerNode(NodeConfig(clock="sim", rate_hz=120.0, status_hz=2.0))
+    n._status_dirty = False
+    # Deadlines as a loaded real-clock loop meets them: 60 and 180 are skipped.
+    ks = [k for k in range(0, 300) if k not in (59, 60, 61, 180)]
+    due = [k for k in ks if n._status_due(k)]
+    assert due == [0, 62, 120, 181, 240]
+    assert n._status_due(0)  # a new run counts from 0 again
+    assert not n._status_due(1)
+    n._status_dirty = True
+    assert n._status_due(2)  # a change is published at once

@@ -139,8 +139,10 @@ class ControllerProcess:
                     f"{self.stderr()[-2000:]}"
                 )
             try:
-                with socket.create_connection(("127.0.0.1", self.port), timeout=0.5):
-                    return
+                with socket.create_connection(("127.0.0.1", self.port), timeout=0.5) as probe:
+                    # The port is in the ephemeral range: a probe can connect to itself.
+                    if probe.getsockname() != probe.getpeername():
+                        return
             except OSError:
                 pass
             if time.monotonic() > deadline:

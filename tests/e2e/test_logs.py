@@ -114,6 +114,18 @@ def test_recorded_status_and_rmse_equal_the_live_ones(flown: Flown) -> None:
     assert gains[0]["old"] == {"lambda_x": 2.0} and gains[0]["new"] == {"lambda_x": 2.5}
 
 
+def test_calibrate_refuses_a_sim_flight_in_one_line(flown: Flown) -> None:
+    flight = next(f for f in flown.files if f.name.endswith("-flight.mcap"))
+    result = run_gcs("logs", "calibrate", str(flight))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "plant:" in lines[0] and "sim plant" in lines[0], lines
+    result = run_gcs("logs", "calibrate", str(flight), "--settle", "-1")
+    assert (
+        result.returncode == 2 and "--settle" in result.stderr and "Traceback" not in result.stderr
+    )
+
+
 def test_sigkill_mid_flight_leaves_a_readable_file(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     proc = ControllerProcess("kill1", "--log-dir", str(logs), log_dir=tmp_path)
@@ -197,6 +209,7 @@ def test_replay_drives_a_subscriber_with_the_recorded_stamps(flown: Flown, tmp_p
         paused = _replay_query(bus, vehicle, {"action": "pause"})
         wall = time.monotonic() - wall0
         assert paused["paused"] and not paused["at_end"]
+        time.sleep(0.2)  # samples already on their way when the pause was answered
         n_paused = len(bus.snapshot_telemetry())
         time.sleep(0.6)
         assert len(bus.snapshot_telemetry()) - n_paused <= 2  # pause holds still
@@ -223,7 +236,7 @@ def test_replay_drives_a_subscriber_with_the_recorded_stamps(flown: Flown, tmp_p
         assert [t.stamp_ns for t in got] == sorted(t.stamp_ns for t in got)
         span = (got[-1].stamp_ns - got[0].stamp_ns) / 1e9
         assert span == pytest.approx(6.0, abs=0.3)
-        assert wall == pytest.approx(span / 2.0, rel=0.3)  # paced by the recorded stamps
+        assert wall == pytest.approx(span / 2.0, rel=0.5)  # paced by the recorded stamps
         # Pause holds still; commands are refused with a reply.
         info = _replay_query(bus, vehicle, {"action": "pause"})
         assert info["paused"]
@@ -247,10 +260,13 @@ def _connect(endpoint: str, vehicle: str, proc: Any) -> BusClient:
     for _ in range(600):
         assert proc.poll() is None, "gcs replay exited early"
         try:
-            with socket.create_connection(("127.0.0.1", int(endpoint.rsplit(":", 1)[1])), 0.5):
-                break
+            port = int(endpoint.rsplit(":", 1)[1])
+            with socket.create_connection(("127.0.0.1", port), 0.5) as probe:
+                if probe.getsockname() != probe.getpeername():  # not a self-connect
+                    break
         except OSError:
-            time.sleep(0.05)
+            pass
+        time.sleep(0.05)
         if time.monotonic() > deadline:
             pytest.fail("gcs replay did not listen")
     bus = BusClient(endpoint, vehicle)

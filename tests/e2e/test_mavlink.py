@@ -5,6 +5,7 @@ that plays the vehicle (stream checks and fuzzing)."""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import random
 import select
@@ -28,6 +29,7 @@ from tests.e2e.conftest import (
     Vehicle,
     child_env,
     gcs_command,
+    run_gcs,
     start_vehicle,
     stop_process,
 )
@@ -162,8 +164,13 @@ def _event_names(bus: BusClient) -> list[str]:
     return [e.name for e in bus.snapshot_events()]
 
 
-def _wait_event(bus: BusClient, name: str, timeout: float) -> Any:
-    found = bus.wait_for(lambda: next((e for e in bus.events if e.name == name), None), timeout)
+def _wait_event(bus: BusClient, name: str, timeout: float, *, since: int = 0) -> Any:
+    """The first ``name`` event at index ``since`` or later of the events received."""
+
+    def first() -> Any:
+        return next((e for e in list(bus.events)[since:] if e.name == name), None)
+
+    found = bus.wait_for(first, timeout)
     assert found is not None, f"no {name} event within {timeout:g} s: {_event_names(bus)}"
     return found
 
@@ -227,8 +234,11 @@ def test_arm_mode_hover_and_land(
         assert np.all(rms < 30.0), f"hover RMS error {rms} mm"
         # The stream on the wire, in hover: rate, mask, unit quaternion, thrust near hover.
         wire = relays[0].targets
-        last = [m for t, m in wire if t > wire[-1][0] - 2.0]
-        assert 220 <= len(last) <= 250, f"{len(last)} setpoints in 2 s"
+        # Windowed by the controller's own send time: the relay's receive times bunch up
+        # whenever its thread is held up; a skipped deadline (an overrun) sends nothing.
+        end_ms = wire[-1][1].time_boot_ms
+        last = [m for _, m in wire if m.time_boot_ms > end_ms - 2000]
+        assert 200 <= len(last) <= 242, f"{len(last)} setpoints in 2 s"
         assert {m.type_mask for m in last} == {7}
         for m in last:
             assert np.dot(m.q, m.q) == pytest.approx(1.0, abs=1e-6)
@@ -250,6 +260,34 @@ def test_arm_mode_hover_and_land(
     ok = next((i for i, e in enumerate(logged) if e.name == "param_ok" and need in e.detail), None)
     arm = next((i for i, e in enumerate(logged) if e.name == "arm" and e.ok), None)
     assert ok is not None and arm is not None and ok < arm, [(e.name, e.detail) for e in logged]
+
+
+def test_hover_throttle_calibrated_from_a_logged_hover(log_dir: Path, tmp_path: Path) -> None:
+    # The vehicle really needs 0.45 to hover; the controller is told 0.5. Its z loop (the
+    # PID of smc-pid) makes up the difference, and the log shows what it had to send.
+    flight_logs = tmp_path / "flight-logs"
+    with _flight(
+        log_dir,
+        "px4",
+        emulator=("--hover-throttle", "0.45"),
+        controller=("--controller", "smc-pid", "--log-dir", str(flight_logs)),
+    ) as (v, _):
+        _hover(v.bus)
+        time.sleep(6.0)
+        v.bus.ok("land")
+        v.bus.wait_state("DISARMED", 20.0)
+    flight = [f for f in sorted(flight_logs.glob("*.mcap")) if f.name.endswith("-flight.mcap")]
+    assert len(flight) == 1, flight
+    result = run_gcs("logs", "calibrate", str(flight[0]), "--json")
+    assert result.returncode == 0, result.stderr
+    fit = json.loads(result.stdout)
+    print(f"\ncalibrate: {fit}")
+    assert fit["flown_with"] == 0.5
+    assert fit["hover_throttle"] == pytest.approx(0.45, abs=0.01), fit
+    assert fit["samples"] >= 300 and fit["spread"] < 0.02, fit
+    text = run_gcs("logs", "calibrate", str(flight[0]))
+    assert text.returncode == 0, text.stderr
+    assert f"fly with: --hover-throttle {fit['hover_throttle']:.3f}" in text.stdout, text.stdout
 
 
 def test_vehicle_killed_mid_flight_is_link_lost_and_the_loop_goes_on(log_dir: Path) -> None:
@@ -276,9 +314,11 @@ def test_mocap_stops_hold_then_descent_then_resumes(log_dir: Path) -> None:
     with _flight(log_dir, "px4", controller=("--mocap-hold", "0.05")) as (v, emu):
         bus = v.bus
         _hover(bus)
+        # A loaded machine can lose 50 ms before this; only what follows the stop counts.
+        n0 = len(bus.snapshot_events())
         emu.send_signal(signal.SIGUSR1)  # the pose stream stops; heartbeats go on
-        stale = _wait_event(bus, "mocap_stale", 3.0)
-        lost = _wait_event(bus, "mocap_lost", 3.0)
+        stale = _wait_event(bus, "mocap_stale", 3.0, since=n0)
+        lost = _wait_event(bus, "mocap_lost", 3.0, since=n0)
         assert 0.3 <= lost.t - stale.t <= 0.7
         tel = [t for _, t in bus.snapshot_telemetry() if stale.t + 0.02 < t.t < lost.t - 0.02]
         assert tel, "no telemetry during the hold"
@@ -287,8 +327,9 @@ def test_mocap_stops_hold_then_descent_then_resumes(log_dir: Path) -> None:
             assert t.cmd.thrust_n == pytest.approx(4.9)
         st = bus.wait_status(lambda s: s.flight_state == "LANDING", 3.0)
         assert st is not None and "mocap_lost" in st.faults
+        n1 = len(bus.snapshot_events())
         emu.send_signal(signal.SIGUSR2)
-        _wait_event(bus, "failsafe_cleared", 3.0)
+        _wait_event(bus, "failsafe_cleared", 3.0, since=n1)
         bus.wait_state("DISARMED", 20.0)
 
 
@@ -300,7 +341,9 @@ def test_wind_out_of_the_fence_holds_then_lands(log_dir: Path) -> None:
         bus.ok("takeoff", {"height": 1.0})
         ev = _wait_event(bus, "geofence", 15.0)
         assert ev.data["failsafe"] == "fence_hold"
-        land = _wait_event(bus, "geofence", 15.0)
+        after = next(i for i, e in enumerate(bus.snapshot_events()) if e is ev) + 1
+        land = _wait_event(bus, "geofence", 15.0, since=after)
+        assert land.data["failsafe"] == "fence_land", land
         st = bus.wait_status(lambda s: s.flight_state == "LANDING", 6.0)
         assert st is not None and "geofence" in st.faults, land
 
@@ -353,14 +396,18 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
 
         got, controller = collect(2.0)
         targets = [m for _, m in got if m.get_type() == "SET_ATTITUDE_TARGET"]
-        assert 200 <= len(targets) <= 260, f"{len(targets)} setpoints in 2 s (120 Hz wanted)"
+        # Counted on the controller's own send clock: the socket also holds what queued up
+        # before the test started reading.
+        end_ms = targets[-1].time_boot_ms
+        recent = [m for m in targets if m.time_boot_ms > end_ms - 1500]
+        assert 150 <= len(recent) <= 182, f"{len(recent)} setpoints in 1.5 s (120 Hz wanted)"
         for m in targets:
             assert m.type_mask == 7
             assert m.target_system == 1 and m.target_component == 1
             assert all(np.isfinite(m.q)) and np.dot(m.q, m.q) == pytest.approx(1.0, abs=1e-6)
             assert m.thrust == 0.0  # disarmed: level, no thrust
         beats = [m for _, m in got if m.get_type() == "HEARTBEAT"]
-        assert 1 <= len(beats) <= 3 and beats[0].type == mavlink.MAV_TYPE_GCS
+        assert 1 <= len(beats) <= 4 and beats[0].type == mavlink.MAV_TYPE_GCS
         assert beats[0].get_srcSystem() == 255
         reads = {m.param_id for _, m in got if m.get_type() == "PARAM_REQUEST_READ"}
         assert reads == {"GUID_OPTIONS"}

@@ -138,14 +138,26 @@ def test_out_of_range_values_are_refused_with_a_reason(page: Any, stack: UiStack
     save(page, "03-refused-outside-fence")
 
 
-def _camera(stack: UiStack) -> Any:
+def _camera(stack: UiStack, page: Any) -> Any:
+    """Puts the browser's camera where :func:`_project` assumes it, and waits until the
+    browser itself reports it there and has drawn a frame from it."""
     clients = list(stack.station.server.get_clients().values())
     assert clients
     cam = clients[-1].camera
+    target = np.array([0.5, -3.0, 2.6])
+    reported: list[np.ndarray] = []
+    if np.allclose(cam.position, target, atol=1e-3):  # already there: no message, no report
+        reported.append(np.array(cam.position, dtype=float))
+    cam.on_update(lambda c: reported.append(np.array(c.position, dtype=float)))
     cam.up = (0.0, 0.0, 1.0)
-    cam.position = (0.5, -3.0, 2.6)
+    cam.position = tuple(target)
     cam.look_at = (0.5, 0.5, 1.0)
-    time.sleep(0.8)
+    wait_until(
+        lambda: any(np.allclose(p, target, atol=1e-3) for p in reported[-5:]),
+        10.0,
+        "the browser to report the camera",
+    )
+    page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
     return cam
 
 
@@ -171,7 +183,7 @@ def test_dragging_a_waypoint_changes_the_uploaded_trajectory(page: Any, stack: U
     _choose(page, "Source", "waypoints")
     editor = stack.station.editor
     start = editor.history.plan
-    cam = _camera(stack)
+    cam = _camera(stack, page)
     canvas = page.locator("canvas").first.bounding_box()
     assert canvas is not None
     p1 = np.array(start.points[1])
@@ -332,7 +344,7 @@ def test_shift_click_in_the_scene_adds_a_waypoint(page: Any, stack: UiStack) -> 
     _choose(page, "Source", "waypoints")
     editor = stack.station.editor
     before = editor.history.plan
-    cam = _camera(stack)
+    cam = _camera(stack, page)
     canvas = page.locator("canvas").first.bounding_box()
     assert canvas is not None
     z = before.points[-1][2]

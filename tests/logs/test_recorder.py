@@ -168,6 +168,10 @@ def test_a_slow_disk_drops_and_counts_and_says_so_on_the_real_clock(tmp_path: Pa
     run = Running(tmp_path, clock="real", opener=opener, capacity=30)
     try:
         n = run.node
+        for _ in range(200):  # from the loop's first tick: its start-up is not its rate
+            if n.k > 0:
+                break
+            time.sleep(0.01)
         wall0, k0 = time.monotonic(), n.k
         for _ in range(100):  # 0.25 s chunks that take 0.3 s each: the queue fills
             if "log_dropping" in n.faults:

@@ -145,11 +145,15 @@ def test_in_the_node_a_faulty_controller_plugin_sends_the_vehicle_to_hold(
     n, guard = flaky_node
     assert n.status().controller == "flaky"
     assert _cmd(n, "arm") and _cmd(n, "takeoff", height=1.0)
-    _wait_for(n, 0.5)
-    assert n.flight.state.value == "TAKEOFF"
-    guard.law.after = guard.law.k  # fail from the next tick
-    _wait_for(n, 1.0)
+    # Fail 0.5 s into the 3.75 s climb, counted in the plugin's own ticks: the sim clock
+    # races ahead of this thread, so the thread's timing must not choose the moment.
+    guard.law.after = guard.law.k + 60
+    _wait_for(n, 1.5)
     assert n.flight.state.value == "HOVER"
+    events = list(n._outbox)
+    fault = next(e for e in events if e.kind == "fault" and e.name == "plugin")
+    to_hover = next(e for e in events if e.kind == "state" and e.name == "HOVER")
+    assert to_hover.data == {"from": "TAKEOFF"} and to_hover.t >= fault.t
     status = n.status()
     assert "plugin" in status.faults and status.controller == "smc"
     assert n.loop.stats().rate_hz > 0 and np.all(np.isfinite(n.plant.state))

@@ -100,6 +100,8 @@ def test_streams_pose_and_heartbeat(pair: tuple[VehicleEmulator, Client]) -> Non
     # One of each per tick; the window's two ends can cut a tick's group in half.
     assert abs(kinds.count("LOCAL_POSITION_NED") - kinds.count("ATTITUDE")) <= 1
     assert kinds.count("ODOMETRY") >= 100
+    if not any(m.get_type() == "HEARTBEAT" for m in c.got):
+        c.pump(1.5)  # 1 Hz, scheduled from the last one: a loaded machine may drift past 1.2 s
     beat = next(m for m in c.got if m.get_type() == "HEARTBEAT")
     assert beat.autopilot == emu.profile.autopilot_id and beat.type == 2
 
@@ -126,7 +128,7 @@ def test_mode_and_arming_rules(pair: tuple[VehicleEmulator, Client]) -> None:
     if emu.px4:
         assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == denied  # no setpoints yet
         assert "Switching to Offboard is currently not available" in c.texts()
-        c.stream(1.3)
+        c.stream(2.0)  # PX4 wants over 1 s of setpoints; slack for a loaded machine
     assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == ok
     assert c.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ok
     assert emu.armed and emu.mode == emu.profile.attitude_mode
@@ -136,7 +138,7 @@ def test_mode_and_arming_rules(pair: tuple[VehicleEmulator, Client]) -> None:
 
 def _arm(emu: VehicleEmulator, c: Client) -> None:
     p2, p3 = _mode(emu)
-    c.stream(1.3)
+    c.stream(2.0)  # PX4 wants over 1 s of setpoints; slack for a loaded machine
     assert c.command(_mav.MAV_CMD_DO_SET_MODE, 1, p2, p3) == _mav.MAV_RESULT_ACCEPTED
     assert c.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == _mav.MAV_RESULT_ACCEPTED
 
@@ -155,7 +157,7 @@ def test_thrust_climbs_and_setpoint_loss_is_the_firmwares(
         emu.params["GUID_OPTIONS"] = (8.0, _mav.MAV_PARAM_TYPE_INT32)
     c.stream(1.5, thrust=0.6)  # 0.6 / 0.5 of m g: climbs
     assert emu.plant.state[2] > 0.3
-    c.pump(emu._param("COM_OF_LOSS_T" if emu.px4 else "GUID_TIMEOUT") + 0.5)
+    c.pump(emu._param("COM_OF_LOSS_T" if emu.px4 else "GUID_TIMEOUT") + 1.5)
     assert emu.failsafe
     if emu.px4:
         assert emu.mode == PX4_AUTO_LAND
