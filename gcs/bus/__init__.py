@@ -12,6 +12,7 @@ from gcs.bus.messages import BadMessage as BadMessage
 from gcs.bus.messages import BadRequest as BadRequest
 from gcs.bus.messages import CmdMsg as CmdMsg
 from gcs.bus.messages import CommandRequest as CommandRequest
+from gcs.bus.messages import ControllerRequest as ControllerRequest
 from gcs.bus.messages import Event as Event
 from gcs.bus.messages import GainsRequest as GainsRequest
 from gcs.bus.messages import Heartbeat as Heartbeat

@@ -60,6 +60,7 @@ COMMAND_NAMES: Final[tuple[str, ...]] = (
     "estop",
     "plant",
     "reset",
+    "controller",
 )
 """The commands a controller answers under ``gcs/ID/cmd/NAME``."""
 

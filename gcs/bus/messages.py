@@ -34,6 +34,7 @@ __all__ = [
     "BadRequest",
     "CmdMsg",
     "CommandRequest",
+    "ControllerRequest",
     "Event",
     "EventKind",
     "GainsRequest",
@@ -387,6 +388,20 @@ class PlantRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fie
     plant: str
 
 
+class ControllerRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """Choose the controller that flies (only while disarmed).
+
+    Attributes:
+        name: ``smc``, ``smc-pid``, ``pid`` or a controller plugin's name (the config's
+            ``controllers`` lists them).
+        params: A plugin's parameters by name (built-ins take none: tune them with
+            ``gains``).
+    """
+
+    name: str
+    params: dict[str, Any] = {}
+
+
 ReplayAction = Literal["pause", "resume", "seek", "speed", "info"]
 
 
@@ -418,6 +433,7 @@ REQUEST_TYPES: Final[Mapping[str, type[CommandRequest]]] = types.MappingProxyTyp
         "estop": SimpleRequest,
         "plant": PlantRequest,
         "reset": SimpleRequest,
+        "controller": ControllerRequest,
     }
 )
 """Request struct of each command name (read-only; same names as ``keys.COMMAND_NAMES``)."""
@@ -884,6 +900,8 @@ def decode_request(name: str, payload: Payload) -> CommandRequest:
             raise BadRequest("trajectory: waypoints must not be empty")
     if isinstance(req, PlantRequest) and not req.plant:
         raise BadRequest("plant: plant must not be empty")
+    if isinstance(req, ControllerRequest) and not req.name:
+        raise BadRequest("controller: name must not be empty")
     bad = _nonfinite_path(req, "")
     if bad is not None:  # msgspec refuses 1e999 already; kept as a guard
         raise BadRequest(f"{name}: {bad} must be finite")

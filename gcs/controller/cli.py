@@ -341,8 +341,19 @@ def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
         )
     options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
     watch = PluginWatch(law=law, plant_options=options)
+    plugins = chosen.registry.of("controller")
+
+    def make_law(name: str, params: dict[str, Any], fallback: Any) -> Any:
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
+        return plugins[name].controller(values, fallback=fallback, rate_hz=config.rate_hz)
+
     node = factory(
-        config, session=session, law=law, make_trajectory=watch.make_trajectory(chosen.registry)
+        config,
+        session=session,
+        law=law,
+        make_trajectory=watch.make_trajectory(chosen.registry),
+        make_law=make_law,
+        law_catalog=[p.describe() for p in plugins.values()],
     )
     if law is not None:
         law.fallback = node.controller  # the one the gain commands and ramps drive

@@ -17,7 +17,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import TYPE_CHECKING, Any, Literal
@@ -30,6 +30,7 @@ from gcs.bus import keys
 from gcs.bus.messages import (
     BadRequest,
     CommandRequest,
+    ControllerRequest,
     Event,
     GainsRequest,
     LoopMsg,
@@ -50,7 +51,7 @@ from gcs.controller._publisher import BackgroundPublisher
 from gcs.controller.flight import AIRBORNE, Flight, FlightLimits, FlightState, Refused
 from gcs.controller.gains import FLIGHT_GAIN_LIMITS, GainRamp, apply_gain_request
 from gcs.controller.loop import FixedRateLoop, LoopStats
-from gcs.core.controller import Controller, ControllerName, KernelController
+from gcs.core.controller import CONTROLLER_KINDS, Controller, ControllerName, KernelController
 from gcs.core.estimator import (
     ESTIMATOR_SIZE,
     MocapNoise,
@@ -204,6 +205,11 @@ class ControllerNode:
             falls back to the built-in; see :mod:`gcs.plugins`).
         make_trajectory: Builds a named trajectory (default: the core's generators; the
             plugin registry's adds the plugins').
+        make_law: Builds a controller plugin by name from its parameters, flying with the
+            given fallback (the ``controller`` command's hook; ValueError names a bad
+            parameter). None: only the built-in controllers can be chosen.
+        law_catalog: The controller plugins ``make_law`` builds, as
+            :meth:`gcs.plugins.Plugin.describe` gives them (for the config).
     """
 
     def __init__(
@@ -214,8 +220,12 @@ class ControllerNode:
         initial_state: FloatArray | None = None,
         law: Controller | None = None,
         make_trajectory: Callable[..., Trajectory] | None = None,
+        make_law: Callable[[str, dict[str, Any], Controller], Controller] | None = None,
+        law_catalog: Sequence[dict[str, Any]] = (),
     ) -> None:
         self.config = config
+        self._make_law = make_law
+        self._law_catalog = [dict(entry) for entry in law_catalog]
         self.vehicle = config.vehicle_id
         self.dt = 1.0 / config.rate_hz
         self.settings = config.settings
@@ -349,9 +359,10 @@ class ControllerNode:
             query.reply(query.key_expr, encode_reply(ok=False, error=str(exc)))
             return
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        if name == "trajectory":
-            # Building and checking a trajectory takes milliseconds; on its own worker it
-            # cannot hold up the queries behind it (an estop among them).
+        if name in ("trajectory", "controller"):
+            # Building and checking a trajectory takes milliseconds (a plugin controller's
+            # constructor is a student's code); on their own worker neither can hold up the
+            # queries behind them (an estop among them).
             with self._jobs_lock:
                 busy = self._trajectory_jobs >= MAX_TRAJECTORY_JOBS
                 if not busy:
@@ -394,12 +405,16 @@ class ControllerNode:
             error = str(exc).splitlines()[0]
             self._event("command", name, ok=False, detail=error)
             return encode_reply(ok=False, error=error)
-        prepared = None
-        if isinstance(request, TrajectoryRequest):
-            # Building and checking a trajectory can take milliseconds: do it here, on
-            # the requester's thread, and leave the loop only the state check.
+        prepared: Any = None
+        if isinstance(request, TrajectoryRequest | ControllerRequest):
+            # Building and checking a trajectory (or a plugin controller) can take
+            # milliseconds: do it here, on the requester's thread, and leave the loop only
+            # the state check.
             try:
-                prepared = self._prepare_trajectory(request)
+                if isinstance(request, TrajectoryRequest):
+                    prepared = self._prepare_trajectory(request)
+                else:
+                    prepared = self._prepare_law(request)
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 self._event("command", name, ok=False, detail=error, requester=request.requester)
@@ -500,6 +515,8 @@ class ControllerNode:
         elif name == "plant":
             assert isinstance(request, PlantRequest)
             return self._apply_plant(request.plant)
+        elif name == "controller":
+            return self._apply_law(pending_prepared)
         elif name == "reset":
             flight.reset_done(est)  # refuses unless DISARMED or ESTOP
             if hw is not None:
@@ -561,6 +578,38 @@ class ControllerNode:
         self.flight.check_trajectory(traj)
         info = TrajectoryInfo(name=name, params=params, duration=traj.duration, progress=0.0)
         return traj, info
+
+    def controller_names(self) -> tuple[str, ...]:
+        """What the ``controller`` command can choose: the built-ins, then the plugins."""
+        return (*CONTROLLER_KINDS, *(str(e["name"]) for e in self._law_catalog))
+
+    def _prepare_law(self, request: ControllerRequest) -> tuple[str, Controller | None]:
+        """Checks the choice and builds a plugin controller (safe on any thread)."""
+        name, names = request.name, self.controller_names()
+        if name not in names:
+            raise ValueError(f"controller: name must be one of {', '.join(names)}, got {name!r}")
+        if name in CONTROLLER_KINDS:
+            if request.params:
+                raise ValueError(
+                    f"controller: {name} takes no params (tune it with the gains command)"
+                )
+            return name, None
+        assert self._make_law is not None  # a catalog entry comes with its factory
+        return name, self._make_law(name, dict(request.params), self.controller)
+
+    def _apply_law(self, prepared: tuple[str, Controller | None]) -> dict[str, Any]:
+        name, law = prepared
+        if self.flight.state != FlightState.DISARMED:
+            raise Refused(f"controller: switch only while DISARMED, now {self.flight.state.value}")
+        before = self.law.name
+        if law is None:
+            self.controller.select(name)
+            self.law = self.controller
+        else:
+            self.law = law
+        self.law.reset()
+        self._refresh_config()
+        return {"controller": name, "detail": f"{before} -> {name}"}
 
     def _apply_plant(self, plant: str) -> dict[str, Any]:
         if self.flight.state != FlightState.DISARMED:
@@ -953,6 +1002,10 @@ class ControllerNode:
             "schema": 1,
             "vehicle": self.vehicle,
             "controller": self.law.name,
+            "controllers": [
+                *({"name": n, "kind": "built-in", "params": []} for n in CONTROLLER_KINDS),
+                *self._law_catalog,
+            ],
             "rate_hz": c.rate_hz,
             "clock": c.clock,
             "plant": self._plant_snapshot(),

@@ -144,6 +144,21 @@ class KernelController:
         """Clears the PID integrators."""
         self._integral[:] = 0.0
 
+    def select(self, name: str) -> None:
+        """Switches to another built-in law in place, keeping the gain arrays (so a ramp
+        or a live gain panel stays attached) and clearing the integrators.
+
+        Raises:
+            ValueError: ``name`` is not one of :data:`CONTROLLER_KINDS`.
+        """
+        if name not in CONTROLLER_KINDS:
+            raise ValueError(
+                f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {name!r}"
+            )
+        self.name = name
+        self.kind = CONTROLLER_KINDS[name]
+        self.reset()
+
     def kernel_args(
         self,
     ) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float]:

@@ -58,11 +58,14 @@ class PluginWatch:
 
     def __call__(self, node: Any) -> None:
         """The tick observer."""
-        faults = [g.fault for g in (self.law, *self.trajectories) if g is not None and g.fault]
-        for fault in faults:
-            if fault in self.reported:
+        # The node's law, not the one given at start: the controller command may swap it.
+        law = node.law if isinstance(node.law, GuardedController) else self.law
+        for guarded in (law, *self.trajectories):
+            fault = guarded.fault if guarded is not None else None
+            key = f"{id(guarded)}:{fault}"
+            if not fault or key in self.reported:
                 continue
-            self.reported.add(fault)
+            self.reported.add(key)
             node.raise_fault("plugin", f"{fault}; the built-in controller holds the vehicle")
             if not node.hold():  # not airborne (or already holding): nothing to hold
                 _log.debug("hold after a plugin fault: nothing to hold")

@@ -22,6 +22,7 @@ from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._rmse import error_units
+from gcs.ui.controllers import ControllerPanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
 from gcs.ui.gains import GainPanel, default_preset_dir
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
@@ -149,6 +150,9 @@ class GroundStation:
                 gui, self.bus, vehicle=self.selected, notify=self.notify,
                 preset_dir=self.config.preset_dir,
             )  # fmt: skip
+            self.controllers = ControllerPanel(
+                gui, self.bus, vehicle=self.selected, notify=self.notify
+            )
         with tabs.add_tab("Trajectory"):
             self.editor = TrajectoryEditor(
                 server, gui, self.bus, vehicle=self.selected, notify=self.notify,
@@ -276,6 +280,7 @@ class GroundStation:
             chosen = self.selected_feed()
             self.status.update(chosen)
             self.commands.update(chosen)
+            self.controllers.update(chosen)
             self.replay.update(chosen)
             self.rmse.update()
             self.lessons.update(feeds)

@@ -39,6 +39,7 @@ def test_command_names() -> None:
         "estop",
         "plant",
         "reset",
+        "controller",
     )
     for name in keys.COMMAND_NAMES:
         assert keys.command_of(keys.cmd("v", name)) == name

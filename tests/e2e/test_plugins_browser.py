@@ -119,6 +119,39 @@ def test_a_plugin_s_parameters_become_inputs_and_its_trajectory_flies(
     page.get_by_label("ratio", exact=True).first.wait_for(state="visible", timeout=5000)
 
 
+def test_a_controller_plugin_is_chosen_in_the_page_and_flies(page: Any, stack: PluginStack) -> None:
+    probe = stack.probe
+    page.get_by_role("tab", name="Gains").first.click()
+    _choose(page, "Controller", "pd")
+    # The inputs come from the controller process's catalog (its config), not the UI's.
+    box = page.get_by_label("kp", exact=True).first
+    box.wait_for(state="visible", timeout=5000)
+    box.fill("5")
+    box.press("Enter")
+    wait_until(lambda: stack.station.controllers.params("pd").get("kp") == 5.0, 5.0, "kp = 5")
+    use = page.get_by_role("button", name="Use this controller")
+    use.click()
+    wait_until(lambda: (s := probe.latest_status()) and s.controller == "pd", 10.0, "pd to fly")
+    page.get_by_test_id("live-controller").get_by_text("pd").first.wait_for(timeout=5000)
+    save(page, "plugins-03-controller-pd")
+    # The student's law flies the vehicle to a hover; meanwhile no switch is offered.
+    probe.ok("arm")
+    probe.ok("takeoff", {"height": 1.0})
+    wait_until(lambda: stack.state() == "HOVER", 30.0, "HOVER under pd")
+    wait_until(lambda: use.is_disabled(), 5.0, "the switch to be disabled in flight")
+    refused = probe.command("controller", {"name": "smc"})
+    assert not refused.ok and "only while DISARMED" in (refused.error or "")
+    st = probe.latest_status()
+    assert st is not None and st.controller == "pd" and "plugin" not in st.faults
+    probe.ok("estop")
+    probe.ok("disarm")
+    wait_until(lambda: not use.is_disabled(), 5.0, "the switch offered again on the ground")
+    _choose(page, "Controller", "smc")
+    use.click()
+    wait_until(lambda: (s := probe.latest_status()) and s.controller == "smc", 10.0, "smc back")
+    probe.command("reset")
+
+
 def _chatter(page: Any) -> float | None:
     text = page.get_by_text(re.compile(r"chatter \(mean")).first.inner_text(timeout=2000)
     m = re.search(r"([0-9.]+) °/tick", text)

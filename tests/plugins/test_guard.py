@@ -242,3 +242,66 @@ def test_in_the_node_a_plugin_trajectory_is_refused_at_upload_or_held_in_flight(
     finally:
         stop.set()
         thread.join(5)
+
+
+def _switchable_node() -> tuple[ControllerNode, threading.Event, threading.Thread]:
+    """A sim node built as `gcs controller` builds it, with the checkout's plugins."""
+    import argparse
+
+    from gcs.controller.cli import _plugin_node
+    from gcs.plugins._cli import choose_plugins
+
+    args = argparse.Namespace(
+        plugins=[], controller="smc", trajectory=None, plant_option=[], set=[]
+    )
+    n = _plugin_node(ControllerNode, NodeConfig(clock="sim"), None, choose_plugins(args))
+    stop = threading.Event()
+    thread = threading.Thread(target=n.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    return n, stop, thread
+
+
+def _reply(n: ControllerNode, command: str, /, **payload: object) -> dict[str, object]:
+    reply = decode_reply(n.submit(command, json.dumps(payload).encode()))
+    return {"ok": reply.ok, "error": reply.error, **reply.data}
+
+
+def test_the_controller_command_switches_built_ins_and_plugins_while_disarmed() -> None:
+    n, stop, thread = _switchable_node()
+    try:
+        names = [c["name"] for c in n.config_snapshot()["controllers"]]
+        assert names[:3] == ["smc", "smc-pid", "pid"] and "pd" in names
+        pd = next(c for c in n.config_snapshot()["controllers"] if c["name"] == "pd")
+        assert {"name": "kp", "kind": "float", "default": 4.0} in pd["params"]
+        r = _reply(n, "controller", name="smc-pid")
+        assert r["ok"] and r["controller"] == "smc-pid" and n.status().controller == "smc-pid"
+        assert n.controller.name == "smc-pid" and n.law is n.controller
+        # Gains stay attached across a switch: the panel still drives the live arrays.
+        assert _reply(n, "gains", gains={"lambda_x": 3.0})["ok"]
+        assert n.controller.live_gains()[0][0] == 3.0
+        r = _reply(n, "controller", name="pd", params={"kp": 6.0})
+        assert r["ok"] and n.status().controller == "pd"
+        assert isinstance(n.law, GuardedController) and n.law.fallback is n.controller
+        assert n.config_snapshot()["controller"] == "pd"
+        # Refusals, one line each, and nothing changes.
+        bad = [
+            ({"name": "lqr"}, "controller: name must be one of smc, smc-pid, pid,"),
+            ({"name": "pd", "params": {"kp": "fast"}}, "kp"),
+            ({"name": "pd", "params": {"gain": 1.0}}, "gain"),
+            ({"name": "smc", "params": {"lambda_x": 2.0}}, "takes no params"),
+        ]
+        for payload, words in bad:
+            r = _reply(n, "controller", **payload)
+            assert not r["ok"] and words in str(r["error"]), (payload, r)
+            assert "\n" not in str(r["error"])
+        assert n.status().controller == "pd"
+        # It flies: the plugin's law, to a hover.
+        assert _reply(n, "arm")["ok"] and _reply(n, "takeoff", height=1.0)["ok"]
+        r = _reply(n, "controller", name="smc")
+        assert not r["ok"] and r["error"] == "controller: switch only while DISARMED, now TAKEOFF"
+        _wait_for(n, 8.0)
+        assert n.flight.state.value == "HOVER" and "plugin" not in n.faults
+        assert abs(n.plant.state[2] - 1.0) < 0.05
+    finally:
+        stop.set()
+        thread.join(5)
