@@ -17,6 +17,7 @@ from gcs.bus.messages import Event as Event
 from gcs.bus.messages import GainsRequest as GainsRequest
 from gcs.bus.messages import Heartbeat as Heartbeat
 from gcs.bus.messages import LoopMsg as LoopMsg
+from gcs.bus.messages import PlantOptionsRequest as PlantOptionsRequest
 from gcs.bus.messages import PlantRequest as PlantRequest
 from gcs.bus.messages import Pose as Pose
 from gcs.bus.messages import RefMsg as RefMsg

@@ -61,6 +61,7 @@ COMMAND_NAMES: Final[tuple[str, ...]] = (
     "plant",
     "reset",
     "controller",
+    "plant_options",
 )
 """The commands a controller answers under ``gcs/ID/cmd/NAME``."""
 

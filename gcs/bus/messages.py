@@ -40,6 +40,8 @@ __all__ = [
     "GainsRequest",
     "Heartbeat",
     "LoopMsg",
+    "PlantOptionMsg",
+    "PlantOptionsRequest",
     "PlantRequest",
     "Pose",
     "RefMsg",
@@ -69,6 +71,7 @@ __all__ = [
 ]
 
 SCHEMA: Final = 1
+MAX_PLANT_OPTIONS: Final = 8
 """Version of these schemas; a decoder refuses any other."""
 
 Vec3 = tuple[float, float, float]
@@ -226,6 +229,7 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
         operator_age_s: Age of the last operator heartbeat, s (None: none yet).
         faults: Active faults, e.g. ``["mocap_timeout"]``.
         rmse_mm: Tracking RMSE per axis, mm.
+        plant_options: The plant plugins pushing the sim vehicle, by name.
     """
 
     schema: int = SCHEMA
@@ -245,6 +249,7 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     operator_age_s: float | None = None
     faults: list[str] = []
     rmse_mm: RmseMsg
+    plant_options: list[str] = []
 
 
 class Event(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -402,6 +407,28 @@ class ControllerRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknow
     params: dict[str, Any] = {}
 
 
+class PlantOptionMsg(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """One plant plugin to switch on.
+
+    Attributes:
+        name: The plant plugin's name (the config's ``plant_options`` lists them).
+        params: Its parameters by name; its clock starts when it is switched on.
+    """
+
+    name: str
+    params: dict[str, Any] = {}
+
+
+class PlantOptionsRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """Replace the plant plugins pushing the sim vehicle (any state; sim plant only).
+
+    Attributes:
+        options: The plugins to fly with from now on, at most 8 (empty: none).
+    """
+
+    options: list[PlantOptionMsg] = []
+
+
 ReplayAction = Literal["pause", "resume", "seek", "speed", "info"]
 
 
@@ -434,6 +461,7 @@ REQUEST_TYPES: Final[Mapping[str, type[CommandRequest]]] = types.MappingProxyTyp
         "plant": PlantRequest,
         "reset": SimpleRequest,
         "controller": ControllerRequest,
+        "plant_options": PlantOptionsRequest,
     }
 )
 """Request struct of each command name (read-only; same names as ``keys.COMMAND_NAMES``)."""
@@ -902,6 +930,11 @@ def decode_request(name: str, payload: Payload) -> CommandRequest:
         raise BadRequest("plant: plant must not be empty")
     if isinstance(req, ControllerRequest) and not req.name:
         raise BadRequest("controller: name must not be empty")
+    if isinstance(req, PlantOptionsRequest) and len(req.options) > MAX_PLANT_OPTIONS:
+        raise BadRequest(
+            f"plant_options: options must number at most {MAX_PLANT_OPTIONS}, "
+            f"got {len(req.options)}"
+        )
     bad = _nonfinite_path(req, "")
     if bad is not None:  # msgspec refuses 1e999 already; kept as a guard
         raise BadRequest(f"{name}: {bad} must be finite")

@@ -340,12 +340,18 @@ def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
             chosen.of(chosen.controller), fallback=KernelController("smc"), rate_hz=config.rate_hz
         )
     options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
-    watch = PluginWatch(law=law, plant_options=options)
+    watch = PluginWatch(law=law)
     plugins = chosen.registry.of("controller")
 
     def make_law(name: str, params: dict[str, Any], fallback: Any) -> Any:
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
         return plugins[name].controller(values, fallback=fallback, rate_hz=config.rate_hz)
+
+    plants = chosen.registry.of("plant")
+
+    def make_plant_option(name: str, params: dict[str, Any]) -> Any:
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
+        return plants[name].plant_option(values)
 
     node = factory(
         config,
@@ -354,7 +360,10 @@ def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
         make_trajectory=watch.make_trajectory(chosen.registry),
         make_law=make_law,
         law_catalog=[p.describe() for p in plugins.values()],
+        make_plant_option=make_plant_option,
+        plant_catalog=[p.describe() for p in plants.values()],
     )
+    node.plant_options = [(0.0, option) for option in options]  # their clock: the run's
     if law is not None:
         law.fallback = node.controller  # the one the gain commands and ramps drive
     node.on_tick.insert(0, watch)

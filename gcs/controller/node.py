@@ -34,6 +34,7 @@ from gcs.bus.messages import (
     Event,
     GainsRequest,
     LoopMsg,
+    PlantOptionsRequest,
     PlantRequest,
     RmseMsg,
     Status,
@@ -210,6 +211,9 @@ class ControllerNode:
             parameter). None: only the built-in controllers can be chosen.
         law_catalog: The controller plugins ``make_law`` builds, as
             :meth:`gcs.plugins.Plugin.describe` gives them (for the config).
+        make_plant_option: Builds a plant plugin by name from its parameters (the
+            ``plant_options`` command's hook). None: none can be switched on.
+        plant_catalog: The plant plugins ``make_plant_option`` builds, described.
     """
 
     def __init__(
@@ -222,10 +226,17 @@ class ControllerNode:
         make_trajectory: Callable[..., Trajectory] | None = None,
         make_law: Callable[[str, dict[str, Any], Controller], Controller] | None = None,
         law_catalog: Sequence[dict[str, Any]] = (),
+        make_plant_option: Callable[[str, dict[str, Any]], Any] | None = None,
+        plant_catalog: Sequence[dict[str, Any]] = (),
     ) -> None:
         self.config = config
         self._make_law = make_law
         self._law_catalog = [dict(entry) for entry in law_catalog]
+        self._make_plant_option = make_plant_option
+        self._plant_catalog = [dict(entry) for entry in plant_catalog]
+        self.plant_options: list[tuple[float, Any]] = []
+        """(controller time switched on, guarded plant plugin) of each pushing the sim
+        vehicle; a tick observer (:class:`gcs.plugins.PluginWatch`) applies them."""
         self.vehicle = config.vehicle_id
         self.dt = 1.0 / config.rate_hz
         self.settings = config.settings
@@ -359,7 +370,7 @@ class ControllerNode:
             query.reply(query.key_expr, encode_reply(ok=False, error=str(exc)))
             return
         payload = query.payload.to_bytes() if query.payload is not None else b""
-        if name in ("trajectory", "controller"):
+        if name in ("trajectory", "controller", "plant_options"):
             # Building and checking a trajectory takes milliseconds (a plugin controller's
             # constructor is a student's code); on their own worker neither can hold up the
             # queries behind them (an estop among them).
@@ -406,15 +417,17 @@ class ControllerNode:
             self._event("command", name, ok=False, detail=error)
             return encode_reply(ok=False, error=error)
         prepared: Any = None
-        if isinstance(request, TrajectoryRequest | ControllerRequest):
+        if isinstance(request, TrajectoryRequest | ControllerRequest | PlantOptionsRequest):
             # Building and checking a trajectory (or a plugin controller) can take
             # milliseconds: do it here, on the requester's thread, and leave the loop only
             # the state check.
             try:
                 if isinstance(request, TrajectoryRequest):
                     prepared = self._prepare_trajectory(request)
-                else:
+                elif isinstance(request, ControllerRequest):
                     prepared = self._prepare_law(request)
+                else:
+                    prepared = self._prepare_plant_options(request)
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 self._event("command", name, ok=False, detail=error, requester=request.requester)
@@ -517,6 +530,8 @@ class ControllerNode:
             return self._apply_plant(request.plant)
         elif name == "controller":
             return self._apply_law(pending_prepared)
+        elif name == "plant_options":
+            return self._apply_plant_options(pending_prepared)
         elif name == "reset":
             flight.reset_done(est)  # refuses unless DISARMED or ESTOP
             if hw is not None:
@@ -611,6 +626,30 @@ class ControllerNode:
         self._refresh_config()
         return {"controller": name, "detail": f"{before} -> {name}"}
 
+    def _prepare_plant_options(self, request: PlantOptionsRequest) -> list[Any]:
+        """Checks and builds the plant plugins asked for (safe on any thread)."""
+        names = [str(e["name"]) for e in self._plant_catalog]
+        built = []
+        for option in request.options:
+            if option.name not in names:
+                have = ", ".join(names) or "none loaded"
+                raise ValueError(f"plant_options: name must be one of {have}, got {option.name!r}")
+            assert self._make_plant_option is not None  # a catalog comes with its factory
+            built.append(self._make_plant_option(option.name, dict(option.params)))
+        return built
+
+    def _apply_plant_options(self, built: list[Any]) -> dict[str, Any]:
+        if self.hardware is not None:
+            raise Refused(
+                "plant_options: the sim plant only (the MAVLink vehicle flies in real air)"
+            )
+        before = [o.plugin for _, o in self.plant_options]
+        self.plant_options = [(self.t, option) for option in built]
+        names = [o.plugin for o in built]
+        self._refresh_config()
+        detail = f"{', '.join(before) or 'none'} -> {', '.join(names) or 'none'}"
+        return {"plant_options": names, "detail": detail}
+
     def _apply_plant(self, plant: str) -> dict[str, Any]:
         if self.flight.state != FlightState.DISARMED:
             raise Refused(f"plant: switch only while DISARMED, now {self.flight.state.value}")
@@ -627,6 +666,7 @@ class ControllerNode:
             self._new_mocap(self.plant.state.copy())
         else:
             self._open_hardware()
+            self.plant_options = []  # sim forces mean nothing to a vehicle in real air
         self.law.reset()
         self._refresh_config()
         return {"plant": plant}
@@ -993,6 +1033,7 @@ class ControllerNode:
             operator_age_s=self._operator_age(),
             faults=list(self.faults),
             rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
+            plant_options=[o.plugin for _, o in self.plant_options],
         )
 
     def config_snapshot(self) -> dict[str, Any]:
@@ -1006,6 +1047,7 @@ class ControllerNode:
                 *({"name": n, "kind": "built-in", "params": []} for n in CONTROLLER_KINDS),
                 *self._law_catalog,
             ],
+            "plant_options": list(self._plant_catalog),
             "rate_hz": c.rate_hz,
             "clock": c.clock,
             "plant": self._plant_snapshot(),

@@ -38,6 +38,7 @@ class PluginWatch:
         self.trajectories: list[GuardedTrajectory] = []
         self.reported: set[str] = set()
         self._base: Any = None
+        self._forcing = False
 
     def make_trajectory(self, registry: Any) -> Any:
         """The node's ``make_trajectory`` hook: the registry's, remembering plugin ones."""
@@ -69,14 +70,20 @@ class PluginWatch:
             node.raise_fault("plugin", f"{fault}; the built-in controller holds the vehicle")
             if not node.hold():  # not airborne (or already holding): nothing to hold
                 _log.debug("hold after a plugin fault: nothing to hold")
-        if self.plant_options:
-            plant = node.plant
-            if self._base is None:
-                self._base = np.array(plant.wind, dtype=np.float64)
-            force = self._base.copy()
-            for option in self.plant_options:
-                force += option.force(node.t, plant.state, node.command)
-                if option.fault and option.fault not in self.reported:
-                    self.reported.add(option.fault)
-                    node.raise_fault("plugin", f"{option.fault}; its force is off")
-            plant.wind[:] = force  # held over the coming tick, as the command is
+        # Given at start (their clock is the controller's), then the node's, switched on
+        # at run time by the plant_options command (their clock starts then).
+        timed = [(0.0, o) for o in self.plant_options]
+        timed += getattr(node, "plant_options", [])
+        if not timed and not self._forcing:
+            return
+        plant = node.plant
+        if self._base is None:
+            self._base = np.array(plant.wind, dtype=np.float64)
+        force = self._base.copy()
+        for t_on, option in timed:
+            force += option.force(node.t - t_on, plant.state, node.command)
+            if option.fault and option.fault not in self.reported:
+                self.reported.add(option.fault)
+                node.raise_fault("plugin", f"{option.fault}; its force is off")
+        plant.wind[:] = force  # held over the coming tick, as the command is
+        self._forcing = bool(timed)  # once all are off, the base wind is put back once

@@ -22,7 +22,7 @@ from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._rmse import error_units
-from gcs.ui.controllers import ControllerPanel
+from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
 from gcs.ui.gains import GainPanel, default_preset_dir
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
@@ -153,6 +153,9 @@ class GroundStation:
             self.controllers = ControllerPanel(
                 gui, self.bus, vehicle=self.selected, notify=self.notify
             )
+            self.disturbances = DisturbancePanel(
+                gui, self.bus, vehicle=self.selected, notify=self.notify
+            )
         with tabs.add_tab("Trajectory"):
             self.editor = TrajectoryEditor(
                 server, gui, self.bus, vehicle=self.selected, notify=self.notify,
@@ -281,6 +284,7 @@ class GroundStation:
             self.status.update(chosen)
             self.commands.update(chosen)
             self.controllers.update(chosen)
+            self.disturbances.update(chosen)
             self.replay.update(chosen)
             self.rmse.update()
             self.lessons.update(feeds)

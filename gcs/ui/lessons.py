@@ -94,11 +94,39 @@ def lesson_gains(lesson: Lesson, variant: dict[str, float] | None = None) -> dic
     return out
 
 
-def set_up_lesson(bus: BusClient, vehicle: str, lesson: Lesson) -> tuple[bool, str]:
-    """Flies ``lesson``'s set-up on ``vehicle``: hover at 1 m, its gains, its trajectory,
-    start. Returns (ok, one line saying what happened or what refused)."""
+def lesson_controller(lesson: Lesson, index: int, started_with: str | None) -> str:
+    """The controller vehicle ``index`` of ``lesson`` flies: the lesson's own, except that a
+    lesson flown by ``smc`` takes the one its process was started with (``gcs demo
+    --lesson NAME --controller X``, as :meth:`VehicleSpec.controller_args` does)."""
+    spec = lesson.vehicles[min(index, len(lesson.vehicles) - 1)]
+    if spec.controller == "smc" and started_with:
+        return started_with
+    return spec.controller
+
+
+def set_up_lesson(
+    bus: BusClient, vehicle: str, lesson: Lesson, *, index: int = 0
+) -> tuple[bool, str]:
+    """Flies ``lesson``'s set-up on ``vehicle`` (its ``index``-th vehicle): its controller,
+    hover at 1 m, its gains, its trajectory, start. Returns (ok, one line saying what
+    happened or what refused)."""
     feed = bus.vehicles.get(vehicle)
     state = feed.status.flight_state if feed is not None and feed.status is not None else None
+    config = feed.config if feed is not None and isinstance(feed.config, dict) else {}
+    started = config.get("controller")
+    wanted = lesson_controller(lesson, index, started if isinstance(started, str) else None)
+    live = feed.status.controller if feed is not None and feed.status is not None else wanted
+    if live != wanted:
+        # The controller switches only on the ground; a vehicle in the air is left alone.
+        if state not in (None, "DISARMED", "ESTOP"):
+            return False, f"{vehicle}: flies {live}; land it so the lesson can switch to {wanted}"
+        if state == "ESTOP":
+            bus.command(vehicle, "reset")
+            bus.command(vehicle, "disarm")
+            state = "DISARMED"
+        reply = bus.command(vehicle, "controller", {"name": wanted})
+        if not reply.ok:
+            return False, f"{vehicle}: {reply.error}"
     if state in ("TRACKING", "TAKEOFF", "LANDING"):
         bus.command(vehicle, "hold")
         _wait_state(bus, vehicle, "HOVER", HOVER_WAIT_S)
@@ -197,7 +225,7 @@ class LessonPanel:
                 results: dict[int, tuple[bool, str]] = {}
 
                 def one(i: int, v: str) -> None:
-                    results[i] = set_up_lesson(self.bus, v, lesson)
+                    results[i] = set_up_lesson(self.bus, v, lesson, index=i)
 
                 # Vehicles take off together: a two-vehicle lesson is ready in one wait.
                 threads = [threading.Thread(target=one, args=iv) for iv in enumerate(vehicles)]

@@ -40,6 +40,7 @@ def test_command_names() -> None:
         "plant",
         "reset",
         "controller",
+        "plant_options",
     )
     for name in keys.COMMAND_NAMES:
         assert keys.command_of(keys.cmd("v", name)) == name

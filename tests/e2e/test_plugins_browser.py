@@ -132,7 +132,7 @@ def test_a_controller_plugin_is_chosen_in_the_page_and_flies(page: Any, stack: P
     use = page.get_by_role("button", name="Use this controller")
     use.click()
     wait_until(lambda: (s := probe.latest_status()) and s.controller == "pd", 10.0, "pd to fly")
-    page.get_by_test_id("live-controller").get_by_text("pd").first.wait_for(timeout=5000)
+    page.get_by_test_id("live-controllers").get_by_text("pd").first.wait_for(timeout=5000)
     save(page, "plugins-03-controller-pd")
     # The student's law flies the vehicle to a hover; meanwhile no switch is offered.
     probe.ok("arm")
@@ -149,6 +149,40 @@ def test_a_controller_plugin_is_chosen_in_the_page_and_flies(page: Any, stack: P
     _choose(page, "Controller", "smc")
     use.click()
     wait_until(lambda: (s := probe.latest_status()) and s.controller == "smc", 10.0, "smc back")
+    probe.command("reset")
+
+
+def test_a_gust_switched_on_in_the_page_pushes_the_hovering_vehicle(
+    page: Any, stack: PluginStack
+) -> None:
+    probe = stack.probe
+    wait_until(lambda: stack.state() == "DISARMED", 10.0, "DISARMED")
+    probe.ok("arm")
+    probe.ok("takeoff", {"height": 1.0})
+    wait_until(lambda: stack.state() == "HOVER", 30.0, "HOVER")
+    time.sleep(2.0)  # settled
+    page.get_by_role("tab", name="Gains").first.click()
+    _choose(page, "Disturbance", "gust")
+    for name, value in (("peak", "0.4"), ("start", "0.5"), ("length", "4")):
+        box = page.get_by_label(name, exact=True).first
+        box.wait_for(state="visible", timeout=5000)
+        box.fill(value)
+        box.press("Enter")
+    chooser = stack.station.disturbances
+    wait_until(lambda: chooser.params("gust").get("length") == 4.0, 5.0, "the gust's inputs")
+    n0 = len(probe.snapshot_telemetry())
+    page.get_by_role("button", name="Switch on").click()
+    wait_until(lambda: (s := probe.latest_status()) and s.plant_options == ["gust"], 5.0, "gust on")
+    page.get_by_test_id("live-plant_options").get_by_text("gust").first.wait_for(timeout=5000)
+    time.sleep(3.0)  # the gust's peak comes 2.5 s after switch-on
+    save(page, "plugins-04-gust")
+    pushed = max(t.state.pos[0] for _, t in probe.snapshot_telemetry()[n0:])
+    assert pushed > 0.02, f"the gust moved the vehicle {pushed * 1e3:.1f} mm along x"
+    page.get_by_role("button", name="Switch all off").click()
+    wait_until(lambda: (s := probe.latest_status()) and s.plant_options == [], 5.0, "gust off")
+    assert stack.state() == "HOVER"
+    probe.ok("estop")
+    probe.ok("disarm")
     probe.command("reset")
 
 

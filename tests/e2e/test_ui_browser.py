@@ -299,6 +299,9 @@ def _check_rmse_panel(page: Any, stack: UiStack) -> None:
 
 
 def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiStack) -> None:
+    # Two pages of software WebGL on two shared cores can starve the clicks; the 3D view is
+    # not what this test is about (the View tab's control, as an operator would use it).
+    stack.station.scene_rate.value = "paused"
     a = open_page(chrome, stack.url)
     b = open_page(chrome, stack.url)
     try:
@@ -321,6 +324,7 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
     finally:
         a.close()
         b.close()
+        stack.station.scene_rate.value = "live"
         stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
 
 

@@ -305,3 +305,39 @@ def test_the_controller_command_switches_built_ins_and_plugins_while_disarmed() 
     finally:
         stop.set()
         thread.join(5)
+
+
+def test_plant_options_switched_on_and_off_at_run_time_push_the_sim_vehicle() -> None:
+    n, stop, thread = _switchable_node()
+    try:
+        catalog = n.config_snapshot()["plant_options"]
+        assert {"gust", "ground_effect"} <= {c["name"] for c in catalog}
+        assert n.status().plant_options == []
+        # A steady push: a gust 4 s long, starting when it is switched on, peak 0.4 N.
+        body = {"name": "gust", "params": {"peak": 0.4, "start": 0.0, "length": 4.0}}
+        seen: list[tuple[float, float]] = []  # (t, the force along x), on the loop's thread
+        n.on_tick.append(lambda node: seen.append((node.t, float(node.plant.wind[0]))))
+        r = _reply(n, "plant_options", options=[body])
+        assert r["ok"] and r["plant_options"] == ["gust"]
+        t_on = n.plant_options[0][0]
+        assert n.status().plant_options == ["gust"]
+        _wait_for(n, 3.0)
+        pushed = {round((t - t_on) * 120): f for t, f in list(seen) if t >= t_on}
+        assert pushed[0] == pytest.approx(0.0, abs=1e-9)  # its clock starts at switch-on
+        assert pushed[240] == pytest.approx(0.4, abs=1e-9)  # the peak, 2 s later
+        assert pushed[120] == pytest.approx(0.2, abs=1e-9)
+        assert _reply(n, "plant_options", options=[])["ok"]
+        _wait_for(n, 0.1)
+        np.testing.assert_allclose(n.plant.wind, [0.0, 0.0, 0.0])  # the base wind is back
+        assert n.status().plant_options == []
+        for options, words in (
+            ([{"name": "tornado"}], "plant_options: name must be one of"),
+            ([{"name": "gust", "params": {"peak": "big"}}], "peak"),
+        ):
+            r = _reply(n, "plant_options", options=options)
+            assert not r["ok"] and words in str(r["error"]), r
+        r = _reply(n, "plant_options", options=[{"name": "gust"}] * 9)
+        assert not r["ok"] and "at most 8" in str(r["error"])
+    finally:
+        stop.set()
+        thread.join(5)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gcs.ui.controllers import _catalog
+from gcs.ui.choosers import _catalog
 
 
 def test_catalog_keeps_the_well_formed_entries() -> None:
@@ -25,3 +25,9 @@ def test_catalog_of_a_config_without_one_is_empty() -> None:
     assert _catalog(None) == []
     assert _catalog({"controllers": "smc"}) == []
     assert _catalog({}) == []
+
+
+def test_catalog_reads_the_plant_options_too() -> None:
+    config = {"plant_options": [{"name": "gust", "params": []}], "controllers": []}
+    assert [e["name"] for e in _catalog(config, "plant_options")] == ["gust"]
+    assert _catalog(config) == []
