@@ -52,3 +52,14 @@ def test_every_lesson_has_its_page_and_a_trajectory_the_vehicle_knows(name: str)
 def test_an_unknown_lesson_names_the_lessons_there_are() -> None:
     with pytest.raises(ValueError, match="lesson must be one of surface, chattering"):
         get_lesson("nope")
+
+
+def test_each_lesson_vehicle_wants_its_own_controller_unless_started_with_another() -> None:
+    from gcs.ui.lessons import lesson_controller
+
+    versus = get_lesson("smc-vs-pid")
+    assert [lesson_controller(versus, i, None) for i in (0, 1)] == ["smc", "pid"]
+    # `gcs demo --lesson NAME --controller pd` replaces the lesson's SMC, not its PID.
+    assert [lesson_controller(versus, i, "pd") for i in (0, 1)] == ["pd", "pid"]
+    assert lesson_controller(get_lesson("chattering"), 0, None) == "smc"
+    assert lesson_controller(get_lesson("chattering"), 5, None) == "smc"  # extra vehicles
