@@ -38,10 +38,19 @@ def _catalog(config: dict[str, Any] | None, key: str = "controllers") -> list[di
 
 
 class _Chooser:
-    """A dropdown over a config catalog, each entry's inputs, and the buttons below."""
+    """A dropdown over a config catalog, each entry's inputs, and the buttons below.
 
-    catalog_key = ""
-    label = ""
+    Args:
+        gui: The viser GUI API (inside the tab it belongs to).
+        bus: The UI's bus client.
+        vehicle: Returns the selected vehicle id.
+        notify: Shows one line to the browser that acted.
+    """
+
+    catalog_key = ""  # the config's list this chooser offers
+    label = ""  # the dropdown's label
+    title = ""  # the folder's title
+    hint = ""  # the dropdown's hint
 
     def __init__(
         self,
@@ -50,17 +59,16 @@ class _Chooser:
         *,
         vehicle: Callable[[], str | None],
         notify: Callable[[Any, str, bool], None],
-        title: str,
-        hint: str,
     ) -> None:
         self.gui = gui
         self.bus = bus
         self.vehicle = vehicle
         self.notify = notify
-        self.folder = gui.add_folder(title)
+        self._seen: str | None = None  # what the vehicle reported last
+        self.folder = gui.add_folder(self.title)
         with self.folder:
             self.live = gui.add_html("")
-            self.choice = gui.add_dropdown(self.label, ("(none loaded)",), hint=hint)
+            self.choice = gui.add_dropdown(self.label, ("(none loaded)",), hint=self.hint)
             self.result = gui.add_markdown("")
             self._buttons()
         self.choice.on_update(lambda e: self._show_inputs())
@@ -155,31 +163,13 @@ class _Chooser:
 
 
 class ControllerPanel(_Chooser):
-    """The law that flies: a built-in or a controller plugin, switched while DISARMED.
-
-    Args:
-        gui: The viser GUI API (inside the tab it belongs to).
-        bus: The UI's bus client.
-        vehicle: Returns the selected vehicle id.
-        notify: Shows one line to the browser that acted.
-    """
+    """The law that flies: a built-in or a controller plugin, switched while DISARMED
+    (arguments as :class:`_Chooser`'s)."""
 
     catalog_key = "controllers"
     label = "Controller"
-
-    def __init__(
-        self,
-        gui: Any,
-        bus: BusClient,
-        *,
-        vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        super().__init__(
-            gui, bus, vehicle=vehicle, notify=notify, title="Controller",
-            hint="the law that flies; switch while DISARMED",
-        )  # fmt: skip
-        self._seen: str | None = None  # the live controller last shown
+    title = "Controller"
+    hint = "the law that flies; switch while DISARMED"
 
     def _buttons(self) -> None:
         self.button = self.gui.add_button("Use this controller", disabled=True)
@@ -215,30 +205,12 @@ class ControllerPanel(_Chooser):
 
 class DisturbancePanel(_Chooser):
     """Plant plugins (a gust, ground effect…) switched on and off on the sim vehicle, in
-    any flight state.
-
-    Args:
-        gui: The viser GUI API (inside the tab it belongs to).
-        bus: The UI's bus client.
-        vehicle: Returns the selected vehicle id.
-        notify: Shows one line to the browser that acted.
-    """
+    any flight state (arguments as :class:`_Chooser`'s)."""
 
     catalog_key = "plant_options"
     label = "Disturbance"
-
-    def __init__(
-        self,
-        gui: Any,
-        bus: BusClient,
-        *,
-        vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        super().__init__(
-            gui, bus, vehicle=vehicle, notify=notify, title="Disturbances (sim)",
-            hint="a plant plugin's force on the sim vehicle; its clock starts at Switch on",
-        )  # fmt: skip
+    title = "Disturbances (sim)"
+    hint = "a plant plugin's force on the sim vehicle; its clock starts at Switch on"
 
     def _buttons(self) -> None:
         self.on_button = self.gui.add_button("Switch on", disabled=True)

@@ -580,6 +580,8 @@ class TestMainVehicle:
         assert after.loop.rate_hz == pytest.approx(RATE_HZ, rel=0.10)
         r = bus.ok("gains", {"gains": original})
         assert r.ok
+        final = bus.next_status()
+        assert final.controller == "smc" and final.plant_options == [], final
         assert not bus.decode_errors, bus.decode_errors[:3]
 
     def test_deeply_nested_payloads_get_one_reply(self, bus: BusClient) -> None:
@@ -616,7 +618,8 @@ class TestMainVehicle:
 
 # --------------------------------------------------------------------------- fuzz cases
 
-_REAL = ("gains", "trajectory", "takeoff", "hold", "start", "plant", "reset", "disarm")
+_REAL = ("gains", "trajectory", "takeoff", "hold", "start", "plant", "reset", "disarm",
+         "controller", "plant_options")  # fmt: skip
 _FIELDS = (
     "gains",
     "name",
@@ -713,6 +716,13 @@ def _structured(rng: random.Random, name: str) -> Any:
         return {"height": _number(rng)}
     if name == "plant":
         return {"plant": rng.choice(["sim", "mavlink", "", _text(rng)])}
+    if name == "controller":  # in the air every switch is refused, a good name or not
+        return {"name": rng.choice(["smc", "pid", "pd", "", _text(rng)]),
+                "params": {rng.choice(("kp", "kd", "bogus")): _value(rng)}}  # fmt: skip
+    if name == "plant_options":  # near misses only: a real gust would push the hover away
+        bad = rng.choice([{"name": "nope"}, {"name": "gust", "params": {"peak": _text(rng)}},
+                          {"name": "gust", "params": {"bogus": 1.0}}, {"name": ""}])  # fmt: skip
+        return {"options": [bad] * rng.randrange(1, 12)}
     return {"requester": _value(rng)}
 
 
