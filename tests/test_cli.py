@@ -246,6 +246,16 @@ def test_help_exits_zero(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert "--waypoints" in done.stdout
 
 
+def test_python_dash_m_gcs_is_the_console_script(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "gcs", "logs", "calibrate", str(tmp_path / "none.mcap")],
+        capture_output=True, text=True, timeout=60, check=False, cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])},
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert done.stderr.strip() == f"gcs: error: {tmp_path / 'none.mcap'}: no such file"
+
+
 @pytest.mark.slow
 def test_bench_core_quick_json(tmp_path: Path) -> None:
     done = run_gcs(
