@@ -224,8 +224,24 @@ def test_sim_prints_a_readable_table_without_json(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     "args",
-    [("sim", "hover", "--set", "lambda_x=-1"), ("fly",), ("sim", "circle", "--radius", "-1")],
-    ids=["bad-gain", "unknown-command", "bad-radius"],
+    [
+        ("sim", "hover", "--set", "lambda_x=-1"),
+        ("fly",),
+        ("sim", "circle", "--radius", "-1"),
+        (
+            "controller",
+            "--vehicle",
+            "v",
+            "--no-bus",
+            "--plant",
+            "mavlink",
+            "--mavlink",
+            "udpout:127.0.0.1:9",
+            "--plant-option",
+            "gust",
+        ),
+    ],
+    ids=["bad-gain", "unknown-command", "bad-radius", "sim-force-on-hardware"],
 )
 def test_bad_input_in_a_real_process(tmp_path: Path, args: tuple[str, ...]) -> None:
     done = run_gcs(*args, cwd=tmp_path)

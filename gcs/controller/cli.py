@@ -282,6 +282,8 @@ def main(argv: Sequence[str]) -> int:
     from gcs.plugins._cli import choose_plugins
 
     chosen = choose_plugins(args)  # takes the plugins' --set pairs out of args.set
+    if chosen.plant_options and args.plant == "mavlink":
+        raise UsageError("--plant-option: a force on the sim plant only, not --plant mavlink")
     config = _node_config(args)
     from gcs.controller._memory import freeze_startup_objects
     from gcs.controller.node import ControllerNode

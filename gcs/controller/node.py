@@ -78,6 +78,7 @@ _log = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
 OperatorLossAction = Literal["hold", "land", "none"]
 REPLY_TIMEOUT_S = 2.0
+PLUGIN_BUILD_BUDGET_S = 1.0  # a plugin's constructor, for the controller/plant_options commands
 MAX_WAYPOINTS = 500  # a spline through them builds and checks in a few milliseconds
 MAX_TRAJECTORY_JOBS = 2  # trajectory requests being checked or waiting, at most
 RMSE_WINDOW_S = 10.0
@@ -248,6 +249,7 @@ class ControllerNode:
             rate_hz=config.rate_hz,
         )
         self.law: Controller = self.controller if law is None else law
+        self._started_with = self.law.name  # the config's `started_with`, never changed
         self._make_trajectory = make_trajectory or _core_make_trajectory
         gains, pid = self.controller.live_gains()
         self._ramps = (GainRamp.holding(gains), GainRamp.holding(pid))
@@ -379,7 +381,7 @@ class ControllerNode:
                 if not busy:
                     self._trajectory_jobs += 1
             if busy:
-                error = "trajectory: still checking earlier trajectories; try again"
+                error = f"{name}: still busy with earlier requests; try again"
                 query.reply(query.key_expr, encode_reply(ok=False, error=error))
                 query.drop()
                 return
@@ -421,13 +423,23 @@ class ControllerNode:
             # Building and checking a trajectory (or a plugin controller) can take
             # milliseconds: do it here, on the requester's thread, and leave the loop only
             # the state check.
+            started = time.monotonic()
             try:
                 if isinstance(request, TrajectoryRequest):
                     prepared = self._prepare_trajectory(request)
-                elif isinstance(request, ControllerRequest):
-                    prepared = self._prepare_law(request)
                 else:
-                    prepared = self._prepare_plant_options(request)
+                    if isinstance(request, ControllerRequest):
+                        prepared = self._prepare_law(request)
+                    else:
+                        prepared = self._prepare_plant_options(request)
+                    # A student's constructor ran: past the budget its requester may have
+                    # given up, and a command must not take effect after a failed reply.
+                    took = time.monotonic() - started
+                    if took > PLUGIN_BUILD_BUDGET_S:
+                        raise ValueError(
+                            f"{name}: the plugin took {took:.1f} s to build (at most "
+                            f"{PLUGIN_BUILD_BUDGET_S:g} s); nothing changed"
+                        )
             except (Refused, ValueError) as exc:
                 error = str(exc).splitlines()[0]
                 self._event("command", name, ok=False, detail=error, requester=request.requester)
@@ -621,6 +633,7 @@ class ControllerNode:
             self.controller.select(name)
             self.law = self.controller
         else:
+            self.controller.select("smc")  # a plugin's fallback is the paper's SMC
             self.law = law
         self.law.reset()
         self._refresh_config()
@@ -639,7 +652,7 @@ class ControllerNode:
         return built
 
     def _apply_plant_options(self, built: list[Any]) -> dict[str, Any]:
-        if self.hardware is not None:
+        if self.hardware is not None and built:
             raise Refused(
                 "plant_options: the sim plant only (the MAVLink vehicle flies in real air)"
             )
@@ -911,16 +924,14 @@ class ControllerNode:
         self._fault(name, detail)
 
     def hold(self) -> bool:
-        """Puts an airborne vehicle in HOVER where it is, with its state event; loop thread
-        only. Returns False (and changes nothing) when it is not airborne or already
-        holding."""
+        """Stops a climb or a trajectory where the vehicle is (TAKEOFF or TRACKING → HOVER),
+        with its state event; loop thread only. Returns False, changing nothing, in any
+        other state: on the ground, already hovering, or landing (which goes on)."""
         before = self.flight.state
-        try:
-            self.flight.hold(self.t)
-        except Refused:
+        if before not in (FlightState.TAKEOFF, FlightState.TRACKING):
             return False
-        if self.flight.state != before:
-            self._state_event(before)
+        self.flight.hold(self.t)
+        self._state_event(before)
         return True
 
     def _fault(self, name: str, detail: str, *, data: dict[str, Any] | None = None) -> None:
@@ -994,7 +1005,7 @@ class ControllerNode:
         # By deadline, not k % every: an overrun skips deadlines, and a skipped multiple of
         # `every` would otherwise drop that period's status.
         every = self._status_every
-        if k < self._next_status_k - every:  # a new run counts k from 0 again
+        if k == 0 or k < self._next_status_k - every:  # a new run counts k from 0 again
             self._next_status_k = 0
         if k >= self._next_status_k:
             self._next_status_k = (k // every + 1) * every
@@ -1033,7 +1044,7 @@ class ControllerNode:
             operator_age_s=self._operator_age(),
             faults=list(self.faults),
             rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
-            plant_options=[o.plugin for _, o in self.plant_options],
+            plant_options=[o.plugin for _, o in self.plant_options if not o.fault],
         )
 
     def config_snapshot(self) -> dict[str, Any]:
@@ -1043,6 +1054,7 @@ class ControllerNode:
             "schema": 1,
             "vehicle": self.vehicle,
             "controller": self.law.name,
+            "started_with": self._started_with,
             "controllers": [
                 *({"name": n, "kind": "built-in", "params": []} for n in CONTROLLER_KINDS),
                 *self._law_catalog,

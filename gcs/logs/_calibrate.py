@@ -16,6 +16,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from gcs.core.params import VehicleParams
 from gcs.logs._reader import FlightLog, LogError
 from gcs.vehicles._frames import ThrustMap
 from gcs.vehicles.calibration import estimate_hover_throttle
@@ -60,8 +61,9 @@ def _thrust_map(config: dict[str, Any]) -> ThrustMap:
         )
     link = plant.get("mavlink") or {}
     try:
+        # Logs from before weight_n was recorded: the controller always flew Table I's m·g.
         return ThrustMap(
-            weight=float(plant["weight_n"]),
+            weight=float(plant.get("weight_n", VehicleParams().hover_thrust)),
             hover_throttle=float(link["hover_throttle"]),
             exponent=float(link.get("thrust_exponent", 1.0)),
         )

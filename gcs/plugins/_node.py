@@ -8,6 +8,7 @@ is put in HOVER (hold) under the built-in controller.
 from __future__ import annotations
 
 import logging
+import weakref
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,9 @@ class PluginWatch:
         self.law = law
         self.plant_options = plant_options or []
         self.trajectories: list[GuardedTrajectory] = []
-        self.reported: set[str] = set()
+        # The guards whose fault was reported, held weakly: an id() is reused once its
+        # object is freed, and the same fault text can come from a new instance.
+        self.reported: weakref.WeakSet[Any] = weakref.WeakSet()
         self._base: Any = None
         self._forcing = False
 
@@ -62,14 +65,14 @@ class PluginWatch:
         # The node's law, not the one given at start: the controller command may swap it.
         law = node.law if isinstance(node.law, GuardedController) else self.law
         for guarded in (law, *self.trajectories):
-            fault = guarded.fault if guarded is not None else None
-            key = f"{id(guarded)}:{fault}"
-            if not fault or key in self.reported:
+            if guarded is None or not guarded.fault or guarded in self.reported:
                 continue
-            self.reported.add(key)
-            node.raise_fault("plugin", f"{fault}; the built-in controller holds the vehicle")
-            if not node.hold():  # not airborne (or already holding): nothing to hold
-                _log.debug("hold after a plugin fault: nothing to hold")
+            self.reported.add(guarded)
+            node.raise_fault(
+                "plugin", f"{guarded.fault}; the built-in controller holds the vehicle"
+            )
+            if not node.hold():  # on the ground, hovering or landing: it goes on as it was
+                _log.debug("hold after a plugin fault: nothing to stop")
         # Given at start (their clock is the controller's), then the node's, switched on
         # at run time by the plant_options command (their clock starts then).
         timed = [(0.0, o) for o in self.plant_options]
@@ -82,8 +85,8 @@ class PluginWatch:
         force = self._base.copy()
         for t_on, option in timed:
             force += option.force(node.t - t_on, plant.state, node.command)
-            if option.fault and option.fault not in self.reported:
-                self.reported.add(option.fault)
+            if option.fault and option not in self.reported:
+                self.reported.add(option)
                 node.raise_fault("plugin", f"{option.fault}; its force is off")
         plant.wind[:] = force  # held over the coming tick, as the command is
         self._forcing = bool(timed)  # once all are off, the base wind is put back once

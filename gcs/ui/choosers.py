@@ -88,7 +88,10 @@ class _Chooser:
         """(Re)builds the options and each plugin's inputs for a new catalog."""
         for folder in self.folders.values():
             folder.remove()
-        self.folders, self.inputs = {}, {}
+        # Built aside and swapped in at the end: a button's callback (viser's thread pool)
+        # reads them meanwhile.
+        folders: dict[str, Any] = {}
+        inputs: dict[str, dict[str, Any]] = {}
         names = tuple(str(e["name"]) for e in catalog)
         current = self.choice.value
         self.choice.options = names
@@ -106,8 +109,10 @@ class _Chooser:
                 summary = entry.get("summary")
                 if isinstance(summary, str) and summary:
                     gui.add_markdown(f"*{html.escape(summary)}*")
-                self.inputs[entry["name"]] = {p["name"]: self._input(p) for p in entry["params"]}
-            self.folders[entry["name"]] = folder
+                inputs[entry["name"]] = {p["name"]: self._input(p) for p in entry["params"]}
+            folders[entry["name"]] = folder
+        self.folders, self.inputs = folders, inputs
+        self._seen = None  # the live choice is shown again over the new options
         self._show_inputs()
 
     def _input(self, param: dict[str, Any]) -> Any:
@@ -194,10 +199,9 @@ class ControllerPanel(_Chooser):
         status = feed.status if feed is not None else None
         live = status.controller if status is not None else None
         self._show_live(f"Flying: <b>{html.escape(live or '?')}</b>")
-        if live != self._seen:
+        if live != self._seen and live in self.choice.options:
             self._seen = live
-            if live in self.choice.options:
-                self.choice.value = live
+            self.choice.value = live
         ok = status is not None and feed is not None and feed.alive
         ok = ok and status is not None and status.flight_state == "DISARMED"
         self.button.disabled = not ok or (status is not None and status.plant == "replay")

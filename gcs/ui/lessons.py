@@ -113,7 +113,7 @@ def set_up_lesson(
     feed = bus.vehicles.get(vehicle)
     state = feed.status.flight_state if feed is not None and feed.status is not None else None
     config = feed.config if feed is not None and isinstance(feed.config, dict) else {}
-    started = config.get("controller")
+    started = config.get("started_with")  # not `controller`: that follows every switch
     wanted = lesson_controller(lesson, index, started if isinstance(started, str) else None)
     live = feed.status.controller if feed is not None and feed.status is not None else wanted
     if live != wanted:

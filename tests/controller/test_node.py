@@ -243,5 +243,7 @@ def test_a_status_every_period_even_when_overruns_skip_its_deadline() -> None:
     assert due == [0, 62, 120, 181, 240]
     assert n._status_due(0)  # a new run counts from 0 again
     assert not n._status_due(1)
+    assert [k for k in range(5) if n._status_due(k)] == [0]  # a run of 5 ticks
+    assert n._status_due(0)  # and the next run still gets its first status at once
     n._status_dirty = True
     assert n._status_due(2)  # a change is published at once

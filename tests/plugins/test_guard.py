@@ -7,6 +7,7 @@ import json
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -279,10 +280,13 @@ def test_the_controller_command_switches_built_ins_and_plugins_while_disarmed() 
         # Gains stay attached across a switch: the panel still drives the live arrays.
         assert _reply(n, "gains", gains={"lambda_x": 3.0})["ok"]
         assert n.controller.live_gains()[0][0] == 3.0
+        assert _reply(n, "controller", name="pid")["ok"]
         r = _reply(n, "controller", name="pd", params={"kp": 6.0})
         assert r["ok"] and n.status().controller == "pd"
         assert isinstance(n.law, GuardedController) and n.law.fallback is n.controller
+        assert n.controller.name == "smc"  # a plugin's fallback is the paper's SMC
         assert n.config_snapshot()["controller"] == "pd"
+        assert n.config_snapshot()["started_with"] == "smc"
         # Refusals, one line each, and nothing changes.
         bad = [
             ({"name": "lqr"}, "controller: name must be one of smc, smc-pid, pid,"),
@@ -341,3 +345,63 @@ def test_plant_options_switched_on_and_off_at_run_time_push_the_sim_vehicle() ->
     finally:
         stop.set()
         thread.join(5)
+
+
+class _FakeNode:
+    """What PluginWatch touches of a node."""
+
+    def __init__(self, law: Any) -> None:
+        self.law = law
+        self.faults: list[str] = []
+        self.t = 0.0
+        self.plant_options: list[Any] = []
+
+    def raise_fault(self, name: str, detail: str) -> None:
+        self.faults.append(detail)
+
+    def hold(self) -> bool:
+        return False
+
+
+def test_each_faulting_plugin_instance_is_reported_even_with_the_same_fault_text() -> None:
+    watch = PluginWatch()
+    node = _FakeNode(None)
+    for _ in range(4):  # choose it, it faults, switch away (freed), choose it again …
+        guard = GuardedController("flaky", Flaky("raise", after=0), fallback=KernelController())
+        guard.step(*_state())
+        assert guard.fault is not None
+        node.law = guard
+        watch(node)
+        watch(node)  # once per instance
+        node.law = None
+        del guard
+    assert len(node.faults) == 4, node.faults
+
+
+def test_a_plugin_constructor_over_budget_is_refused_and_changes_nothing() -> None:
+    import time
+
+    def slow(name: str, params: dict[str, Any], fallback: Any) -> Any:
+        time.sleep(1.2)
+        return GuardedController(name, Flaky("nan"), fallback=fallback)
+
+    n = ControllerNode(
+        NodeConfig(clock="sim"),
+        make_law=slow,
+        law_catalog=[{"name": "slow", "kind": "controller", "params": []}],
+    )
+    r = _reply(n, "controller", name="slow")
+    assert not r["ok"] and "took 1.2 s to build (at most 1 s); nothing changed" in str(r["error"])
+    assert n.law is n.controller and n.status().controller == "smc"
+
+
+def test_hold_stops_a_climb_but_not_the_ground_a_hover_or_a_landing() -> None:
+    n = ControllerNode(NodeConfig(clock="sim"))
+    assert not n.hold() and n.flight.state.value == "DISARMED"
+    n.flight.arm(n.t, n.estimate)
+    n.flight.takeoff(n.t, n.estimate, height=1.0)
+    assert n.hold() and n.flight.state.value == "HOVER"
+    assert [e.name for e in n._outbox if e.kind == "state"][-1] == "HOVER"
+    assert not n.hold()  # already hovering: nothing re-planned
+    n.flight.land(n.t)
+    assert not n.hold() and n.flight.state.value == "LANDING"  # a landing goes on
