@@ -15,6 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui._inputs import add_param_input
 
 __all__ = ["ControllerPanel", "DisturbancePanel"]
 
@@ -109,24 +110,16 @@ class _Chooser:
                 summary = entry.get("summary")
                 if isinstance(summary, str) and summary:
                     gui.add_markdown(f"*{html.escape(summary)}*")
-                inputs[entry["name"]] = {p["name"]: self._input(p) for p in entry["params"]}
+                inputs[entry["name"]] = {
+                    p["name"]: add_param_input(
+                        gui, name=p["name"], kind=p.get("kind"), default=p.get("default")
+                    )
+                    for p in entry["params"]
+                }
             folders[entry["name"]] = folder
         self.folders, self.inputs = folders, inputs
         self._seen = None  # the live choice is shown again over the new options
         self._show_inputs()
-
-    def _input(self, param: dict[str, Any]) -> Any:
-        gui, kind, default, name = self.gui, param.get("kind"), param.get("default"), param["name"]
-        if kind == "vector3" and isinstance(default, list) and len(default) == 3:
-            return gui.add_vector3(name, initial_value=tuple(float(v) for v in default), step=0.01)
-        if kind == "bool":
-            return gui.add_checkbox(name, initial_value=bool(default))
-        if kind == "str":
-            return gui.add_text(name, initial_value=str(default))
-        number = float(default) if isinstance(default, int | float) else 0.0
-        if kind == "int":
-            return gui.add_number(name, initial_value=int(number), step=1)
-        return gui.add_number(name, initial_value=number, step=0.01)
 
     def _show_inputs(self) -> None:
         for name, folder in self.folders.items():

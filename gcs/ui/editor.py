@@ -29,6 +29,7 @@ from gcs.core.trajectories import (
 from gcs.ui._bus import BusClient
 from gcs.ui._editor_model import EditRefused, Fence, History, WaypointPlan
 from gcs.ui._geometry import ray_at_height
+from gcs.ui._inputs import add_param_input
 
 __all__ = ["PRESET_NAMES", "TrajectoryEditor", "preset_fields", "sample_curve"]
 
@@ -215,16 +216,9 @@ class TrajectoryEditor:
         return gui.add_number(label + unit, initial_value=float(default), step=0.01)
 
     def _param_input(self, param: Any) -> Any:
-        gui = self.server.gui
-        if param.kind == "vector3":
-            return gui.add_vector3(param.name, initial_value=param.default, step=0.01)
-        if param.kind == "bool":
-            return gui.add_checkbox(param.name, initial_value=param.default)
-        if param.kind == "str":
-            return gui.add_text(param.name, initial_value=param.default)
-        if param.kind == "int":
-            return gui.add_number(param.name, initial_value=param.default, step=1)
-        return gui.add_number(param.name, initial_value=param.default, step=0.01)
+        return add_param_input(
+            self.server.gui, name=param.name, kind=param.kind, default=param.default
+        )
 
     def preset_params(self, name: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
