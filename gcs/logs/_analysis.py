@@ -127,6 +127,8 @@ def summarize(log: FlightLog) -> dict[str, Any]:
     last_status: Status | None = None
     first_t = last_t = None
     samples = 0
+    controller = log.config.get("controller")
+    options: list[str] = []
 
     def close_run() -> None:
         nonlocal run, run_errors
@@ -147,7 +149,14 @@ def summarize(log: FlightLog) -> dict[str, Any]:
                 walk.window.append(_error(msg))
             if msg.flight_state == "TRACKING":
                 if run is None:
-                    run = {"trajectory": trajectory, "t_start": msg.t}
+                    # What flew it: the controller (switched only on the ground) and every
+                    # disturbance on at some time in the run (one may come mid-run).
+                    run = {
+                        "trajectory": trajectory,
+                        "t_start": msg.t,
+                        "controller": controller,
+                        "plant_options": list(options),
+                    }
                 if run is not None:
                     run_errors.append(_error(msg))
                     run["t_end"] = msg.t
@@ -159,6 +168,10 @@ def summarize(log: FlightLog) -> dict[str, Any]:
                 close_run()
         elif topic == STATUS:
             last_status = msg
+            controller, options = msg.controller, list(msg.plant_options)
+            if run is not None:
+                seen = run["plant_options"]
+                seen += [o for o in options if o not in seen]
             if msg.trajectory is not None:
                 trajectory = msg.trajectory.name
                 if not trajectories or trajectories[-1] != trajectory:
@@ -237,15 +250,18 @@ def format_summary(s: dict[str, Any]) -> str:
         "",
         "RMSE of the estimate against the reference, mm:",
         f"  {'run':<4} {'trajectory':<12} {'t start':>8} {'length':>7}   "
-        f"{'x':>7} {'y':>7} {'z':>7}   {'last 80 %: x':>12} {'y':>7} {'z':>7}",
+        f"{'x':>7} {'y':>7} {'z':>7}   {'last 80 %: x':>12} {'y':>7} {'z':>7}   flown by",
     ]
     if not s["runs"]:
         lines.append("  (no trajectory was flown)")
     for i, r in enumerate(s["runs"], 1):
         length = r["t_end"] - r["t_start"]
+        by = str(r.get("controller") or "?")
+        if r.get("plant_options"):
+            by += " + " + ", ".join(r["plant_options"])
         lines.append(
             f"  {i:<4} {r['trajectory'] or '?':<12} {r['t_start']:7.2f}s {length:6.2f}s   "
-            f"{_xyz(r['rmse_mm'])}   {'':5}{_xyz(r['rmse_last80_mm'])}"
+            f"{_xyz(r['rmse_mm'])}   {'':5}{_xyz(r['rmse_last80_mm'])}   {by}"
         )
     lines.append(
         f"  live window (last {RMSE_WINDOW_S:g} s of HOVER/TRACKING): {_xyz(s['live_rmse_mm'])}"

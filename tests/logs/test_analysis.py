@@ -37,6 +37,7 @@ def test_summary_has_the_run_and_the_gain_history(recorded: tuple[Running, list[
     assert [r["trajectory"] for r in s["runs"]] == ["circle"]
     run = s["runs"][0]
     assert 12.0 < run["t_end"] - run["t_start"] < 14.5
+    assert run["controller"] == "smc" and run["plant_options"] == []
     assert all(0.0 < run["rmse_mm"][a] < 100.0 for a in "xyz")
     assert [(g["ok"], g["new"]) for g in s["gain_changes"]] == [
         (True, {"lambda_x": 3.0}),
@@ -124,3 +125,47 @@ def test_controller_log_dir_that_is_a_file_is_one_line_exit_2(
     assert len(list((tmp_path / "logs").glob("ld1-*-session.mcap"))) == 1
     assert main([*argv, "--no-log", "--log-dir", str(tmp_path / "none")]) == 0
     assert not (tmp_path / "none").exists()
+
+
+def test_a_run_says_which_controller_and_disturbances_flew_it(tmp_path: Path) -> None:
+    """pd chosen on the ground, a gust switched on in the middle of the circle."""
+    import argparse
+    import threading
+
+    from gcs.controller.cli import _plugin_node
+    from gcs.controller.node import ControllerNode, NodeConfig
+    from gcs.logs import FlightRecorder
+    from gcs.plugins._cli import choose_plugins
+
+    from .conftest import command, fly_for, wait_state
+
+    args = argparse.Namespace(plugins=[], controller="smc", trajectory=None, plant_option=[],
+                              set=[])  # fmt: skip
+    n = _plugin_node(ControllerNode, NodeConfig(vehicle_id="by1", clock="sim"), None,
+                     choose_plugins(args))  # fmt: skip
+    recorder = FlightRecorder(tmp_path)
+    recorder.attach(n)
+    stop = threading.Event()
+    thread = threading.Thread(target=n.run, kwargs={"stop": stop})
+    thread.start()
+    try:
+        assert command(n, "controller", name="pd")["ok"]
+        assert command(n, "arm")["ok"] and command(n, "takeoff", height=1.0)["ok"]
+        fly_for(n, 6.0)
+        assert command(n, "trajectory", name="circle", params={"laps": 1})["ok"]
+        assert command(n, "start")["ok"]
+        fly_for(n, 4.0)
+        gust = {"name": "gust", "params": {"peak": 0.2, "start": 0.0, "length": 1.0}}
+        assert command(n, "plant_options", options=[gust])["ok"]
+        fly_for(n, 8.0)
+        assert command(n, "land")["ok"]
+        wait_state(n, "DISARMED")
+    finally:
+        stop.set()
+        thread.join(10)
+        recorder.close()
+        n.close()
+    flight = next(f for f in recorder.files if f.name.endswith("-flight.mcap"))
+    s = summarize(read_log(flight))
+    assert [(r["controller"], r["plant_options"]) for r in s["runs"]] == [("pd", ["gust"])]
+    assert main(["logs", "summary", str(flight)]) == 0
