@@ -302,11 +302,18 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
     # Two pages of software WebGL on two shared cores can starve the clicks; the 3D view is
     # not what this test is about (the View tab's control, as an operator would use it).
     stack.station.scene_rate.value = "paused"
-    a = open_page(chrome, stack.url)
-    b = open_page(chrome, stack.url)
+    # Smaller pages, and a longer bound on each step: two software-rendered pages on a
+    # loaded machine can hold a click for over 15 s (seen once with a CPU burner beside).
+    a = open_page(chrome, stack.url, width=1200, height=800)
+    b = open_page(chrome, stack.url, width=1200, height=800)
+    for p in (a, b):
+        p.set_default_timeout(45_000)
     try:
-        _tab(a, "Gains")
+        # Only the page in front paints: one behind it can hold a click forever.
+        b.bring_to_front()
         _tab(b, "Gains")
+        a.bring_to_front()
+        _tab(a, "Gains")
         box = slider_number_box(a, "σx")
         box.fill("0.7")
         box.press("Enter")
@@ -315,6 +322,7 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
             5.0,
             "σx = 0.7 in the controller",
         )
+        b.bring_to_front()
         thumb_b = slider_root(b, "σx").get_by_role("slider")
         wait_until(
             lambda: thumb_b.get_attribute("aria-valuenow") == "0.7", 5.0, "the other browser"
