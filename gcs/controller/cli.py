@@ -346,14 +346,13 @@ def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
     plugins = chosen.registry.of("controller")
 
     def make_law(name: str, params: dict[str, Any], fallback: Any) -> Any:
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
-        return plugins[name].controller(values, fallback=fallback, rate_hz=config.rate_hz)
+        # check_params turns a JSON list into a vector3's tuple: params go in as they came.
+        return plugins[name].controller(params, fallback=fallback, rate_hz=config.rate_hz)
 
     plants = chosen.registry.of("plant")
 
     def make_plant_option(name: str, params: dict[str, Any]) -> Any:
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
-        return plants[name].plant_option(values)
+        return plants[name].plant_option(params)
 
     node = factory(
         config,

@@ -76,7 +76,7 @@ class PluginWatch:
         # Given at start (their clock is the controller's), then the node's, switched on
         # at run time by the plant_options command (their clock starts then).
         timed = [(0.0, o) for o in self.plant_options]
-        timed += getattr(node, "plant_options", [])
+        timed += node.plant_options
         if not timed and not self._forcing:
             return
         plant = node.plant
