@@ -149,7 +149,10 @@ def test_sigkill_mid_flight_leaves_a_readable_file(tmp_path: Path) -> None:
     log = read_log(flight[0])
     assert not log.complete and log.warning and "ends early" in log.warning
     tel = log.telemetry()
-    assert tel[0].flight_state == "ARMED" and tel[-1].flight_state == "HOVER"
+    # The file opens at arming. A takeoff that lands in the same tick's command queue as the
+    # arm leaves no ARMED sample, but the events still say it in order.
+    assert [e.name for e in log.events() if e.kind == "state"][:3] == ["ARMED", "TAKEOFF", "HOVER"]
+    assert tel[0].flight_state in ("ARMED", "TAKEOFF") and tel[-1].flight_state == "HOVER"
     assert killed_ns - tel[-1].stamp_ns < 1_000_000_000  # lacks at most the last second
     assert last_seen.seq - tel[-1].seq < 120
     assert [t.seq for t in tel] == sorted({t.seq for t in tel})  # whole, in order

@@ -558,11 +558,12 @@ def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(
     assert rx >= 0.8 * sent - 50, f"the vehicle got {rx} of {sent} forwarded poses"
 
 
-def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path) -> None:
+def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: Path) -> None:
     """The controller process freezes for 1.6 s (SIGSTOP): PX4 (the emulator) sees its
     setpoints stop for more than COM_OF_LOSS_T and lands on its own; the controller, when it
     wakes, reports the mode change and follows with a landing."""
-    with _flight(log_dir, "px4") as (v, _):
+    flight_logs = tmp_path / "flight-logs"
+    with _flight(log_dir, "px4", controller=("--log-dir", str(flight_logs))) as (v, _):
         bus = v.bus
         _hover(bus)
         v.proc.signal(signal.SIGSTOP)
@@ -570,13 +571,24 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path) -> None:
             time.sleep(1.6)
         finally:
             v.proc.signal(signal.SIGCONT)
-        ev = _wait_event(bus, "vehicle_mode", 5.0)
-        auto_land = (4 << 16) | (6 << 24)  # PX4 main mode AUTO, sub mode LAND
-        assert f"left OFFBOARD (custom mode {auto_land})" in ev.detail
-        # Its own words, queued while we were frozen (the link's receive buffer holds ~3 s).
-        text = _wait_event(bus, "statustext", 0.1)  # the first is "mode OFFBOARD"
-        assert text is not None
-        failsafe = bus.wait_for(lambda: any("offboard lost" in e.detail for e in bus.events), 2.0)
-        assert failsafe, [e.detail for e in bus.snapshot_events() if e.name == "statustext"]
-        st = bus.wait_status(lambda s: s.flight_state in ("LANDING", "ESTOP", "DISARMED"), 5.0)
+        # Status is published every half second, so the bus shows the landing whatever it
+        # missed: a freeze longer than the 1 s Zenoh lease drops the test's link to the
+        # controller, and what is published before it reconnects is gone from the bus.
+        st = bus.wait_status(
+            lambda s: s.flight_state in ("LANDING", "ESTOP", "DISARMED")
+            and "vehicle_mode" in s.faults,
+            8.0,
+        )
         assert st is not None, bus.latest_status()
+    # The events themselves are read from the flight log, which holds all of them.
+    logged = [e for f in sorted(flight_logs.glob("*-flight.mcap")) for e in read_log(f).events()]
+    logged.sort(key=lambda e: e.t)
+    summary = [(e.name, e.detail) for e in logged]
+    auto_land = (4 << 16) | (6 << 24)  # PX4 main mode AUTO, sub mode LAND
+    mode = [e for e in logged if e.name == "vehicle_mode"]
+    assert mode and f"left OFFBOARD (custom mode {auto_land})" in mode[0].detail, summary
+    # Its own words, queued while we were frozen (the link's receive buffer holds ~3 s).
+    texts = [e.detail for e in logged if e.name == "statustext"]
+    assert any("offboard lost" in t for t in texts), texts
+    landing = next((e for e in logged if e.kind == "state" and e.name == "LANDING"), None)
+    assert landing is not None and landing.t >= next(e.t for e in logged if e.name == "HOVER")
