@@ -575,8 +575,9 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: 
         # missed: a freeze longer than the 1 s Zenoh lease drops the test's link to the
         # controller, and what is published before it reconnects is gone from the bus.
         st = bus.wait_status(
-            lambda s: s.flight_state in ("LANDING", "ESTOP", "DISARMED")
-            and "vehicle_mode" in s.faults,
+            lambda s: (
+                s.flight_state in ("LANDING", "ESTOP", "DISARMED") and "vehicle_mode" in s.faults
+            ),
             8.0,
         )
         assert st is not None, bus.latest_status()
