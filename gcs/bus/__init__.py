@@ -6,6 +6,9 @@ users' own scripts, is described in ``docs/protocol.md``.
 """
 
 from gcs.bus import keys as keys
+from gcs.bus.history import EVENT_HISTORY as EVENT_HISTORY
+from gcs.bus.history import declare_event_publisher as declare_event_publisher
+from gcs.bus.history import declare_event_subscriber as declare_event_subscriber
 from gcs.bus.messages import REQUEST_TYPES as REQUEST_TYPES
 from gcs.bus.messages import SCHEMA as SCHEMA
 from gcs.bus.messages import BadMessage as BadMessage

@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.bus import keys
+from gcs.bus.history import declare_event_publisher
 from gcs.bus.messages import (
     BadRequest,
     CommandRequest,
@@ -333,7 +334,9 @@ class ControllerNode:
         self._publisher = BackgroundPublisher()
         self._pub_telemetry = session.declare_publisher(keys.telemetry(v))
         self._pub_status = session.declare_publisher(keys.status(v))
-        self._pub_events = session.declare_publisher(keys.events(v))
+        # Events are kept and numbered, so a UI that joins late or loses its link (a stall
+        # over the 1 s lease) gets back the ones it missed.
+        self._pub_events = declare_event_publisher(session, keys.events(v))
         self._bus += [self._pub_telemetry, self._pub_status, self._pub_events]
         self._bus.append(session.declare_queryable(keys.cmd_all(v), self._on_query))
         self._bus.append(session.declare_queryable(keys.config(v), self._on_config))

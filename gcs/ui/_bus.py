@@ -21,6 +21,7 @@ import numpy as np
 import zenoh
 
 from gcs.bus import keys
+from gcs.bus.history import declare_event_subscriber
 from gcs.bus.messages import (
     BadMessage,
     Event,
@@ -118,7 +119,7 @@ class BusClient:
         self._entities: list[Any] = [
             session.declare_subscriber(keys.TELEMETRY_ANY, self._on_telemetry),
             session.declare_subscriber(keys.STATUS_ANY, self._on_status),
-            session.declare_subscriber(keys.EVENTS_ANY, self._on_event),
+            declare_event_subscriber(session, keys.EVENTS_ANY, self._on_event),
             session.liveliness().declare_subscriber(keys.ALIVE_ANY, self._on_alive, history=True),
         ]
         self._heartbeat = threading.Thread(

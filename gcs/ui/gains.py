@@ -20,7 +20,15 @@ from typing import Any
 from gcs.core.smc import GAIN_NAMES, SlidingModeGains
 from gcs.ui._bus import BusClient
 
-__all__ = ["GAIN_SYMBOLS", "GainPanel", "default_preset_dir", "format_preset", "parse_preset"]
+__all__ = [
+    "DEFAULT_LIMITS",
+    "GAIN_SYMBOLS",
+    "GainPanel",
+    "default_preset_dir",
+    "format_preset",
+    "parse_preset",
+    "parse_typed_gains",
+]
 
 GAIN_SYMBOLS: dict[str, str] = {
     "lambda_x": "λx",
@@ -82,6 +90,50 @@ def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str,
     return out
 
 
+_GAIN_BY_TYPED: dict[str, str] = {
+    **{name: name for name in GAIN_NAMES},
+    **{symbol: name for name, symbol in GAIN_SYMBOLS.items()},
+    "eps": "epsilon",
+}
+
+
+def parse_typed_gains(text: str, limits: dict[str, tuple[float, float]]) -> dict[str, float]:
+    """Gains typed by a person as ``λx=2.5, σz: 0.3`` (the paper's symbols or the bus
+    names; ``=``, ``:`` or a space between name and value; commas optional).
+
+    Unlike a slider's own number box, which pins a typed value to its range, a value out of
+    range is refused here, with the range.
+
+    Raises:
+        ValueError: One line naming the gain and its allowed range.
+    """
+    tokens = re.sub(r"[=:,;]", " ", text).split()
+    if not tokens:
+        raise ValueError("typed gains: nothing typed; e.g. λx=2.5 σz=0.3")
+    if len(tokens) % 2:
+        raise ValueError(f"typed gains: {tokens[-1]!r} has no value; type NAME=VALUE pairs")
+    out: dict[str, float] = {}
+    for typed, raw in zip(tokens[0::2], tokens[1::2], strict=True):
+        name = _GAIN_BY_TYPED.get(typed)
+        if name is None:
+            allowed = " ".join(GAIN_SYMBOLS.values())
+            raise ValueError(f"typed gains: unknown gain {typed!r}; allowed: {allowed}")
+        label = f"{GAIN_SYMBOLS[name]} ({name})"
+        if name in out:
+            raise ValueError(f"typed gains: {label} is typed twice")
+        lo, hi = limits.get(name, DEFAULT_LIMITS[name])
+        try:
+            value = float(raw)
+        except ValueError:
+            raise ValueError(
+                f"typed gains: {label} must be a number in [{lo:g}, {hi:g}], got {raw!r}"
+            ) from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise ValueError(f"typed gains: {label} must be in [{lo:g}, {hi:g}], got {raw}")
+        out[name] = value
+    return out
+
+
 class GainPanel:
     """The gains folder of the GUI, bound to whichever vehicle is selected.
 
@@ -140,6 +192,13 @@ class GainPanel:
             )
             slider.on_update(self._changed(name))
             self.sliders[name] = slider
+        self.typed = gui.add_text(
+            "Type gains",
+            initial_value="",
+            hint="exact values, refused out of range: e.g. λx=2.5 σz=0.3 (or lambda_x=2.5)",
+        )
+        send_typed = gui.add_button("Send typed")
+        send_typed.on_click(lambda e: self._send_typed(e.client))
         self.apply_button = gui.add_button("Apply staged", disabled=True)
         self.apply_button.on_click(lambda e: self._apply_staged(e.client))
         self.discard_button = gui.add_button("Discard staged", disabled=True)
@@ -274,6 +333,14 @@ class GainPanel:
                 self._show(event.client, "reset: no gains recorded at page open", False)
                 return
         self._stage_or_send(target, event.client)
+
+    def _send_typed(self, client: Any) -> None:
+        try:
+            gains = parse_typed_gains(str(self.typed.value), self.limits())
+        except ValueError as exc:
+            self._show(client, str(exc), False)
+            return
+        self._stage_or_send(gains, client)
 
     def _stage_or_send(self, gains: dict[str, float], client: Any) -> None:
         if self.mode.value == "apply":

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcs.bus.session import default_config, session_scope
 from gcs.logs import read_log
+from gcs.ui._bus import BusClient as UiBusClient
 from gcs.vehicles import _mav
 from tests.e2e.conftest import (
     REPO,
@@ -563,7 +565,11 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: 
     setpoints stop for more than COM_OF_LOSS_T and lands on its own; the controller, when it
     wakes, reports the mode change and follows with a landing."""
     flight_logs = tmp_path / "flight-logs"
-    with _flight(log_dir, "px4", controller=("--log-dir", str(flight_logs))) as (v, _):
+    with (
+        _flight(log_dir, "px4", controller=("--log-dir", str(flight_logs))) as (v, _),
+        session_scope(default_config(connect=[v.proc.endpoint])) as ui_session,
+    ):
+        ui = UiBusClient(ui_session, operator="ui-stall")  # the UI's own bus client
         bus = v.bus
         _hover(bus)
         v.proc.signal(signal.SIGSTOP)
@@ -581,6 +587,17 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: 
             8.0,
         )
         assert st is not None, bus.latest_status()
+
+        # The UI's bus client recovers what its link missed from the controller's event
+        # cache: it ends up with every event the flight log has, in the same order.
+        def ui_caught_up() -> bool:
+            feed = ui.vehicles.get(v.vehicle)
+            return feed is not None and any(e.name == "vehicle_mode" for e in feed.events)
+
+        caught_up = bus.wait_for(ui_caught_up, 5.0)
+        ui_events = [(e.name, e.stamp_ns) for e in ui.vehicles[v.vehicle].events]
+        ui.close()
+        assert caught_up, ui_events
     # The events themselves are read from the flight log, which holds all of them.
     logged = [e for f in sorted(flight_logs.glob("*-flight.mcap")) for e in read_log(f).events()]
     logged.sort(key=lambda e: e.t)
@@ -593,3 +610,7 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: 
     assert any("offboard lost" in t for t in texts), texts
     landing = next((e for e in logged if e.kind == "state" and e.name == "LANDING"), None)
     assert landing is not None and landing.t >= next(e.t for e in logged if e.name == "HOVER")
+    in_log = [(e.name, e.stamp_ns) for e in logged]
+    assert [e for e in ui_events if e in in_log] == [e for e in in_log if e in ui_events]
+    # It joined before the flight began, so it misses none of the flight's events.
+    assert set(in_log) <= set(ui_events), set(in_log) - set(ui_events)

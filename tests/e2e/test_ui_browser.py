@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcs.core.smc import SlidingModeGains
+
 from .ui_harness import (
     UiStack,
     browser,
@@ -334,6 +336,45 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
         b.close()
         stack.station.scene_rate.value = "live"
         stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
+
+
+def test_typed_gains_are_refused_out_of_range_and_applied_in_range(
+    page: Any, stack: UiStack
+) -> None:
+    _tab(page, "Gains")
+    before = stack.probe.latest_status()
+    assert before is not None
+    # A viser text box's <label> names no input: find the input beside it.
+    label = page.locator("label", has_text="Type gains").first
+    typed = label.locator("xpath=ancestor::div[2]").locator("input").first
+    send = page.get_by_role("button", name="Send typed")
+    try:
+        typed.fill("λx=50")
+        send.click()
+        refusal = re.compile(r"λx \(lambda_x\) must be in \[0\.1, 20\], got 50")
+        wait_until(lambda: page.get_by_text(refusal).count() > 0, 5.0, "the refusal")
+        save(page, "09-typed-gain-refused")
+        time.sleep(0.3)  # nothing may reach the controller
+        st = stack.probe.latest_status()
+        assert st is not None and st.gains_rev == before.gains_rev
+        typed.fill("λx=2.75, σz: 0.35")
+        send.click()
+        wait_until(
+            lambda: (
+                (s := stack.probe.latest_status())
+                and s.gains["lambda_x"] == pytest.approx(2.75)
+                and s.gains["sigma_z"] == pytest.approx(0.35)
+            ),
+            5.0,
+            "the typed gains in the controller",
+        )
+        thumb = slider_root(page, "λx").get_by_role("slider")
+        wait_until(lambda: thumb.get_attribute("aria-valuenow") == "2.75", 5.0, "the slider")
+    finally:
+        table = SlidingModeGains()
+        stack.probe.command(
+            "gains", {"gains": {"lambda_x": table.lambda_x, "sigma_z": table.sigma_z}}
+        )
 
 
 def test_an_unreadable_upload_is_refused(page: Any, stack: UiStack, tmp_path: Path) -> None:
