@@ -16,6 +16,7 @@ from typing import Any
 
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._inputs import add_param_input
+from gcs.ui._panel import VehiclePanel, live_status
 
 __all__ = ["ControllerPanel", "DisturbancePanel"]
 
@@ -38,7 +39,7 @@ def _catalog(config: dict[str, Any] | None, key: str = "controllers") -> list[di
     return out
 
 
-class _Chooser:
+class _Chooser(VehiclePanel):
     """A dropdown over a config catalog, each entry's inputs, and the buttons below.
 
     Args:
@@ -61,10 +62,7 @@ class _Chooser:
         vehicle: Callable[[], str | None],
         notify: Callable[[Any, str, bool], None],
     ) -> None:
-        self.gui = gui
-        self.bus = bus
-        self.vehicle = vehicle
-        self.notify = notify
+        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self._seen: str | None = None  # what the vehicle reported last
         self.folder = gui.add_folder(self.title)
         with self.folder:
@@ -195,9 +193,9 @@ class ControllerPanel(_Chooser):
         if live != self._seen and live in self.choice.options:
             self._seen = live
             self.choice.value = live
-        ok = status is not None and feed is not None and feed.alive
-        ok = ok and status is not None and status.flight_state == "DISARMED"
-        self.button.disabled = not ok or (status is not None and status.plant == "replay")
+        alive = live_status(feed)
+        ok = alive is not None and alive.flight_state == "DISARMED" and alive.plant != "replay"
+        self.button.disabled = not ok
 
 
 class DisturbancePanel(_Chooser):
@@ -233,6 +231,7 @@ class DisturbancePanel(_Chooser):
         status = feed.status if feed is not None else None
         on = list(status.plant_options) if status is not None else []
         self._show_live(f"On: <b>{html.escape(', '.join(on) or 'none')}</b>")
-        sim = status is not None and feed is not None and feed.alive and status.plant == "sim"
+        alive = live_status(feed)
+        sim = alive is not None and alive.plant == "sim"
         self.on_button.disabled = not (sim and have)
         self.off_button.disabled = not (sim and on)

@@ -19,6 +19,7 @@ from typing import Any
 
 from gcs.core.smc import GAIN_NAMES, SlidingModeGains
 from gcs.ui._bus import BusClient
+from gcs.ui._panel import VehiclePanel
 
 __all__ = [
     "DEFAULT_LIMITS",
@@ -134,7 +135,7 @@ def parse_typed_gains(text: str, limits: dict[str, tuple[float, float]]) -> dict
     return out
 
 
-class GainPanel:
+class GainPanel(VehiclePanel):
     """The gains folder of the GUI, bound to whichever vehicle is selected.
 
     Args:
@@ -156,10 +157,7 @@ class GainPanel:
         notify: Callable[[Any, str, bool], None],
         preset_dir: Path,
     ) -> None:
-        self.gui = gui
-        self.bus = bus
-        self.vehicle = vehicle
-        self.notify = notify
+        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self.preset_dir = preset_dir
         self.sliders: dict[str, Any] = {}
         self._syncing = False

@@ -11,6 +11,7 @@ from typing import Any
 from gcs.bus.messages import Status
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._commands import allowed
+from gcs.ui._panel import VehiclePanel, live_status
 from gcs.ui._rmse import PAPER_FIGURES_MM, RmseTracker
 
 __all__ = ["CommandBar", "ReplayControls", "RmsePanel", "StatusPanel"]
@@ -78,8 +79,10 @@ class StatusPanel:
         return f"<table style='font-size:0.8em;width:100%' data-testid='status'>{cells}</table>"
 
 
-class CommandBar:
-    """E-STOP (always on), Arm with confirmation, Takeoff, Start, Hold, Land, and the plant."""
+class CommandBar(VehiclePanel):
+    """E-STOP (always on), Arm with confirmation, Takeoff, Start, Hold, Land, and the plant
+    (arguments as :class:`~gcs.ui._panel.VehiclePanel`'s, and ``safety``, the floating
+    panel E-STOP goes in)."""
 
     def __init__(
         self,
@@ -90,10 +93,7 @@ class CommandBar:
         notify: Callable[[Any, str, bool], None],
         safety: Any,
     ) -> None:
-        self.gui = gui
-        self.bus = bus
-        self.vehicle = vehicle
-        self.notify = notify
+        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self.results: list[tuple[str, bool, str]] = []
         # E-STOP lives in its own panel that never scrolls away (see the app's layout).
         with safety:
@@ -179,9 +179,8 @@ class CommandBar:
 
     def update(self, feed: VehicleFeed | None) -> None:
         """Enables what fits the vehicle's state; the plant switch shows only while DISARMED."""
-        state = None
-        if feed is not None and feed.status is not None and feed.alive:
-            state = feed.status.flight_state
+        alive = live_status(feed)
+        state = alive.flight_state if alive is not None else None
         if state == self._state:
             return
         self._state = state
@@ -262,9 +261,10 @@ class RmsePanel:
             self.html.content = text
 
 
-class ReplayControls:
+class ReplayControls(VehiclePanel):
     """Pause, resume, seek and speed of a replayed flight (``gcs replay``); shown only
-    while the selected vehicle is a replay."""
+    while the selected vehicle is a replay (arguments as
+    :class:`~gcs.ui._panel.VehiclePanel`'s)."""
 
     SPEEDS = ("0.25", "0.5", "1", "2", "4", "10")
 
@@ -276,9 +276,7 @@ class ReplayControls:
         vehicle: Callable[[], str | None],
         notify: Callable[[Any, str, bool], None],
     ) -> None:
-        self.bus = bus
-        self.vehicle = vehicle
-        self.notify = notify
+        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self.folder = gui.add_folder("Replay", visible=False)
         with self.folder:
             self.buttons = gui.add_button_group("Playback", ("Pause", "Resume"))
