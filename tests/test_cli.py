@@ -283,6 +283,7 @@ def test_bench_core_quick_json(tmp_path: Path) -> None:
     figures = {
         "controller_step.smc.median_us": data["controller_step"]["smc"]["median_us"],
         "plant_tick.autopilot.median_us": data["plant_tick"]["autopilot"]["median_us"],
+        "plugin_step.guarded.median_us": data["plugin_step"]["guarded"]["median_us"],
         "sim_circle.compiled_loop.median_x_real_time": data["sim_circle"]["compiled_loop"][
             "median_x_real_time"
         ],

@@ -54,6 +54,29 @@ def _controller_figures(calls: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def _plugin_figures(calls: int) -> dict[str, dict[str, float]]:
+    """The ``pd`` example plugin called bare, and through its guard (the checks on what it
+    returns, the time budget, and the hang watch that can stop an endless call)."""
+    from gcs.core.controller import KernelController
+    from gcs.plugins import discover
+
+    try:
+        plugin = discover(entry_points=False).get("controller", "pd")
+    except (KeyError, ValueError):
+        return {}  # an installed copy without the checkout's plugins/ folder
+    bare = plugin.instance()
+    guarded = plugin.controller(fallback=KernelController("smc"))
+    est = np.zeros(12)
+    est[0:3] = (0.51, 0.02, 0.99)
+    ref = np.zeros(12)
+    ref[0:3] = (0.5, 0.0, 1.0)
+    guarded.step(est, ref)
+    return {
+        "bare": _per_call_us(lambda: bare.step(est, ref), calls),
+        "guarded": _per_call_us(lambda: guarded.step(est, ref), calls),
+    }
+
+
 def _plant_figures(calls: int) -> dict[str, dict[str, float]]:
     from gcs.sim.plant import SimPlant
 
@@ -102,6 +125,7 @@ def bench_core(*, quick: bool = False, interpreted: bool = True) -> dict[str, An
     calls = 2000 if quick else 20000
     figures: dict[str, Any] = {
         "controller_step": _controller_figures(calls),
+        "plugin_step": _plugin_figures(calls),
         "plant_tick": _plant_figures(calls),
         "sim_circle": {
             "compiled_loop": _sim_speed("compiled", 3 if quick else 7),
@@ -118,6 +142,9 @@ def format_core(f: dict[str, Any]) -> str:
     lines = ["controller step (Python call into the compiled kernel), µs: median / p99"]
     for name, v in f["controller_step"].items():
         lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (target ≤ 3)")
+    lines.append("pd plugin step (plugins/pd.py, Python), µs: median / p99")
+    for name, v in f["plugin_step"].items():
+        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (tick 8333)")
     lines.append("plant tick (RK4, 10 sub-steps, Python call), µs: median / p99")
     for name, v in f["plant_tick"].items():
         lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}")

@@ -1,10 +1,12 @@
 """Isolation of plugin code in the loop: a plugin that raises, returns non-finite values or
 takes too long per tick is stopped and reported, and a built-in takes over.
 
-Python cannot pre-empt a call, so "too long" is measured after each call returns: a plugin
-over its budget for ``strikes`` ticks in a row is stopped (one slow tick can be the host's
-scheduler, not the plugin). A call that never returns is beyond any in-process guard; the
-controller's own watchdogs (the autopilot's stream timeout) are the answer to that.
+"Too long" is two things:
+
+- a call over its budget for ``strikes`` ticks in a row (measured after it returns; one
+  slow tick can be the host's scheduler, not the plugin);
+- a call that has not returned after :data:`~gcs.plugins._hang.HANG_LIMIT_S` (an endless
+  loop): :class:`~gcs.plugins._hang.HangWatch` stops it from outside.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy.typing as npt
 
 from gcs.core.controller import Controller
 from gcs.core.layout import CMD_SIZE, DIAG_SIZE, REF_SIZE, STATE_SIZE
+from gcs.plugins._hang import HangWatch, PluginStuck
 
 __all__ = ["GuardedController", "GuardedPlantOption", "GuardedTrajectory", "PluginFault"]
 
@@ -74,6 +77,7 @@ class GuardedController:
         budget_s: Time a step may take, s (default: a quarter of a 120 Hz tick).
         strikes: Consecutive over-budget steps that stop the plugin.
         clock: Monotonic clock in s (tests inject one).
+        hang: Stops a call that never returns (one of its own by default).
     """
 
     def __init__(
@@ -85,9 +89,11 @@ class GuardedController:
         budget_s: float = 0.25 / 120.0,
         strikes: int = STRIKES,
         clock: Callable[[], float] = time.perf_counter,
+        hang: HangWatch | None = None,
     ) -> None:
         self.plugin = name
         self.law = law
+        self.hang = hang if hang is not None else HangWatch()
         self.fallback = fallback
         self.budget_s = budget_s
         self.strikes = strikes
@@ -110,7 +116,9 @@ class GuardedController:
             try:
                 reset = getattr(self.law, "reset", None)
                 if reset is not None:
-                    reset()
+                    self.hang.call(reset)
+            except PluginStuck as exc:
+                self._stop(f"reset {exc}")
             except Exception as exc:
                 self._stop(f"reset {_describe(exc)}")
 
@@ -123,9 +131,10 @@ class GuardedController:
         if self.fault is None:
             start = self.clock()
             try:
-                cmd, diag = as_command(
-                    self.plugin, self.law.step(estimate.copy(), reference.copy())
-                )
+                out = self.hang.call(self.law.step, estimate.copy(), reference.copy())
+                cmd, diag = as_command(self.plugin, out)
+            except PluginStuck as exc:
+                self._stop(f"step {exc}")
             except PluginFault as exc:
                 self._stop(str(exc).split(": ", 1)[1])
             except Exception as exc:  # anything the plugin raises stops the plugin, not us
@@ -157,14 +166,19 @@ class GuardedTrajectory:
     rest, and ``fault`` says why.
     """
 
-    def __init__(self, name: str, inner: Any) -> None:
+    def __init__(self, name: str, inner: Any, *, hang: HangWatch | None = None) -> None:
         self.plugin = name
         self.inner = inner
         self.fault: str | None = None
+        self.hang = hang if hang is not None else HangWatch()
         try:
             duration = float(inner.duration)
-            probe = np.asarray(inner.sample(np.array([0.0, duration])), dtype=np.float64)
-            state0 = np.asarray(inner.initial_state(), dtype=np.float64).reshape(-1)
+            probe = np.asarray(
+                self.hang.call(inner.sample, np.array([0.0, duration])), dtype=np.float64
+            )
+            state0 = np.asarray(self.hang.call(inner.initial_state), dtype=np.float64).reshape(-1)
+        except PluginStuck as exc:
+            raise PluginFault(f"trajectory {name}: {exc}") from None
         except Exception as exc:
             raise PluginFault(f"trajectory {name}: {_describe(exc)}") from None
         if not (math.isfinite(duration) and duration > 0.0):
@@ -202,7 +216,9 @@ class GuardedTrajectory:
         times = np.asarray(t, dtype=np.float64).reshape(-1)
         if self.fault is None:
             try:
-                rows = np.asarray(self.inner.sample(times), dtype=np.float64)
+                rows = np.asarray(self.hang.call(self.inner.sample, times), dtype=np.float64)
+            except PluginStuck as exc:
+                self.fault = f"trajectory plugin {self.plugin}: sample {exc}"
             except Exception as exc:
                 self.fault = f"trajectory plugin {self.plugin}: sample {_describe(exc)}"
             else:
@@ -221,11 +237,13 @@ class GuardedPlantOption:
         name: The plugin's name.
         option: The plugin's instance: ``force(t, state, command) -> (fx, fy, fz)`` in N,
             world frame, and optionally ``reset()``.
+        hang: Stops a call that never returns (one of its own by default).
     """
 
-    def __init__(self, name: str, option: Any) -> None:
+    def __init__(self, name: str, option: Any, *, hang: HangWatch | None = None) -> None:
         self.plugin = name
         self.option = option
+        self.hang = hang if hang is not None else HangWatch()
         self.fault: str | None = None
         self._zero = np.zeros(3)
 
@@ -234,7 +252,9 @@ class GuardedPlantOption:
         reset = getattr(self.option, "reset", None)
         if reset is not None and self.fault is None:
             try:
-                reset()
+                self.hang.call(reset)
+            except PluginStuck as exc:
+                self.fault = f"plant plugin {self.plugin}: reset {exc}"
             except Exception as exc:
                 self.fault = f"plant plugin {self.plugin}: reset {_describe(exc)}"
 
@@ -243,7 +263,11 @@ class GuardedPlantOption:
         if self.fault is not None:
             return self._zero
         try:
-            f = np.asarray(self.option.force(t, state.copy(), command.copy()), dtype=np.float64)
+            out = self.hang.call(self.option.force, t, state.copy(), command.copy())
+            f = np.asarray(out, dtype=np.float64)
+        except PluginStuck as exc:
+            self.fault = f"plant plugin {self.plugin}: force {exc}"
+            return self._zero
         except Exception as exc:
             self.fault = f"plant plugin {self.plugin}: force {_describe(exc)}"
             return self._zero

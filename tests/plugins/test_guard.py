@@ -17,6 +17,7 @@ from gcs.controller.node import ControllerNode, NodeConfig
 from gcs.core.controller import KernelController
 from gcs.core.trajectories import Hover
 from gcs.plugins import GuardedController, GuardedPlantOption, GuardedTrajectory, discover
+from gcs.plugins._guard import PluginFault
 from gcs.plugins._node import PluginWatch
 from gcs.sim.runner import Scenario, simulate
 
@@ -34,6 +35,9 @@ class Flaky:
                 raise ZeroDivisionError("student bug")
             if self.how == "nan":
                 return np.array([np.nan, 0.0, 0.0, 4.9, 0.0])
+            if self.how == "endless":
+                while True:  # a student's loop that never ends
+                    self.k += 1
         return np.array([0.0, 0.0, 0.0, 4.9, 0.0])
 
 
@@ -44,7 +48,12 @@ def _state() -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize(
-    ("how", "words"), [("raise", "raised ZeroDivisionError: student bug"), ("nan", "non-finite")]
+    ("how", "words"),
+    [
+        ("raise", "raised ZeroDivisionError: student bug"),
+        ("nan", "non-finite"),
+        ("endless", "step did not return within 100 ms and was stopped"),
+    ],
 )
 def test_a_raising_or_non_finite_plugin_is_stopped_and_the_fallback_flies(
     how: str, words: str
@@ -91,6 +100,39 @@ def test_a_faulty_trajectory_holds_its_last_good_point() -> None:
     rows = traj.sample(np.array([3.0]))
     assert traj.fault is not None and "off the end" in traj.fault
     np.testing.assert_allclose(rows[0, 0:3], ok[0, 0:3])
+
+
+def test_endless_trajectory_and_plant_calls_are_stopped_from_outside() -> None:
+    from gcs.plugins._hang import HangWatch
+
+    class Endless(Hover):
+        def sample(self, t):  # type: ignore[no-untyped-def]
+            times = np.asarray(t, dtype=float).reshape(-1)
+            while np.any(times > 2.0):  # never changes: a student's bug
+                pass
+            return super().sample(times)
+
+    quick = HangWatch(limit_s=0.05)
+    traj = GuardedTrajectory("endless", Endless(position=(1.0, 0.0, 1.0), duration=1.0), hang=quick)
+    rows = traj.sample(np.array([3.0]))
+    assert (
+        traj.fault
+        == "trajectory plugin endless: sample did not return within 50 ms and was stopped"
+    )
+    np.testing.assert_allclose(rows[0, 0:3], (1.0, 0.0, 1.0))
+    with pytest.raises(PluginFault, match="trajectory late: did not return within 50 ms"):
+        GuardedTrajectory("late", Endless(position=(1.0, 0.0, 1.0), duration=3.0), hang=quick)
+
+    class Stuck:
+        def force(self, t: float, state: np.ndarray, command: np.ndarray) -> list[float]:
+            while t >= 0.0:
+                pass
+            return [0.0, 0.0, 0.0]
+
+    option = GuardedPlantOption("stuck", Stuck(), hang=quick)
+    f = option.force(0.0, np.zeros(12), np.zeros(5))
+    assert option.fault is not None and "force did not return within 50 ms" in option.fault
+    assert f.tolist() == [0.0, 0.0, 0.0]
 
 
 def test_a_faulty_plant_option_is_switched_off() -> None:
@@ -140,10 +182,12 @@ def _wait_for(n: ControllerNode, seconds: float) -> None:
     raise AssertionError("the loop did not advance")
 
 
+@pytest.mark.parametrize("how", ["nan", "endless"])
 def test_in_the_node_a_faulty_controller_plugin_sends_the_vehicle_to_hold(
-    flaky_node: tuple[ControllerNode, GuardedController],
+    flaky_node: tuple[ControllerNode, GuardedController], how: str
 ) -> None:
     n, guard = flaky_node
+    guard.law.how = how
     assert n.status().controller == "flaky"
     assert _cmd(n, "arm") and _cmd(n, "takeoff", height=1.0)
     # Fail 0.5 s into the 3.75 s climb, counted in the plugin's own ticks: the sim clock
