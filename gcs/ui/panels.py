@@ -248,10 +248,13 @@ class RmsePanel:
                 + "".join(f"<td>{paper.get(a, '')}</td>" for a in ("x", "y", "z"))
                 + "<td></td><td></td></tr>"
             )
+        # Inset like the buttons: viser's HTML box spans the panel's whole width, and a
+        # full-width table ran its last column past the edge.
         return (
+            "<div style='padding:0 0.75em'>"
             "<table style='font-size:0.8em;width:100%;text-align:right' data-testid='rmse'>"
             f"{head}{body}</table><div style='font-size:0.7em;color:#666'>estimate vs reference, "
-            "from telemetry; since start counts from Start</div>"
+            "from telemetry; since start counts from Start</div></div>"
         )
 
     def update(self) -> None:

@@ -298,6 +298,12 @@ def _check_rmse_panel(page: Any, stack: UiStack) -> None:
         [(t.state.rpy[2] - t.ref.yaw + math.pi) % (2 * math.pi) - math.pi for t in last]
     )
     assert shown[3] == pytest.approx(math.sqrt(float(np.mean(yaw**2))), rel=0.01, abs=0.011)
+    # The whole table, sample counts included, fits inside the panel.
+    table = page.get_by_test_id("rmse").bounding_box()
+    button = page.get_by_role("button", name="Reset RMSE").bounding_box()
+    assert table is not None and button is not None
+    assert table["x"] + table["width"] <= button["x"] + button["width"] + 1.0, (table, button)
+    save(page, "06b-rmse")
 
 
 def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiStack) -> None:
