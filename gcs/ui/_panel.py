@@ -33,6 +33,10 @@ class VehiclePanel:
         self.bus = bus
         self.vehicle = vehicle
         self.notify = notify
+        self._add_widgets(gui)
+
+    def _add_widgets(self, gui: Any) -> None:
+        """Adds the panel's widgets (a subclass's; called once, by the constructor)."""
 
 
 def live_status(feed: VehicleFeed | None) -> Status | None:

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import html
 import json
-from collections.abc import Callable
 from typing import Any
 
-from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui._bus import VehicleFeed
 from gcs.ui._inputs import add_param_input
 from gcs.ui._panel import VehiclePanel, live_status
 
@@ -54,15 +53,7 @@ class _Chooser(VehiclePanel):
     title = ""  # the folder's title
     hint = ""  # the dropdown's hint
 
-    def __init__(
-        self,
-        gui: Any,
-        bus: BusClient,
-        *,
-        vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
+    def _add_widgets(self, gui: Any) -> None:
         self._seen: str | None = None  # what the vehicle reported last
         self.folder = gui.add_folder(self.title)
         with self.folder:

@@ -271,15 +271,7 @@ class ReplayControls(VehiclePanel):
 
     SPEEDS = ("0.25", "0.5", "1", "2", "4", "10")
 
-    def __init__(
-        self,
-        gui: Any,
-        bus: BusClient,
-        *,
-        vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        super().__init__(gui, bus, vehicle=vehicle, notify=notify)
+    def _add_widgets(self, gui: Any) -> None:
         self.folder = gui.add_folder("Replay", visible=False)
         with self.folder:
             self.buttons = gui.add_button_group("Playback", ("Pause", "Resume"))
