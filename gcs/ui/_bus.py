@@ -8,6 +8,7 @@ a query blocks only the thread that asked (a viser callback worker), never the b
 
 from __future__ import annotations
 
+import bisect
 import collections
 import json
 import logging
@@ -72,6 +73,20 @@ class VehicleFeed:
         self.events_seen = 0
         self.bad_messages = 0
         self._row = np.zeros(len(COLUMNS))
+
+    def add_event(self, event: Event) -> None:
+        """Keeps ``events`` oldest first: one recovered after a dropped link (docs/
+        protocol.md, "Events a subscriber missed") arrives after newer ones and goes where
+        it happened."""
+        events = self.events
+        if not events or event.stamp_ns >= events[-1].stamp_ns:
+            events.append(event)
+        else:
+            if len(events) == events.maxlen:
+                events.popleft()
+            i = bisect.bisect_right([e.stamp_ns for e in events], event.stamp_ns)
+            events.insert(i, event)
+        self.events_seen += 1
 
     def add_telemetry(self, tel: Telemetry) -> None:
         r = self._row
@@ -191,11 +206,11 @@ class BusClient:
         if feed is None:
             return
         try:
-            feed.events.append(decode_event(sample.payload.to_bytes()))
+            event = decode_event(sample.payload.to_bytes())
         except BadMessage:
             feed.bad_messages += 1
             return
-        feed.events_seen += 1
+        feed.add_event(event)
         self.on_change()
 
     def _heartbeats(self) -> None:

@@ -395,8 +395,7 @@ class GroundStation:
 
     def _show_events(self, feed: VehicleFeed) -> None:
         lines = []
-        # Sorted: events recovered after a dropped link arrive after newer ones.
-        for ev in sorted(feed.events, key=lambda e: e.stamp_ns)[-8:][::-1]:
+        for ev in list(feed.events)[-8:][::-1]:
             mark = "✔" if ev.ok else "✖"
             detail = f": {ev.detail}" if ev.detail and ev.detail != "accepted" else ""
             lines.append(f"{mark} t={ev.t:.1f} s {ev.kind} **{ev.name}**{detail}")

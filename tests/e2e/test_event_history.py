@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+from gcs.bus import keys
 from gcs.bus.history import EVENT_HISTORY
-from gcs.bus.session import default_config, session_scope
+from gcs.bus.messages import Event, encode
+from gcs.bus.session import default_config, free_tcp_port, session_scope
 from gcs.ui._bus import BusClient as UiBusClient
 
 from .conftest import BusClient, ControllerProcess
@@ -58,3 +61,36 @@ def test_a_ui_that_joins_late_gets_the_events_it_missed(tmp_path: Path) -> None:
         if bus is not None:
             bus.close()
         proc.stop()
+
+
+def test_an_event_that_arrives_late_is_kept_where_it_happened() -> None:
+    """Recovered events come after newer ones; the UI's feed stays oldest first."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with (
+        session_scope(default_config(listen=[endpoint])) as controller,
+        session_scope(default_config(connect=[endpoint])) as session,
+    ):
+        ui = UiBusClient(session, operator="ui-order")
+        try:
+            stamps = [5, 1, 3, 4, 2]  # as a recovery might deliver them, around live ones
+            for attempt in range(50):  # the two sessions find each other first
+                controller.put(keys.events("ord1"), encode(_event(100 + attempt)))
+                time.sleep(0.05)
+                if "ord1" in ui.vehicles and ui.vehicles["ord1"].events_seen:
+                    break
+            feed = ui.vehicles["ord1"]
+            seen = feed.events_seen
+            for stamp in stamps:
+                controller.put(keys.events("ord1"), encode(_event(1000 + stamp)))
+            deadline = time.monotonic() + 5.0
+            while feed.events_seen < seen + len(stamps) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            got = [e.stamp_ns for e in feed.events]
+        finally:
+            ui.close()
+    assert got[-5:] == [1001, 1002, 1003, 1004, 1005]
+    assert got == sorted(got)
+
+
+def _event(stamp_ns: int) -> Event:
+    return Event(vehicle="ord1", stamp_ns=stamp_ns, t=0.0, kind="info", name="probe")
