@@ -64,6 +64,16 @@ def format_preset(gains: dict[str, float]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _in_range(
+    who: str, label: str, name: str, value: float, limits: dict[str, tuple[float, float]]
+) -> float:
+    """``value`` if finite and within ``name``'s limits, else one line saying the range."""
+    lo, hi = limits.get(name, DEFAULT_LIMITS[name])
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{who}: {label} must be in [{lo:g}, {hi:g}], got {value:g}")
+    return value
+
+
 def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str, float]:
     """Gains from a preset file's text.
 
@@ -81,13 +91,10 @@ def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str,
     for name, value in table.items():
         if name not in GAIN_SYMBOLS:
             raise ValueError(f"preset: unknown gain {name!r}; allowed: {', '.join(GAIN_NAMES)}")
-        lo, hi = limits.get(name, DEFAULT_LIMITS[name])
         if isinstance(value, bool) or not isinstance(value, int | float):
+            lo, hi = limits.get(name, DEFAULT_LIMITS[name])
             raise ValueError(f"preset: {name} must be a number in [{lo:g}, {hi:g}]")
-        v = float(value)
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"preset: {name} must be in [{lo:g}, {hi:g}], got {v:g}")
-        out[name] = v
+        out[name] = _in_range("preset", name, name, float(value), limits)
     return out
 
 
@@ -122,16 +129,14 @@ def parse_typed_gains(text: str, limits: dict[str, tuple[float, float]]) -> dict
         label = f"{GAIN_SYMBOLS[name]} ({name})"
         if name in out:
             raise ValueError(f"typed gains: {label} is typed twice")
-        lo, hi = limits.get(name, DEFAULT_LIMITS[name])
         try:
             value = float(raw)
         except ValueError:
+            lo, hi = limits.get(name, DEFAULT_LIMITS[name])
             raise ValueError(
                 f"typed gains: {label} must be a number in [{lo:g}, {hi:g}], got {raw!r}"
             ) from None
-        if not (math.isfinite(value) and lo <= value <= hi):
-            raise ValueError(f"typed gains: {label} must be in [{lo:g}, {hi:g}], got {raw}")
-        out[name] = value
+        out[name] = _in_range("typed gains", label, name, value, limits)
     return out
 
 
