@@ -126,7 +126,7 @@ def _add_mavlink_arguments(p: Parser) -> None:
         "--attitude-sign",
         choices=("normal", "mirrored"),
         default="normal",
-        help="roll/pitch command frame of the autopilot (mirrored: design.md erratum 2)",
+        help="roll/pitch command frame of the autopilot (mirrored: docs/paper.md erratum 2)",
     )
     p.add_argument("--sysid", type=whole(1, 255), default=255, help="our MAVLink system id")
     p.add_argument("--compid", type=whole(0, 255), default=190, help="our component id")

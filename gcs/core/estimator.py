@@ -36,7 +36,7 @@ ESTIMATOR_SIZE = 13
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class MocapNoise:
-    """The simulated motion-capture system (not in the paper; design.md defaults).
+    """The simulated motion-capture system (not in the paper; defaults in docs/paper.md).
 
     Attributes:
         position_mm: Standard deviation of position noise, mm.

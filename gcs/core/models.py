@@ -105,7 +105,7 @@ def rotation_matrix(phi: float, theta: float, psi: float) -> FloatArray:
     """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ), eq 3 with its (2,2) entry corrected.
 
     Eq 3 prints the (2,2) entry as ``SψSθSφ − CφCψ``; the product of the three
-    rotations gives ``SψSθSφ + CφCψ`` (design.md, erratum 1).
+    rotations gives ``SψSθSφ + CφCψ`` (docs/paper.md, erratum 1).
     """
     cph, sph = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)

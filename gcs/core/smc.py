@@ -125,7 +125,7 @@ XyDrag = Literal["off", "per_mass", "printed"]
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SmcOptions:
-    """Choices the paper leaves open or prints ambiguously (design.md, errata 3, 4, 6).
+    """Choices the paper leaves open or prints ambiguously (docs/paper.md, errata 3, 4, 6).
 
     Attributes:
         xy_drag: Drag compensation in eqs 17–18: ``per_mass`` adds Kft·ẋ/m (the

@@ -1,7 +1,7 @@
 """Live plots (viser's uPlot), timed by the telemetry's own timestamps.
 
 The time axis is "seconds before the newest sample", pinned to [-window, 0]: an
-auto-ranged time axis can freeze uPlot's window (design.md), and a pinned one keeps the
+auto-ranged time axis can freeze uPlot's window (docs/architecture.md), and a pinned one keeps the
 newest sample at the right edge however late a frame is drawn.
 """
 

@@ -119,7 +119,7 @@ def euler_rates_from_body(phi: float, theta: float, p: float, q: float, r: float
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class AttitudeSigns:
-    """Per-vehicle signs of the roll and pitch commands (design.md, erratum 2).
+    """Per-vehicle signs of the roll and pitch commands (docs/paper.md, erratum 2).
 
     The controller works in the physical frame (a positive φd rolls toward −y). An
     autopilot whose command frame is mirrored gets the sign flipped here, at its boundary,

@@ -32,7 +32,7 @@ DIALECT = "ardupilotmega"  # a superset of common: ODOMETRY, ATT_POS_MOCAP, STAT
 
 # SET_ATTITUDE_TARGET type mask: bits 0-2 ignore the body roll, pitch and yaw rates. 7 sends
 # a quaternion and thrust only; ArduPilot rejects a quaternion mixed with a yaw rate (mask 3)
-# and resets GUIDED (design.md, measured on its SITL).
+# and resets GUIDED (docs/architecture.md, measured on its SITL).
 ATTITUDE_TYPE_MASK = 7
 
 # MAVLink enum values used here (from the common dialect), so the pure parts need no import.

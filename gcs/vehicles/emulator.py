@@ -72,7 +72,7 @@ class EmulatorConfig:
         hover_throttle: Normalised thrust that holds m·g (the vehicle's truth, which the
             controller's ``--hover-throttle`` should match).
         mirrored: Emulate an autopilot whose roll and pitch command frame is mirrored
-            (design.md, erratum 2).
+            (docs/paper.md, erratum 2).
         noise_mm: Position noise σ of the pose stream, mm.
         noise_mrad: Angle noise σ of the pose stream, mrad.
         seed: Seed of the noise.

@@ -68,7 +68,7 @@ def test_heading_north_is_yaw_0_and_west_is_minus_90() -> None:
 
 
 def test_positive_phi_is_right_wing_down_positive_roll() -> None:
-    # +φ accelerates toward −y (design.md); FLU's −y is FRD's right: roll right, positive.
+    # +φ accelerates toward −y (docs/paper.md, conventions): FLU −y is FRD right, roll right.
     roll, pitch, _ = _target(0.1, 0.0, 0.0)
     assert roll == pytest.approx(0.1) and pitch == pytest.approx(0.0, abs=1e-12)
 
