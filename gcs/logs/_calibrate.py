@@ -18,8 +18,7 @@ import numpy as np
 
 from gcs.core.params import VehicleParams
 from gcs.logs._reader import FlightLog, LogError
-from gcs.vehicles._frames import ThrustMap
-from gcs.vehicles.calibration import estimate_hover_throttle
+from gcs.vehicles.calibration import ThrustMap, estimate_hover_throttle
 
 __all__ = ["HoverFit", "calibrate_hover", "format_hover_fit"]
 

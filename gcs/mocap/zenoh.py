@@ -8,8 +8,8 @@ from typing import Any
 
 from gcs.bus import keys
 from gcs.bus.messages import decode_pose
+from gcs.core.frames import quat_to_euler
 from gcs.mocap.gating import PoseSlot
-from gcs.vehicles._frames import quat_to_euler
 
 __all__ = ["ZenohPoseSource"]
 

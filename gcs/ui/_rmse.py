@@ -13,6 +13,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core.angles import wrap_angle
+
 __all__ = ["AXES", "PAPER_FIGURES_MM", "RmseRow", "RmseTracker"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -69,7 +71,7 @@ def error_units(
     """The error vector in display units: mm for x, y, z and degrees for ψ (wrapped)."""
     e = np.empty(4)
     e[0:3] = (np.asarray(state_pos) - np.asarray(ref_pos)) * 1e3
-    d = (psi - psi_ref + math.pi) % (2.0 * math.pi) - math.pi
+    d = wrap_angle(psi - psi_ref)
     e[3] = math.degrees(d)
     return e
 

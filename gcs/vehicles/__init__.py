@@ -11,9 +11,10 @@ per tick:
 * ``events()``: what the link has to report (acks, status texts, faults), as events.
 
 Modules: :mod:`~gcs.vehicles.mavlink` (the link: heartbeat, parameters, arming and mode,
-the SET_ATTITUDE_TARGET stream, the receiver), :mod:`~gcs.vehicles._frames` (pure
-ENU↔NED/FRD, quaternion and thrust math), :mod:`~gcs.vehicles.failsafe` (the controller's
-failsafe states), :mod:`~gcs.vehicles.calibration` (hover throttle from a hover),
+the SET_ATTITUDE_TARGET stream, the receiver), :mod:`~gcs.vehicles._frames` (the thrust
+map and the attitude target; the ENU↔NED/FRD math itself is :mod:`gcs.core.frames`),
+:mod:`~gcs.vehicles.failsafe` (the controller's failsafe states),
+:mod:`~gcs.vehicles.calibration` (hover throttle from a hover),
 :mod:`~gcs.vehicles.emulator` and :mod:`~gcs.vehicles.cli` (``gcs vehicle-emulator``).
 pymavlink is imported only by the link and the emulator (:mod:`~gcs.vehicles._mav`).
 """

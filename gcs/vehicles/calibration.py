@@ -14,7 +14,9 @@ import dataclasses
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["HoverCalibration", "estimate_hover_throttle"]
+from gcs.vehicles._frames import ThrustMap
+
+__all__ = ["HoverCalibration", "ThrustMap", "estimate_hover_throttle"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -52,7 +54,7 @@ def estimate_hover_throttle(
         phi: Roll at each sample, rad.
         theta: Pitch at each sample, rad.
         gravity: g, m/s^2.
-        exponent: The thrust curve's exponent (:class:`~gcs.vehicles._frames.ThrustMap`).
+        exponent: The thrust curve's exponent (:class:`ThrustMap`).
 
     Raises:
         ValueError: Fewer than 10 usable samples.

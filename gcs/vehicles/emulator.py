@@ -29,18 +29,18 @@ from typing import Any
 
 import numpy as np
 
-from gcs.core.layout import CMD_SIZE, PHI, PSI, STATE_SIZE, THETA, VX, VY, VZ, X, Y, Z
-from gcs.vehicles import _mav
-from gcs.vehicles._frames import (
-    ThrustMap,
+from gcs.core.frames import (
     body_rates_flu,
     enu_to_ned,
     euler_enu_to_ned,
     euler_ned_to_enu,
     euler_to_quat,
     quat_to_euler,
-    wrap,
+    wrap_angle,
 )
+from gcs.core.layout import CMD_SIZE, PHI, PSI, STATE_SIZE, THETA, VX, VY, VZ, X, Y, Z
+from gcs.vehicles import _mav
+from gcs.vehicles._frames import ThrustMap
 
 __all__ = ["EmulatorConfig", "VehicleEmulator"]
 
@@ -373,7 +373,7 @@ class VehicleEmulator:
             sign = -1.0 if self.config.mirrored else 1.0
             cmd[0] = sign * phi_d
             cmd[1] = sign * theta_d
-            cmd[2] = YAW_KP * wrap(psi_d - s[PSI])
+            cmd[2] = YAW_KP * wrap_angle(psi_d - s[PSI])
             if self.px4 or int(self._param("GUID_OPTIONS")) & 8:
                 cmd[3] = self.thrust.to_newtons(throttle)
             else:  # ArduPilot without GUID_OPTIONS bit 3: thrust is a climb-rate demand

@@ -12,7 +12,7 @@ exists, then HEARTBEAT at 1 Hz, parameter checks and the arming sequence.
 What goes on the wire is what the paper's autopilot takes: desired roll and pitch, a yaw
 setpoint (the controller's yaw-rate command integrated) and thrust, as a quaternion with
 all three body rates ignored (type mask 7) and a normalised thrust (:class:`ThrustMap`).
-Frames are converted here only (:mod:`gcs.vehicles._frames`).
+Frames are converted here only (:mod:`gcs.core.frames`, :mod:`gcs.vehicles._frames`).
 """
 
 from __future__ import annotations
@@ -29,20 +29,18 @@ import time
 from typing import Any, Literal
 
 from gcs.core._validate import check_range
-from gcs.mocap.gating import PoseSlot
-from gcs.vehicles import _mav
-from gcs.vehicles._frames import (
-    AttitudeSigns,
-    ThrustMap,
-    attitude_target,
+from gcs.core.frames import (
     enu_to_ned,
     euler_enu_to_ned,
     euler_ned_to_enu,
     euler_to_quat,
     ned_to_enu,
     quat_to_euler,
-    wrap,
+    wrap_angle,
 )
+from gcs.mocap.gating import PoseSlot
+from gcs.vehicles import _mav
+from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
 
 __all__ = ["LinkEvent", "MavlinkConfig", "MavlinkLink"]
 
@@ -494,7 +492,7 @@ class MavlinkLink:
         if motors_on:
             rate = command[2]
             if math.isfinite(rate):
-                self.yaw_sp = wrap(self.yaw_sp + rate * dt)
+                self.yaw_sp = wrap_angle(self.yaw_sp + rate * dt)
             q, thrust, fixed = attitude_target(
                 command[0],
                 command[1],

@@ -157,7 +157,7 @@ def _arm(bus: BusClient, timeout: float = 15.0) -> None:
 
 
 def _frames_euler(q: Any) -> tuple[float, float, float]:
-    from gcs.vehicles._frames import quat_to_euler
+    from gcs.core.frames import quat_to_euler
 
     return quat_to_euler(*q)
 

@@ -7,8 +7,7 @@ import pytest
 
 from gcs.core.layout import CMD_SIZE
 from gcs.sim.plant import SimPlant
-from gcs.vehicles._frames import ThrustMap
-from gcs.vehicles.calibration import estimate_hover_throttle
+from gcs.vehicles.calibration import ThrustMap, estimate_hover_throttle
 
 
 def test_recovers_the_true_hover_throttle_from_a_hover_flown_with_a_wrong_guess() -> None:

@@ -11,8 +11,8 @@ from typing import Any
 
 import pytest
 
+from gcs.core.frames import euler_to_quat
 from gcs.vehicles import _mav
-from gcs.vehicles._frames import euler_to_quat
 from gcs.vehicles.emulator import PX4_AUTO_LAND, EmulatorConfig, VehicleEmulator
 
 

@@ -9,11 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.core.models import rotation_matrix
-from gcs.vehicles._frames import (
-    AttitudeSigns,
-    ThrustMap,
-    attitude_target,
+from gcs.core.frames import (
     body_rates_flu,
     enu_to_ned,
     euler_enu_to_ned,
@@ -22,7 +18,10 @@ from gcs.vehicles._frames import (
     euler_to_quat,
     ned_to_enu,
     quat_to_euler,
+    wrap_angle,
 )
+from gcs.core.models import rotation_matrix
+from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
 
 T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # ENU -> NED
 D = np.diag([1.0, -1.0, -1.0])  # FLU -> FRD
@@ -179,3 +178,11 @@ def test_thrust_map_hover_clamps_and_inverts() -> None:
 def test_thrust_map_refuses_bad_calibration(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         ThrustMap(**kwargs)
+
+
+@given(st.floats(-1e6, 1e6))
+def test_wrap_angle_lands_in_the_half_open_circle_and_keeps_the_direction(a: float) -> None:
+    w = wrap_angle(a)
+    assert -math.pi <= w < math.pi
+    assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-9)
+    assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-9)
