@@ -1,6 +1,6 @@
 """The layers of the package, held by a test: who may import whom, and what the core drags in.
 
-The table is the architecture: the pure core at the bottom, the sim
+The table is the architecture (docs/architecture.md): the pure core at the bottom, the sim
 and the bus above it, the adapters (mocap, vehicles, logs), the controller, then the faces
 (ui, bench, cli). An import that is not in the table fails here, with the file that made it.
 """
