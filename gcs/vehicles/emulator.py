@@ -415,6 +415,11 @@ class VehicleEmulator:
             self.mav.named_value_int_send(boot, b"mocap_rx", self.mocap_rx)
             self.mav.named_value_int_send(boot, b"bad_rx", self.bad_rx)
 
+    def _landed_state(self) -> int:
+        if not self.armed:
+            return 1  # MAV_LANDED_STATE_ON_GROUND
+        return 2 if self.plant.state[Z] > 0.05 else 1
+
     def _heartbeat(self) -> None:
         base = _mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
@@ -425,6 +430,7 @@ class VehicleEmulator:
         self.mav.heartbeat_send(
             _mav.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, base, self.mode, status
         )
+        self.mav.extended_sys_state_send(0, self._landed_state())
 
     def _send_pose(self) -> None:
         s = self.plant.state.copy()

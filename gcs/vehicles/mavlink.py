@@ -42,7 +42,7 @@ from gcs.mocap.gating import PoseSlot
 from gcs.vehicles import _mav
 from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
 
-__all__ = ["LinkEvent", "MavlinkConfig", "MavlinkLink"]
+__all__ = ["LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
 
 _log = logging.getLogger(__name__)
 ForwardMocap = Literal["none", "att_pos_mocap", "vision"]
@@ -59,6 +59,7 @@ EXPECTED = frozenset(
         "PARAM_VALUE",
         "NAMED_VALUE_INT",
         "SYS_STATUS",
+        "EXTENDED_SYS_STATE",
         "ATTITUDE_TARGET",
         "TIMESYNC",
     }
@@ -153,6 +154,30 @@ class _VehicleView:
     roll_pitch_yaw: tuple[float, float, float] | None = None
     named: dict[str, int] = dataclasses.field(default_factory=dict)
     odometry_seen: bool = False
+    landed_state: int | None = None
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class VehicleState:
+    """What the vehicle itself last said about its state (one consistent snapshot).
+
+    Attributes:
+        heartbeat_age_s: Seconds since its last HEARTBEAT, or None before the first.
+        armed: The HEARTBEAT's armed flag (MAV_MODE_FLAG_SAFETY_ARMED); None before the first.
+        custom_mode: The HEARTBEAT's custom mode (ArduPilot: mode number, 20 is
+            GUIDED_NOGPS; PX4: main mode in bits 16-23); None before the first.
+        in_attitude_mode: Whether that is the mode that takes attitude targets.
+        system_status: The HEARTBEAT's MAV_STATE (3 standby, 4 active, 5 critical).
+        landed_state: EXTENDED_SYS_STATE's MAV_LANDED_STATE (1 on ground, 2 in air,
+            3 taking off, 4 landing), or None when the vehicle has not sent one.
+    """
+
+    heartbeat_age_s: float | None
+    armed: bool | None
+    custom_mode: int | None
+    in_attitude_mode: bool
+    system_status: int
+    landed_state: int | None
 
 
 class MavlinkLink:
@@ -209,6 +234,10 @@ class MavlinkLink:
                 port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         self.opened_ns = time.monotonic_ns()
         self.yaw_sp = 0.0
+        # False: send_tick sends no SET_ATTITUDE_TARGET at all (heartbeats, parameters and
+        # commands still go), for a controller that must look at a vehicle before touching it.
+        self.setpoints_enabled = True
+        self._stream_since_ns: int | None = None
         self.sent = 0
         self.last_send_ns = 0
         self._next_heartbeat_ns = 0
@@ -249,8 +278,9 @@ class MavlinkLink:
         period, last = self._period_ns, self.last_send_ns
         if period <= 0 or last <= 0:
             return
-        if time.monotonic_ns() < last + period - TICK_GUARD_NS:
-            return
+        now = time.monotonic_ns()
+        if now < last + period - TICK_GUARD_NS or now > last + 2 * period:
+            return  # not near a tick, or no tick is sending (setpoints off, loop stalled)
         sent = self.sent
         for _ in range(50):  # 50 x 0.2 ms: one period at 120 Hz, with margin
             if self.sent != sent or self._stop.is_set():
@@ -343,6 +373,8 @@ class MavlinkLink:
                 )
             elif kind == "NAMED_VALUE_INT":
                 view.named[str(msg.name)] = int(msg.value)
+            elif kind == "EXTENDED_SYS_STATE":
+                view.landed_state = int(msg.landed_state)
             elif kind == "ATTITUDE":
                 view.roll_pitch_yaw = (float(msg.roll), float(msg.pitch), float(msg.yaw))
             elif kind == "LOCAL_POSITION_NED":
@@ -393,6 +425,22 @@ class MavlinkLink:
         age, hb = self.link_age_s(), self.heartbeat_age_s()
         timeout = self.config.heartbeat_timeout_s
         return age is not None and hb is not None and age <= timeout and hb <= timeout + 1.5
+
+    def vehicle_state(self) -> VehicleState:
+        """The vehicle's own view: armed flag, mode and landed state (heartbeat-fresh or not:
+        check ``heartbeat_age_s``)."""
+        now = time.monotonic_ns()
+        with self._lock:
+            v = self._view
+            heard = v.heartbeat_ns is not None
+            return VehicleState(
+                heartbeat_age_s=None if v.heartbeat_ns is None else (now - v.heartbeat_ns) / 1e9,
+                armed=v.armed if heard else None,
+                custom_mode=v.custom_mode if heard else None,
+                in_attitude_mode=heard and v.custom_mode == self.profile.attitude_mode,
+                system_status=v.system_status,
+                landed_state=v.landed_state,
+            )
 
     def vehicle_armed(self) -> bool:
         """Whether the vehicle's last heartbeat says armed."""
@@ -489,6 +537,13 @@ class MavlinkLink:
             dt: The tick, s (the yaw rate is integrated over it).
         """
         now = time.monotonic_ns()
+        self._period_ns = int(dt * 1e9)
+        if not self.setpoints_enabled:
+            self._stream_since_ns = None
+            self._slow_traffic(now)
+            return
+        if self._stream_since_ns is None:
+            self._stream_since_ns = now
         if motors_on:
             rate = command[2]
             if math.isfinite(rate):
@@ -521,7 +576,6 @@ class MavlinkLink:
         )
         self.sent += 1
         self.last_send_ns = now
-        self._period_ns = int(dt * 1e9)
         self._slow_traffic(now)
 
     def forward_pose(self, pose: tuple[float, ...], stamp_s: float) -> None:
@@ -595,7 +649,8 @@ class MavlinkLink:
     def _step_sequence(self, now: int) -> None:
         if self.phase == "arming" and self._pending is None and self._sequence:
             # PX4 takes OFFBOARD only after a second of setpoints: wait for the stream.
-            streamed = (now - self.opened_ns) / 1e9  # every tick sends one since opening
+            since = self._stream_since_ns
+            streamed = 0.0 if since is None else (now - since) / 1e9
             if self._sequence[0][0] == "mode" and streamed < self.profile.stream_before_mode_s:
                 return
         if self._pending is None:

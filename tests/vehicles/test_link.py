@@ -1,0 +1,90 @@
+"""The MAVLink link against the emulator, both in this process over loopback UDP: what the
+link reports about the vehicle and what it puts on the wire (bounded, real clock, ~1 s each)."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
+from gcs.vehicles.mavlink import MavlinkConfig, MavlinkLink
+
+DT = 1.0 / 120.0
+
+
+def _port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Bench:
+    """An emulator on its own thread and a link ticked here, at 120 Hz."""
+
+    def __init__(self, autopilot: str, **link: object) -> None:
+        port = _port()
+        self.emu = VehicleEmulator(
+            EmulatorConfig(listen=f"udpin:127.0.0.1:{port}", autopilot=autopilot)  # type: ignore[arg-type]
+        )
+        self._thread = threading.Thread(target=self.emu.run, kwargs={"duration": 30.0})
+        self._thread.start()
+        self.link = MavlinkLink(
+            MavlinkConfig(url=f"udpout:127.0.0.1:{port}", autopilot=autopilot, **link),  # type: ignore[arg-type]
+            weight=4.9,
+            tilt_max=0.5,
+        )
+        self.command = np.zeros(5)
+        self.command[3] = 4.9
+
+    def run(
+        self, seconds: float, *, motors_on: bool = False, until: Callable[[], bool] | None = None
+    ) -> bool:
+        """Ticks for ``seconds`` (or until ``until()``); returns whether ``until`` came true."""
+        next_tick = time.monotonic()
+        for _ in range(round(seconds / DT)):
+            self.link.send_tick(self.command, motors_on=motors_on, psi_estimate=0.0, dt=DT)
+            if until is not None and until():
+                return True
+            next_tick += DT
+            time.sleep(max(0.0, next_tick - time.monotonic()))
+        return until is None
+
+    def close(self) -> None:
+        self.emu.stop()
+        self._thread.join(5.0)
+        self.link.close()
+        self.emu.close()
+
+
+@pytest.fixture(params=["px4", "ardupilot"])
+def bench(request: pytest.FixtureRequest) -> Iterator[Bench]:
+    b = Bench(request.param)
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+def test_the_vehicles_own_state_comes_from_its_heartbeat(bench: Bench) -> None:
+    before = bench.link.vehicle_state()
+    assert before.armed is None and before.custom_mode is None and before.heartbeat_age_s is None
+    assert bench.run(3.0, until=lambda: bench.link.vehicle_state().landed_state is not None)
+    state = bench.link.vehicle_state()
+    assert state.armed is False and state.landed_state == 1  # MAV_LANDED_STATE_ON_GROUND
+    assert state.custom_mode == bench.emu.mode and not state.in_attitude_mode
+    assert state.heartbeat_age_s is not None and state.heartbeat_age_s < 1.5
+
+
+def test_setpoints_off_sends_no_attitude_target_but_keeps_the_link(bench: Bench) -> None:
+    bench.link.setpoints_enabled = False
+    assert bench.run(2.5, until=lambda: bench.link.vehicle_state().armed is not None)
+    bench.run(0.5)
+    assert bench.emu.setpoints == 0 and bench.link.sent == 0
+    bench.link.setpoints_enabled = True
+    bench.run(0.5)
+    assert 40 <= bench.emu.setpoints <= 70 and bench.link.sent == bench.emu.setpoints
