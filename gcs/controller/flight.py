@@ -5,6 +5,22 @@ anywhere. Every change of reference is a smooth leg (:class:`Transition`) from t
 reference being flown, so no command ever asks for a jump: starting a trajectory first
 flies an approach leg to its start point *and speed*; holding, or reaching a trajectory's
 end, flies a stop leg to rest.
+
+A real vehicle is not the sim plant, and three rules make the machine follow it
+(:class:`VehicleReport`, passed to :meth:`Flight.update`):
+
+* **A takeoff that knows the vehicle.** An autopilot spools its motors up before it flies
+  (ArduPilot: its 2 s arming delay, then ``MOT_SPOOL_TIME``), so a climb reference that
+  started at the command would run away from a vehicle still on the ground. With
+  ``wait_for_liftoff`` the reference first asks for ``LIFTOFF_PULL_M`` above the ground,
+  and the climb leg starts, from the vehicle's own height and climb rate, once the vehicle
+  says it is in the air (its landed state), or has risen ``LIFTOFF_RISE_M``, or after
+  ``LIFTOFF_TIMEOUT_S``.
+* **Armed means the vehicle is armed.** After touchdown the motors go to zero thrust (which
+  ArduPilot's landing detector and PX4's auto-disarm both need), and LANDING ends in
+  DISARMED only when the vehicle's heartbeat says disarmed.
+* **Adopt, never drop.** :meth:`Flight.adopt` takes over a vehicle found armed and flying:
+  HOVER at the pose it has, after a stop leg from the speed it has.
 """
 
 from __future__ import annotations
@@ -20,9 +36,14 @@ from gcs.core import layout
 from gcs.core._validate import check_range
 from gcs.core.trajectories import Trajectory, Transition, check_feasibility
 
-__all__ = ["Flight", "FlightLimits", "FlightState", "Refused"]
+__all__ = ["Flight", "FlightLimits", "FlightState", "Refused", "VehicleReport"]
 
 FloatArray = npt.NDArray[np.float64]
+LIFTOFF_PULL_M = 0.05  # what the reference asks above the ground while the vehicle spools
+LIFTOFF_RISE_M = 0.02  # a rise that counts as having left the ground, m
+LIFTOFF_CLIMB_MS = 0.1  # or a climb rate, m/s
+LIFTOFF_TIMEOUT_S = 4.0  # the climb starts anyway (ArduPilot spools in ~2.5 s from arming)
+TOUCHDOWN_S = 0.5  # low and still this long: touched down
 
 
 class FlightState(enum.StrEnum):
@@ -39,6 +60,20 @@ class FlightState(enum.StrEnum):
 
 class Refused(ValueError):
     """A command that does not fit the flight state or the limits (one-line reason)."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class VehicleReport:
+    """What a real vehicle says about itself (its heartbeat and landed state).
+
+    Attributes:
+        armed: Its heartbeat's armed flag.
+        landed: Its own landed state: True on the ground, False in the air (for
+            ArduPilot this is also "spooled up"), None when it does not say.
+    """
+
+    armed: bool
+    landed: bool | None = None
 
 
 AIRBORNE = frozenset(
@@ -68,7 +103,7 @@ class FlightLimits:
 
     fence_min: tuple[float, float, float] = (-3.0, -3.0, 0.0)
     fence_max: tuple[float, float, float] = (3.0, 3.0, 3.0)
-    takeoff_speed: float = 0.5
+    takeoff_speed: float = 0.75
     landing_speed: float = 0.4
     approach_speed: float = 0.5
     brake_accel: float = 1.0
@@ -130,6 +165,12 @@ class Flight:
         self._legs: list[_Leg] = []
         self._rest_row = _rest(np.zeros(3), 0.0)
         self._landed_since: float | None = None
+        self.ground_z = self.limits.fence_min[2]
+        """Height of the ground in the pose's frame, m: recorded at arming (a frame whose
+        origin is not on the floor), the fence's floor until then."""
+        self.touched_down = False
+        """LANDING on a real vehicle: down, motors at zero thrust, waiting for its disarm."""
+        self._liftoff: tuple[float, float] | None = None  # (height, since) while spooling
 
     # ---- the reference -------------------------------------------------------------
     def _leg_at(self, t: float) -> _Leg | None:
@@ -149,7 +190,12 @@ class Flight:
     @property
     def motors_on(self) -> bool:
         """Whether the controller's command goes to the vehicle (off: zero thrust)."""
-        return self.state in AIRBORNE
+        return self.state in AIRBORNE and not self.touched_down
+
+    @property
+    def waiting_for_liftoff(self) -> bool:
+        """TAKEOFF, but the vehicle has not left the ground yet (spooling up)."""
+        return self._liftoff is not None
 
     def trajectory_progress(self, t: float) -> float:
         """Fraction of the loaded trajectory flown, [0, 1] (0 when not tracking it)."""
@@ -176,40 +222,92 @@ class Flight:
             names = ", ".join(s.value for s in allowed)
             raise Refused(f"{command}: not allowed in {self.state.value} (allowed in {names})")
 
-    def arm(self, t: float, estimate: FloatArray) -> None:
-        """DISARMED → ARMED, on the ground."""
+    def arm(self, t: float, estimate: FloatArray, *, on_ground: bool | None = None) -> None:
+        """DISARMED → ARMED, on the ground, whose height is recorded here.
+
+        Args:
+            t: Controller time, s.
+            estimate: The state estimate.
+            on_ground: The vehicle's own landed state, when it reports one; without it the
+                vehicle must be within 0.2 m of the fence's floor.
+        """
         self._require("arm", FlightState.DISARMED)
         if self.needs_reset:
             raise Refused("arm: the sim vehicle needs a reset after an estop")
-        if estimate[layout.Z] > 0.2:
-            raise Refused(f"arm: vehicle must be on the ground, it is {estimate[2]:.2f} m up")
+        if on_ground is False:
+            raise Refused("arm: the vehicle says it is in the air")
+        height = estimate[layout.Z] - self.limits.fence_min[2]
+        if on_ground is None and height > 0.2:
+            raise Refused(f"arm: vehicle must be on the ground, it is {height:.2f} m up")
+        self.ground_z = float(estimate[layout.Z])
         self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
         self._set_legs()
+        self.touched_down = False
         self.state = FlightState.ARMED
 
+    def adopt(self, t: float, estimate: FloatArray) -> None:
+        """DISARMED → HOVER: takes over a vehicle found armed and flying, holding where it
+        is after a stop leg from its current speed (no jump in position or speed)."""
+        self._require("adopt", FlightState.DISARMED)
+        if not np.all(np.isfinite(estimate)):
+            raise Refused("adopt: no finite pose of the vehicle")
+        row = _rest(estimate[0:3], estimate[layout.PSI])
+        row[layout.REF_VEL] = estimate[layout.VX : layout.VZ + 1]
+        self.ground_z = self.limits.fence_min[2]  # not seen: the fence's floor
+        self.touched_down = False
+        self._liftoff = None
+        self._set_legs(self._stop_leg(t, row))
+        self.state = FlightState.HOVER
+
     def disarm(self, t: float) -> None:
-        """ARMED or ESTOP → DISARMED (motors stay off)."""
-        if self.state in AIRBORNE:
+        """ARMED or ESTOP → DISARMED (motors stay off); also LANDING once touched down."""
+        if self.state in AIRBORNE and not self.touched_down:
             raise Refused(f"disarm: vehicle is flying ({self.state.value}); land first or estop")
-        self._require("disarm", FlightState.ARMED, FlightState.ESTOP, FlightState.DISARMED)
+        if not self.touched_down:
+            self._require("disarm", FlightState.ARMED, FlightState.ESTOP, FlightState.DISARMED)
         self.state = FlightState.DISARMED
+        self.touched_down = False
+        self._liftoff = None
         self._set_legs()
 
-    def takeoff(self, t: float, estimate: FloatArray, *, height: float) -> None:
-        """ARMED → TAKEOFF: climbs straight up to ``height`` (m), then HOVER."""
+    def takeoff(
+        self, t: float, estimate: FloatArray, *, height: float, wait_for_liftoff: bool = False
+    ) -> None:
+        """ARMED → TAKEOFF: climbs straight up to ``height`` (m), then HOVER.
+
+        Args:
+            t: Controller time, s.
+            estimate: The state estimate.
+            height: Where to climb to, m (in the pose's frame, as the fence).
+            wait_for_liftoff: The vehicle spools up first (a real autopilot): start the
+                climb once it has left the ground (see the module's notes).
+        """
         self._require("takeoff", FlightState.ARMED)
         lo, hi = self.limits.fence_min[2] + 0.2, self.limits.fence_max[2]
         if not math.isfinite(height) or not lo <= height <= hi:
             raise Refused(f"takeoff: height must be in [{lo:g}, {hi:g}] m, got {height:g}")
+        if not wait_for_liftoff:
+            self._climb(t, estimate, height, climbing=False)
+            self.state = FlightState.TAKEOFF
+            return
+        pull = _rest(estimate[0:3], estimate[layout.PSI])
+        pull[2] = max(estimate[layout.Z], self.ground_z) + LIFTOFF_PULL_M
+        self._set_legs(_Leg(t, Transition(pull, pull, self.limits.min_leg_s), "leg"))
+        self._liftoff = (height, t)
+        self.state = FlightState.TAKEOFF
+
+    def _climb(self, t: float, estimate: FloatArray, height: float, *, climbing: bool) -> None:
         start = _rest(estimate[0:3], estimate[layout.PSI])
-        start[2] = max(start[2], 0.0)
-        end = start.copy()
+        start[2] = max(start[2], self.limits.fence_min[2])
+        if climbing:  # from the height and climb rate it has (below the target)
+            start[2] = min(start[2], height)
+            start[layout.REF_VEL.start + 2] = min(max(float(estimate[layout.VZ]), 0.0), 1.0)
+        end = _rest(start[0:3], start[layout.REF_PSI])
         end[2] = height
         duration = max(
             self.limits.min_leg_s, 1.875 * (height - start[2]) / self.limits.takeoff_speed
         )
         self._set_legs(_Leg(t, Transition(start, end, duration), "leg"))
-        self.state = FlightState.TAKEOFF
 
     def hold(self, t: float) -> None:
         """TAKEOFF, TRACKING, LANDING or HOVER → HOVER: stop smoothly where the reference is."""
@@ -220,17 +318,21 @@ class Flight:
             FlightState.TRACKING,
             FlightState.LANDING,
         )
+        self._liftoff = None
         self._set_legs(self._stop_leg(t, self.reference(t)))
         self.state = FlightState.HOVER
 
     def land(self, t: float) -> None:
         """TAKEOFF, HOVER or TRACKING → LANDING: stop, then descend at the landing speed."""
         self._require("land", FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING)
+        self._liftoff = None
         stop = self._stop_leg(t, self.reference(t))
         top = stop.traj.sample(np.array([stop.traj.duration]))[0]
         ground = top.copy()
-        ground[2] = self.limits.fence_min[2] - 0.05  # press onto the ground, then disarm
-        duration = max(self.limits.min_leg_s, 1.875 * top[2] / self.limits.landing_speed)
+        ground[2] = self.ground_z - 0.05  # press onto the ground, then disarm
+        duration = max(
+            self.limits.min_leg_s, 1.875 * (top[2] - self.ground_z) / self.limits.landing_speed
+        )
         t1 = t + stop.traj.duration
         self._set_legs(stop, _Leg(t1, Transition(top, ground, duration), "leg"))
         self.state = FlightState.LANDING
@@ -240,6 +342,8 @@ class Flight:
         """Any state → ESTOP: motors off at once."""
         self.state = FlightState.ESTOP
         self.needs_reset = True
+        self.touched_down = False
+        self._liftoff = None
         self._set_legs()
 
     def reset_done(self, estimate: FloatArray) -> None:
@@ -328,9 +432,26 @@ class Flight:
         self.state = FlightState.TRACKING
 
     # ---- per tick ------------------------------------------------------------------
-    def update(self, t: float, estimate: FloatArray) -> FlightState | None:
-        """Advances time-driven transitions; returns the new state when one happened."""
-        if self.state == FlightState.TAKEOFF:
+    def update(
+        self, t: float, estimate: FloatArray, *, vehicle: VehicleReport | None = None
+    ) -> FlightState | None:
+        """Advances time-driven transitions; returns the new state when one happened.
+
+        Args:
+            t: Controller time, s.
+            estimate: The state estimate.
+            vehicle: What a real vehicle reports (None: the sim plant, which does what it
+                is told at once).
+        """
+        if self.state == FlightState.TAKEOFF and self._liftoff is not None:
+            height, since = self._liftoff
+            risen = estimate[layout.Z] - self.ground_z >= LIFTOFF_RISE_M
+            climbing = estimate[layout.VZ] >= LIFTOFF_CLIMB_MS
+            in_air = vehicle is not None and vehicle.landed is False
+            if in_air or risen or climbing or t - since >= LIFTOFF_TIMEOUT_S:
+                self._liftoff = None
+                self._climb(t, estimate, height, climbing=True)
+        elif self.state == FlightState.TAKEOFF:
             leg = self._legs[-1]
             target = leg.traj.sample(np.array([leg.traj.duration]))[0]
             if t >= leg.t0 + leg.traj.duration and abs(estimate[2] - target[2]) < 0.1:
@@ -345,17 +466,26 @@ class Flight:
                 self.state = FlightState.HOVER
                 return self.state
         elif self.state == FlightState.LANDING:
+            if vehicle is not None and not vehicle.armed and self.touched_down:
+                return self._landed(estimate)  # its heartbeat confirms the disarm
             still = abs(estimate[layout.VZ]) < 0.1
-            if estimate[2] < self.limits.landed_height + self.limits.fence_min[2] and still:
+            low = estimate[2] < self.ground_z + self.limits.landed_height
+            if (low and still) or (vehicle is not None and vehicle.landed is True):
                 if self._landed_since is None:
                     self._landed_since = t
-                elif t - self._landed_since >= 0.5:
-                    self.state = FlightState.DISARMED
-                    self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
-                    self._set_legs()
-                    return self.state
-            else:
+                elif t - self._landed_since >= TOUCHDOWN_S:
+                    if vehicle is None:
+                        return self._landed(estimate)
+                    self.touched_down = True  # zero thrust until the vehicle disarms
+            elif not self.touched_down:
                 self._landed_since = None
         if self.state in (FlightState.DISARMED, FlightState.ARMED):
             self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
         return None
+
+    def _landed(self, estimate: FloatArray) -> FlightState:
+        self.state = FlightState.DISARMED
+        self.touched_down = False
+        self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
+        self._set_legs()
+        return self.state

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
 
-from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused
+from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused, VehicleReport
 from gcs.core.controller import KernelController
 from gcs.core.trajectories import Circle, Hover
 from gcs.sim.plant import SimPlant
@@ -18,7 +19,7 @@ DT = 1.0 / 120.0
 class Rig:
     """Flight + controller + plant, truth used as the estimate (no noise)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, spool_until: float = 0.0) -> None:
         self.flight = Flight()
         self.plant = SimPlant("autopilot")
         self.plant.reset(np.zeros(12))
@@ -26,11 +27,13 @@ class Rig:
         self.t = 0.0
         self.refs: list[np.ndarray] = []
         self.states: list[FlightState] = []
+        self.spool_until = spool_until  # an autopilot that gives no thrust before this time
+        self.vehicle: VehicleReport | None = None  # None: the sim plant, no report
 
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds / DT)):
             est = self.plant.state.copy()
-            self.flight.update(self.t, est)
+            self.flight.update(self.t, est, vehicle=self.vehicle)
             ref = self.flight.reference(self.t)
             self.refs.append(ref)
             self.states.append(self.flight.state)
@@ -38,8 +41,18 @@ class Rig:
                 cmd, _ = self.ctrl.step(est, ref)
             else:
                 cmd = np.zeros(5)
+            if self.t < self.spool_until:
+                cmd = np.zeros(5)
             self.plant.step(cmd, DT)
             self.t += DT
+
+    def time_to(self, height: float, since: float) -> float:
+        """Seconds from ``since`` until the vehicle first reached ``height``."""
+        for _ in range(round(10.0 / DT)):
+            if self.plant.state[2] >= height:
+                return self.t - since
+            self.run(DT)
+        return math.inf
 
     @property
     def est(self) -> np.ndarray:
@@ -185,3 +198,124 @@ def test_limits_validation() -> None:
         FlightLimits(fence_min=(0.0, -3.0, 0.0), fence_max=(0.1, 3.0, 3.0))
     with pytest.raises(ValueError, match="limit max_speed"):
         FlightLimits(max_speed=0.0)
+
+
+def test_a_takeoff_waits_for_a_vehicle_that_spools_up() -> None:
+    # ArduPilot: no thrust for ~2.5 s after arming; the takeoff command comes 1 s after it.
+    blind = Rig(spool_until=2.5)
+    blind.flight.arm(0.0, blind.est)
+    blind.run(1.0)
+    blind.flight.takeoff(blind.t, blind.est, height=1.0)
+    late = blind.time_to(0.95, 1.0)
+    knows = Rig(spool_until=2.5)
+    knows.vehicle = VehicleReport(armed=True)
+    knows.flight.arm(0.0, knows.est)
+    knows.run(1.0)
+    knows.flight.takeoff(knows.t, knows.est, height=1.0, wait_for_liftoff=True)
+    assert knows.flight.waiting_for_liftoff
+    knows.run(1.0)
+    assert knows.flight.waiting_for_liftoff  # still spooling: the climb has not started
+    assert knows.flight.reference(knows.t)[2] == pytest.approx(0.05)
+    on_time = knows.time_to(0.95, 1.0)
+    assert on_time <= 5.0
+    assert late > on_time + 1.0  # the climb ran away from it, then crept after it
+    knows.run(3.0)
+    assert knows.flight.state == FlightState.HOVER
+    assert knows.est[2] == pytest.approx(1.0, abs=0.02)
+
+
+def test_the_vehicle_saying_it_is_in_the_air_starts_the_climb() -> None:
+    rig = Rig(spool_until=0.5)
+    rig.vehicle = VehicleReport(armed=True, landed=True)
+    rig.flight.arm(0.0, rig.est)
+    rig.flight.takeoff(0.0, rig.est, height=1.0, wait_for_liftoff=True)
+    rig.run(0.3)
+    assert rig.flight.waiting_for_liftoff
+    rig.vehicle = VehicleReport(armed=True, landed=False)
+    rig.run(DT)
+    assert not rig.flight.waiting_for_liftoff
+    leg = rig.flight._legs[-1]
+    assert leg.t0 == pytest.approx(0.3, abs=2 * DT)  # the climb starts there, not at 0
+
+
+def test_the_climb_starts_anyway_after_the_liftoff_timeout() -> None:
+    rig = Rig(spool_until=100.0)  # never lifts
+    rig.vehicle = VehicleReport(armed=True)
+    rig.flight.arm(0.0, rig.est)
+    rig.flight.takeoff(0.0, rig.est, height=1.0, wait_for_liftoff=True)
+    rig.run(3.9)
+    assert rig.flight.waiting_for_liftoff
+    rig.run(0.2)
+    assert not rig.flight.waiting_for_liftoff
+
+
+def test_a_landing_on_a_vehicle_ends_when_its_heartbeat_says_disarmed() -> None:
+    rig = Rig()
+    f = rig.flight
+    rig.vehicle = VehicleReport(armed=True)
+    f.arm(0.0, rig.est)
+    f.takeoff(0.0, rig.est, height=1.0, wait_for_liftoff=True)
+    rig.run(6.0)
+    assert f.state == FlightState.HOVER
+    f.land(rig.t)
+    rig.run(6.0)
+    assert f.state == FlightState.LANDING and f.touched_down
+    assert not f.motors_on  # zero thrust: what the autopilot's landing detector needs
+    rig.run(2.0)
+    assert f.state == FlightState.LANDING  # the vehicle is still armed: so are we
+    rig.vehicle = VehicleReport(armed=False)
+    rig.run(DT)
+    assert f.state == FlightState.DISARMED and not f.touched_down
+
+
+def test_an_operator_may_disarm_once_touched_down() -> None:
+    rig = Rig()
+    f = rig.flight
+    rig.vehicle = VehicleReport(armed=True)
+    f.arm(0.0, rig.est)
+    f.takeoff(0.0, rig.est, height=0.5)
+    rig.run(4.0)
+    f.land(rig.t)
+    with pytest.raises(Refused, match="vehicle is flying"):
+        f.disarm(rig.t)
+    rig.run(6.0)
+    assert f.touched_down
+    f.disarm(rig.t)
+    assert f.state == FlightState.DISARMED
+
+
+def test_the_ground_is_where_the_vehicle_armed() -> None:
+    rig = Rig()
+    state = np.zeros(12)
+    state[2] = 0.15  # a frame whose origin is below the floor
+    rig.plant.reset(state)
+    f = rig.flight
+    f.arm(0.0, rig.est)
+    assert f.ground_z == pytest.approx(0.15)
+    f.takeoff(0.0, rig.est, height=1.0)
+    rig.run(6.0)
+    f.land(rig.t)
+    assert f.reference(rig.t + 60.0)[2] == pytest.approx(0.10)  # pressed 5 cm below it
+    with pytest.raises(Refused, match="says it is in the air"):
+        Flight().arm(0.0, rig.est, on_ground=False)
+    high = np.zeros(12)
+    high[2] = 0.5
+    Flight().arm(0.0, high, on_ground=True)  # its own landed state outranks the height
+
+
+def test_adopt_holds_where_the_vehicle_is_without_a_jump() -> None:
+    rig = Rig()
+    state = np.zeros(12)
+    state[2], state[5], state[3] = 1.2, -0.2, 0.1  # found sinking and drifting
+    rig.plant.reset(state)
+    f = rig.flight
+    f.adopt(0.0, rig.est)
+    assert f.state == FlightState.HOVER and f.motors_on
+    first = f.reference(0.0)
+    np.testing.assert_allclose(first[0:3], [0.0, 0.0, 1.2], atol=1e-12)
+    np.testing.assert_allclose(first[3:6], [0.1, 0.0, -0.2], atol=1e-12)
+    rig.run(4.0)
+    assert np.linalg.norm(rig.refs[-1][3:6]) == pytest.approx(0.0, abs=1e-9)
+    assert abs(rig.est[2] - 1.2) < 0.2
+    with pytest.raises(Refused, match="adopt: not allowed in HOVER"):
+        f.adopt(rig.t, rig.est)
