@@ -10,52 +10,29 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from gcs.core.pid import PID_GAIN_NAMES
-from gcs.core.smc import GAIN_NAMES
-from gcs.sim.settings import OPTION_NAMES, ControllerSettings
+from gcs.core.settings import GAIN_LIMITS, ControllerSettings, check_gain
 
 __all__ = ["FLIGHT_GAIN_LIMITS", "GainRamp", "apply_gain_request"]
 
 FloatArray = npt.NDArray[np.float64]
 
-# Ranges accepted from the bus, tighter than the core's sanity checks: a gain outside them
-# is a typo or a thought experiment, not a tuning step (UI sliders use the same table).
-FLIGHT_GAIN_LIMITS: Final[dict[str, tuple[float, float]]] = {
-    "lambda_x": (0.1, 20.0),
-    "lambda_y": (0.1, 20.0),
-    "lambda_z": (0.1, 40.0),
-    "lambda_psi": (0.1, 20.0),
-    "sigma_x": (0.0, 10.0),
-    "sigma_y": (0.0, 10.0),
-    "sigma_z": (0.0, 10.0),
-    "sigma_psi": (0.0, 10.0),
-    "epsilon": (1e-4, 5.0),
-    **{name: (0.0, 100.0) for name in PID_GAIN_NAMES},
-}
+FLIGHT_GAIN_LIMITS: Final = GAIN_LIMITS
+"""The ranges accepted from the bus (:data:`gcs.core.settings.GAIN_LIMITS`)."""
 
 
 def apply_gain_request(
     settings: ControllerSettings, changes: Mapping[str, Any]
 ) -> ControllerSettings:
-    """Validates a gains command against :data:`FLIGHT_GAIN_LIMITS` and the core's own
-    checks; returns the new settings (all changes or none)."""
+    """Validates a gains command with :func:`~gcs.core.settings.check_gain`; returns the new
+    settings (all changes or none).
+
+    Every range in :data:`~gcs.core.settings.GAIN_LIMITS` lies inside the gain dataclasses'
+    own checks, so a change that passes here always builds.
+    """
     if not changes:
         raise ValueError("gains: give at least one gain")
-    for name, value in changes.items():
-        if name in OPTION_NAMES:
-            raise ValueError(f"gains: {name} is a controller option, not a gain")
-        if name not in FLIGHT_GAIN_LIMITS:
-            allowed = ", ".join(GAIN_NAMES + PID_GAIN_NAMES)
-            raise ValueError(f"gains: unknown gain {name!r}; allowed: {allowed}")
-        lo, hi = FLIGHT_GAIN_LIMITS[name]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"gains: {name} must be a number in [{lo:g}, {hi:g}], got {value!r}")
-        if not lo <= float(value) <= hi:
-            raise ValueError(f"gains: {name} must be in [{lo:g}, {hi:g}], got {value!r}")
-    try:
-        return settings.apply({k: float(v) for k, v in changes.items()})
-    except ValueError as exc:
-        raise ValueError(f"gains: {exc}") from None
+    checked = {name: check_gain(name, value) for name, value in changes.items()}
+    return settings.apply(checked)
 
 
 @dataclasses.dataclass

@@ -14,6 +14,7 @@ import numpy.typing as npt
 from gcs.core.angles import wrap_angles
 
 __all__ = [
+    "RollingRmse",
     "chatter_deg_per_tick",
     "eval_window",
     "max_error_mm",
@@ -95,3 +96,36 @@ def settle_time(t: FloatArray, error: FloatArray, *, band: float = 0.02) -> floa
     if last + 1 >= t.size:
         return None
     return float(t[last + 1])
+
+
+class RollingRmse:
+    """Per-axis RMSE of position errors over the last ``window`` samples (a ring buffer).
+
+    Args:
+        window: Samples the RMSE covers (the controller's 10 s at its rate).
+    """
+
+    def __init__(self, window: int) -> None:
+        if window < 1:
+            raise ValueError(f"window must be at least 1 sample, got {window}")
+        self._sq = np.zeros((window, 3))
+        self._n = 0
+        self._i = 0
+
+    def add(self, error: FloatArray) -> None:
+        """Adds one position error (x, y, z), m."""
+        self._sq[self._i] = error * error
+        self._i = (self._i + 1) % self._sq.shape[0]
+        self._n = min(self._n + 1, self._sq.shape[0])
+
+    def reset(self) -> None:
+        """Forgets every sample."""
+        self._n = 0
+        self._i = 0
+
+    def mm(self) -> tuple[float, float, float]:
+        """The RMSE of x, y and z over the samples held, mm (zeros before the first)."""
+        if self._n == 0:
+            return (0.0, 0.0, 0.0)
+        r = np.sqrt(self._sq[: self._n].mean(axis=0)) * 1e3
+        return (float(r[0]), float(r[1]), float(r[2]))

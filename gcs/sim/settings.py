@@ -2,48 +2,22 @@
 
 One namespace serves ``--set``, ``--gains FILE.toml`` and (later) the Zenoh ``gains``
 command: the sliding-mode gains by their paper names, the PID gains, and the options of
-:class:`gcs.core.smc.SmcOptions`. Changes are applied together or not at all.
+:class:`gcs.core.smc.SmcOptions`. Changes are applied together or not at all. The settings
+themselves live in the core (:mod:`gcs.core.settings`); this module parses text into them.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from typing import Any
 
-from gcs.core.pid import PID_GAIN_NAMES, PidGains
-from gcs.core.smc import GAIN_NAMES, SlidingModeGains, SmcOptions
+from gcs.core.settings import ALL_NAMES as ALL_NAMES
+from gcs.core.settings import OPTION_NAMES as OPTION_NAMES
+from gcs.core.settings import ControllerSettings as ControllerSettings
 
 __all__ = ["ControllerSettings", "parse_assignments", "settings_from_toml"]
-
-OPTION_NAMES = tuple(f.name for f in dataclasses.fields(SmcOptions))
-ALL_NAMES = GAIN_NAMES + PID_GAIN_NAMES + OPTION_NAMES
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class ControllerSettings:
-    """Gains and options of a controller, each validated by its own dataclass."""
-
-    gains: SlidingModeGains = dataclasses.field(default_factory=SlidingModeGains)
-    pid_gains: PidGains = dataclasses.field(default_factory=PidGains)
-    options: SmcOptions = dataclasses.field(default_factory=SmcOptions)
-
-    def apply(self, changes: Mapping[str, Any]) -> ControllerSettings:
-        """Returns new settings with every change applied, or raises ``ValueError``
-        naming the first bad one (and changes nothing)."""
-        unknown = [n for n in changes if n not in ALL_NAMES]
-        if unknown:
-            raise ValueError(f"setting {unknown[0]!r} is unknown; allowed: {', '.join(ALL_NAMES)}")
-        g = {k: v for k, v in changes.items() if k in GAIN_NAMES}
-        p = {k: v for k, v in changes.items() if k in PID_GAIN_NAMES}
-        o = {k: v for k, v in changes.items() if k in OPTION_NAMES}
-        return ControllerSettings(
-            gains=self.gains.replace(g) if g else self.gains,
-            pid_gains=self.pid_gains.replace(p) if p else self.pid_gains,
-            options=dataclasses.replace(self.options, **o) if o else self.options,
-        )
 
 
 def _parse_value(name: str, text: str) -> Any:

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from gcs.core.settings import GAIN_LIMITS
 from gcs.core.smc import GAIN_NAMES, SlidingModeGains
 from gcs.ui._bus import BusClient
 from gcs.ui._panel import VehiclePanel
@@ -44,12 +45,8 @@ GAIN_SYMBOLS: dict[str, str] = {
 }
 """Slider labels: the paper's symbols for the names on the bus."""
 
-DEFAULT_LIMITS: dict[str, tuple[float, float]] = {
-    **{f"lambda_{a}": (0.1, 20.0) for a in ("x", "y", "psi")},
-    "lambda_z": (0.1, 40.0),
-    **{f"sigma_{a}": (0.0, 10.0) for a in ("x", "y", "z", "psi")},
-    "epsilon": (1e-4, 5.0),
-}
+DEFAULT_LIMITS: dict[str, tuple[float, float]] = {name: GAIN_LIMITS[name] for name in GAIN_NAMES}
+"""The sliders' ranges until the controller's ``gain_limits`` arrive (the core's table)."""
 LIVE_MIN_INTERVAL_S = 0.05  # at most 20 gain commands a second while dragging
 _PRESET_NAME = re.compile(r"[A-Za-z0-9_-]{1,40}")
 

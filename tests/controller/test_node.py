@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gcs.bus.messages import decode_reply
-from gcs.controller import node as node_module
+from gcs.controller import commands as commands_module
 from gcs.controller.gains import GainRamp
 from gcs.controller.node import ControllerNode, NodeConfig
 from gcs.core.trajectories import Hover
@@ -54,11 +54,20 @@ def _hover(n: ControllerNode) -> None:
 def test_gain_change_ramps_in_while_flying(running: ControllerNode) -> None:
     n = running
     _hover(n)
+    seen: list[tuple[float, float]] = []  # (t, live lambda_x) at every tick, loop thread
+    n.on_tick.append(lambda node: seen.append((node.t, float(node.ramps[0].current[0]))))
     reply = _cmd(n, "gains", gains={"lambda_x": 4.0}, requester="tuner")
     assert reply["ok"] and reply["ramp_s"] == 0.5 and reply["old"] == {"lambda_x": 2.0}
-    gains, _ = n.controller.live_gains()
     _wait(n, 0.6)
+    gains, _ = n.controller.live_gains()
     assert gains[0] == 4.0
+    t0 = next(t for t, g in seen if g != 2.0) - n.dt  # the tick the change was applied at
+    blend = [(t, g) for t, g in seen if t0 < t < t0 + 0.5 - 1e-9]
+    # 60 ticks of a linear blend from 2 to 4: an instant change would give none.
+    assert len(blend) >= 55
+    for t, g in blend:
+        assert g == pytest.approx(2.0 + 2.0 * (t - t0) / 0.5, abs=1e-9)
+    assert all(g == 4.0 for t, g in seen if t >= t0 + 0.5)
     status = n.status()
     assert status.gains["lambda_x"] == 4.0 and status.gains_rev == 1
 
@@ -130,7 +139,7 @@ def test_events_record_refusals_with_the_requester(running: ControllerNode) -> N
 def test_a_command_never_lands_after_its_requester_gave_up(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(node_module, "REPLY_TIMEOUT_S", 0.05)
+    monkeypatch.setattr(commands_module, "REPLY_TIMEOUT_S", 0.05)
     n = ControllerNode(NodeConfig(clock="sim"))
     reply = decode_reply(n.submit("arm", b"{}"))  # the loop is not running
     assert not reply.ok and "did not answer" in str(reply.error)
@@ -163,7 +172,7 @@ def test_status_reflects_the_flight(running: ControllerNode) -> None:
     assert s.trajectory is not None and 0.5 < s.trajectory.progress <= 1.0
     assert 1.0 < s.rmse_mm.x < 40.0 and s.rmse_mm.z < 5.0
     assert s.loop.overruns == 0
-    config = json.loads(n._config_bytes)
+    config = json.loads(n.config_bytes)
     assert config["gain_limits"]["lambda_x"] == [0.1, 20.0]
 
 
@@ -195,8 +204,8 @@ def test_operator_loss_acts_once_after_the_timeout(action: str, state: str) -> N
 def test_operator_loss_with_action_none_raises_one_fault_and_clears_it() -> None:
     n = _tracking_on_the_real_clock("none")
     n.run(ticks=72)  # 0.6 s without a heartbeat
-    assert n.flight.state.value == "TRACKING" and n.faults == ["operator_lost"]
-    n._on_heartbeat(type("Sample", (), {"payload": b'{"operator": "t", "stamp_ns": 1}'})())
+    assert n.flight.state.value == "TRACKING" and n.faults.active() == ["operator_lost"]
+    n.safety.on_heartbeat(b'{"operator": "t", "stamp_ns": 1}')
     n.run(ticks=2)
     assert "operator_lost" not in n.faults
     faults = [e for e in n._outbox if e.kind == "fault" and e.name == "operator_lost"]
@@ -206,9 +215,9 @@ def test_operator_loss_with_action_none_raises_one_fault_and_clears_it() -> None
 
 def test_heartbeats_keep_tracking_and_the_sim_clock_has_no_operator() -> None:
     n = _tracking_on_the_real_clock("hold")
-    beat = type("Sample", (), {"payload": b'{"operator": "t", "stamp_ns": 1}'})()
+    beat = b'{"operator": "t", "stamp_ns": 1}'
     for _ in range(12):
-        n._on_heartbeat(beat)
+        n.safety.on_heartbeat(beat)
         n.run(ticks=6)  # 50 ms per beat, 0.6 s in all
     assert n.flight.state.value == "TRACKING" and not n.faults
     sim = ControllerNode(NodeConfig(clock="sim", operator_timeout_s=0.01))
@@ -236,14 +245,14 @@ def test_an_unexpected_error_in_a_command_replies_and_keeps_ticking(
 
 def test_a_status_every_period_even_when_overruns_skip_its_deadline() -> None:
     n = ControllerNode(NodeConfig(clock="sim", rate_hz=120.0, status_hz=2.0))
-    n._status_dirty = False
+    n.throttle.dirty = False
     # Deadlines as a loaded real-clock loop meets them: 60 and 180 are skipped.
     ks = [k for k in range(0, 300) if k not in (59, 60, 61, 180)]
-    due = [k for k in ks if n._status_due(k)]
+    due = [k for k in ks if n.throttle.due(k)]
     assert due == [0, 62, 120, 181, 240]
-    assert n._status_due(0)  # a new run counts from 0 again
-    assert not n._status_due(1)
-    assert [k for k in range(5) if n._status_due(k)] == [0]  # a run of 5 ticks
-    assert n._status_due(0)  # and the next run still gets its first status at once
-    n._status_dirty = True
-    assert n._status_due(2)  # a change is published at once
+    assert n.throttle.due(0)  # a new run counts from 0 again
+    assert not n.throttle.due(1)
+    assert [k for k in range(5) if n.throttle.due(k)] == [0]  # a run of 5 ticks
+    assert n.throttle.due(0)  # and the next run still gets its first status at once
+    n.throttle.dirty = True
+    assert n.throttle.due(2)  # a change is published at once

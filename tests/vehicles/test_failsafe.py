@@ -80,8 +80,8 @@ def _names(n: ControllerNode, kind: str) -> list[str]:
 
 
 def _airborne(n: ControllerNode) -> None:
-    n._apply("arm", SimpleRequest(), None)
-    n._apply("takeoff", TakeoffRequest(height=1.0), None)
+    n.commands.apply("arm", SimpleRequest())
+    n.commands.apply("takeoff", TakeoffRequest(height=1.0))
 
 
 def test_geofence_breach_holds_then_lands() -> None:

@@ -1,0 +1,253 @@
+"""The node's safety monitor: the faults in force, and the checks that raise and clear them.
+
+Threads. Everything here runs on the loop thread, except :meth:`SafetyMonitor.on_heartbeat`
+(a Zenoh subscriber thread), which only stamps the time of the operator's last heartbeat.
+
+A fault is a name in :class:`FaultSet`. Raising one marks the status dirty (it is published
+at once) and emits a ``fault`` event; clearing one marks the status dirty and, when the
+clearing has news in it, emits an ``info`` event. ``status.faults`` lists the faults active
+now, in the order they were raised. The checks each clear their own fault when its cause
+clears: a failsafe's when the failsafe ends, ``link_lost`` when heartbeats resume,
+``operator_lost`` when the operator is back or tracking starts again. The rest (``guard``,
+``command_error``, a plugin's or a recorder's) stay until the process restarts.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, Any
+
+from gcs.bus.messages import decode_heartbeat
+from gcs.controller.flight import FlightState
+from gcs.core.layout import DIAG_GUARD
+from gcs.vehicles.failsafe import FAULT_OF
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from gcs.controller.node import ControllerNode
+
+__all__ = ["FaultSet", "SafetyMonitor"]
+
+Emit = Callable[..., None]
+
+
+class FaultSet:
+    """The faults active now, in the order they were raised.
+
+    Args:
+        emit: Emits an event: ``emit(kind, name, ok=..., detail=..., data=...)``.
+        changed: Called on every change (marks the status dirty).
+    """
+
+    def __init__(self, *, emit: Emit, changed: Callable[[], None]) -> None:
+        self._emit = emit
+        self._changed = changed
+        self._active: list[str] = []
+
+    def raise_fault(self, name: str, detail: str, *, data: dict[str, Any] | None = None) -> None:
+        """Makes ``name`` active and emits its fault event (on every call: a check that
+        must raise once guards with ``in``)."""
+        if name not in self._active:
+            self._active.append(name)
+        self._changed()
+        self._emit("fault", name, ok=False, detail=detail, data=data)
+
+    def clear(self, name: str, *, event: str | None = None, detail: str = "") -> bool:
+        """Makes ``name`` inactive; returns whether it was active.
+
+        Args:
+            name: The fault.
+            event: The name of the ``info`` event that says so, or None for none.
+            detail: That event's one line.
+        """
+        if name not in self._active:
+            return False
+        self._active.remove(name)
+        self._changed()
+        if event is not None:
+            self._emit("info", event, detail=detail)
+        return True
+
+    def active(self) -> list[str]:
+        """The active faults, oldest first (a copy)."""
+        return list(self._active)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._active
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(list(self._active))
+
+    def __len__(self) -> int:
+        return len(self._active)
+
+    def __repr__(self) -> str:
+        return repr(self._active)
+
+
+class SafetyMonitor:
+    """The per-tick checks of one node: failsafes, the vehicle link, the operator, the guard.
+
+    Args:
+        node: The node it watches and acts on (its flight, plant and faults).
+    """
+
+    def __init__(self, node: ControllerNode) -> None:
+        self._node = node
+        self._last_heartbeat_ns: int | None = None
+        self._tracking_since_ns: int | None = None
+
+    # ---- the operator (heartbeats arrive on a Zenoh thread) ------------------------------
+    def on_heartbeat(self, payload: Any) -> None:
+        """Stamps an operator heartbeat (any thread); a malformed one is not a heartbeat."""
+        try:
+            decode_heartbeat(payload)
+        except ValueError:
+            return
+        self._last_heartbeat_ns = time.monotonic_ns()
+
+    def operator_age(self) -> float | None:
+        """Seconds since the last operator heartbeat (None: never one)."""
+        last = self._last_heartbeat_ns
+        return None if last is None else (time.monotonic_ns() - last) / 1e9
+
+    # ---- per tick ------------------------------------------------------------------------
+    def check(self, t: float) -> None:
+        """The checks before the law runs: the operator, then the failsafes."""
+        self._check_operator(t)
+        self._check_failsafes(t)
+
+    def check_command(self, diag: npt.NDArray[np.float64]) -> None:
+        """After the law ran: a non-finite command the kernel replaced is a fault (once)."""
+        faults = self._node.faults
+        if diag[DIAG_GUARD] > 0.5 and "guard" not in faults:
+            faults.raise_fault("guard", "non-finite command replaced by level hover thrust")
+
+    def state_entered(self, state: FlightState) -> None:
+        """A new flight state: tracking again means the operator loss is over."""
+        if state == FlightState.TRACKING:
+            self._node.faults.clear("operator_lost")
+
+    def link_fault(self, name: str, detail: str, data: dict[str, Any]) -> None:
+        """A fault the vehicle link reported; some change the flight to match the vehicle."""
+        node = self._node
+        node.faults.raise_fault(name, detail, data=data)
+        before = state = node.flight.state
+        if name in ("arm_failed", "mode_failed") and state == FlightState.ARMED:
+            node.flight.disarm(node.t)
+        elif name == "vehicle_disarmed" and state != FlightState.DISARMED:
+            node.flight.estop(node.t)  # the motors are off whatever we ask: say so
+        elif name == "vehicle_mode" and state in (FlightState.HOVER, FlightState.TRACKING):
+            node.flight.land(node.t)  # its own failsafe flies now; if it hands back, land
+        if node.flight.state != before:
+            node.state_event(before)
+
+    def _check_failsafes(self, t: float) -> None:
+        """Mocap stale or lost, link lost, geofence: each enters its failsafe state once."""
+        node = self._node
+        hw = node.hardware
+        lim = node.flight.limits
+        margin = node.config.failsafe.fence_margin_m
+        est = node.estimate
+        outside = False
+        for i in range(3):  # plain floats: numpy's reductions cost ~50 µs a tick here
+            if not lim.fence_min[i] - margin <= est[i] <= lim.fence_max[i] + margin:
+                outside = True
+        link_ok = None if hw is None else hw.link.link_ok()
+        if hw is not None:
+            self._watch_link(link_ok)
+        before_fs = node.failsafes.state
+        new, action = node.failsafes.update(
+            t,
+            airborne=node.flight.motors_on,
+            mocap_age_s=node.mocap_age(),
+            link_ok=link_ok,
+            outside_fence=outside,
+        )
+        if new is not None:
+            node.mark_status_dirty()
+            fault = FAULT_OF.get(new)
+            old_fault = FAULT_OF.get(before_fs)
+            if old_fault is not None and old_fault != fault:
+                node.faults.clear(old_fault)  # its failsafe ended
+            if fault is not None:
+                data: dict[str, Any] = {"failsafe": new.value, "mocap_age_s": node.mocap_age()}
+                if hw is not None:
+                    data["counts"] = hw.counts()
+                node.faults.raise_fault(fault, f"failsafe {new.value}", data=data)
+            else:
+                node.event(
+                    "info",
+                    "failsafe_cleared",
+                    detail=f"{before_fs.value} ended",
+                    data={"failsafe": new.value, "from": before_fs.value},
+                )
+        if action is None:
+            return
+        before = state = node.flight.state
+        if action == "hold" and state in (FlightState.TAKEOFF, FlightState.TRACKING):
+            node.flight.hold(t)
+        elif action == "land" and state in (
+            FlightState.TAKEOFF,
+            FlightState.HOVER,
+            FlightState.TRACKING,
+        ):
+            node.flight.land(t)
+        elif action == "off":
+            node.faults.raise_fault("mocap_lost", "blind descent timed out: motors off")
+            node.flight.estop(t)
+            if hw is not None:
+                hw.link.request_disarm(force=True)
+        if node.flight.state != before:
+            node.state_event(before)
+
+    def _watch_link(self, link_ok: bool | None) -> None:
+        """The link_lost fault also shows on the ground (the failsafe acts in the air)."""
+        node = self._node
+        faults = node.faults
+        if link_ok is False and "link_lost" not in faults and node.hardware is not None:
+            link = node.hardware.link
+            age = link.heartbeat_age_s()
+            if age is None and node.k * node.dt <= link.config.heartbeat_timeout_s + 1.5:
+                return  # just opened: the first heartbeat may be a second away
+            seen = "never heard" if age is None else f"last heartbeat {age:.1f} s ago"
+            faults.raise_fault("link_lost", f"the vehicle stopped talking ({seen})")
+        elif link_ok:
+            faults.clear("link_lost", event="link_back", detail="vehicle heartbeats resumed")
+
+    def _check_operator(self, t: float) -> None:
+        node = self._node
+        timeout = node.config.operator_timeout_s
+        if timeout <= 0.0 or node.config.clock == "sim":
+            return  # heartbeats are wall-clock; a sim-clock flight has no operator to lose
+        if node.flight.state != FlightState.TRACKING:
+            self._tracking_since_ns = None
+            return
+        now = time.monotonic_ns()
+        if self._tracking_since_ns is None:
+            self._tracking_since_ns = now
+        last = self._last_heartbeat_ns
+        # Silence counts from the later of the last heartbeat and the start of tracking.
+        since = self._tracking_since_ns if last is None else max(last, self._tracking_since_ns)
+        faults = node.faults
+        if (now - since) / 1e9 <= timeout:
+            # Heartbeats are back (action "none" kept it tracking).
+            faults.clear(
+                "operator_lost", event="operator_back", detail="operator heartbeats resumed"
+            )
+            return
+        if "operator_lost" in faults:
+            return  # raised once, on the edge
+        faults.raise_fault(
+            "operator_lost", f"no operator heartbeat for {timeout:g} s while tracking"
+        )
+        before = node.flight.state
+        if node.config.operator_action == "hold":
+            node.flight.hold(t)
+        elif node.config.operator_action == "land":
+            node.flight.land(t)
+        if node.flight.state != before:
+            node.state_event(before)
