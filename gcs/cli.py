@@ -216,7 +216,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus", "logs", "mavlink", "ui"))
+    p.add_argument("what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -286,10 +286,19 @@ def _cmd_bench(argv: Sequence[str]) -> int:
 
         figures = bench_mavlink(laps=1 if args.quick else 3, autopilot=args.autopilot)
         text = format_mavlink(figures)
+    elif args.what == "fuzz":
+        from gcs.bench.fuzz import bench_fuzz, format_fuzz
+
+        figures = bench_fuzz(count=500 if args.quick else 10_000)
+        text = format_fuzz(figures)
     else:
         from gcs.bench.bus import bench_bus, format_bus
 
-        figures = bench_bus(seconds=args.seconds or 5.0, queries=100 if args.quick else 500)
+        figures = bench_bus(
+            seconds=args.seconds or 5.0,
+            queries=100 if args.quick else 500,
+            encode_calls=2000 if args.quick else 20000,
+        )
         text = format_bus(figures)
     print(json.dumps(figures) if args.json else text)
     return 0

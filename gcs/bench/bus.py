@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import threading
@@ -19,8 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-__all__ = ["bench_bus", "format_bus", "spawn_controller"]
+__all__ = ["bench_bus", "bench_encode", "format_bus", "spawn_controller"]
 
 
 def _ms(samples: list[float]) -> dict[str, float]:
@@ -72,8 +74,11 @@ def _wait_alive(session: Any, vehicle: str, timeout: float) -> bool:
         sub.undeclare()
 
 
-def bench_bus(*, seconds: float = 5.0, queries: int = 500) -> dict[str, Any]:
+def bench_bus(
+    *, seconds: float = 5.0, queries: int = 500, encode_calls: int = 20000
+) -> dict[str, Any]:
     """Runs the bus benchmark; returns its figures (see :func:`format_bus`)."""
+    codec = bench_encode(calls=encode_calls)
     import zenoh
 
     from gcs.bus import keys
@@ -125,6 +130,7 @@ def bench_bus(*, seconds: float = 5.0, queries: int = 500) -> dict[str, Any]:
             "telemetry_one_way": _ms(one_way[100:]),
             "telemetry_rate_hz": rate,
             "failures": failures,
+            "codec": codec,
         }
     finally:
         session.close()
@@ -148,7 +154,80 @@ def format_bus(f: dict[str, Any]) -> str:
     lines.append(
         f"  telemetry received at {f['telemetry_rate_hz']:.1f} Hz; failures {f['failures']}"
     )
+    c = f.get("codec")
+    if c:
+        lines.append(
+            f"  one telemetry sample: {c['telemetry_bytes']:.0f} bytes; encode "
+            f"{c['encode_telemetry_us']:.1f} µs (p99 {c['encode_telemetry_p99_us']:.1f}), decode "
+            f"{c['decode_telemetry_us']:.1f} µs (p99 {c['decode_telemetry_p99_us']:.1f})"
+        )
     return "\n".join(lines)
+
+
+def _sample_arrays() -> tuple[npt.NDArray[np.float64], ...]:
+    state = np.zeros(12)
+    state[0:3] = (0.5012, -0.0021, 0.9987)
+    state[3:6] = (0.0132, 0.3141, -0.0004)
+    state[6:9] = (0.0123, -0.0087, 0.0011)
+    ref = np.zeros(12)
+    ref[0:3] = (0.5, 0.0, 1.0)
+    ref[3:6] = (0.0, 0.314159, 0.0)
+    ref[6:9] = (-0.197392, 0.0, 0.0)
+    s = np.array([0.0155, 0.3099, -0.0030, 0.0022])
+    cmd = np.array([0.0121, -0.0201, 0.0, 4.9031, 0.0])
+    return state, ref, s, cmd
+
+
+def bench_encode(*, calls: int = 20000) -> dict[str, float]:
+    """Times ``encode_telemetry`` and ``decode_telemetry`` of :mod:`gcs.bus.messages`.
+
+    Args:
+        calls: Timed calls of each, >= 100.
+
+    Returns:
+        ``encode_telemetry_us`` / ``decode_telemetry_us`` (medians), their ``_p99_us``,
+        and ``telemetry_bytes`` (size of one sample).
+    """
+    if isinstance(calls, bool) or not isinstance(calls, int) or calls < 100:
+        raise ValueError(f"bench calls must be an integer >= 100, got {calls!r}")
+    from gcs.bus.messages import decode_telemetry, encode_telemetry
+
+    state, ref, s, cmd = _sample_arrays()
+
+    def enc() -> bytes:
+        return encode_telemetry(
+            vehicle="qd1",
+            seq=1234,
+            t=10.283,
+            state=state,
+            ref=ref,
+            s=s,
+            cmd=cmd,
+            flight_state="tracking",
+            gains_rev=2,
+        )
+
+    blob = enc()
+    clock = time.perf_counter_ns
+    base = statistics.median(_lap(clock, lambda: None) for _ in range(2000))
+    out: dict[str, float] = {"telemetry_bytes": float(len(blob))}
+    for label, fn in (
+        ("encode_telemetry", enc),
+        ("decode_telemetry", lambda: decode_telemetry(blob)),
+    ):
+        for _ in range(200):
+            fn()
+        laps = sorted(max(_lap(clock, fn) - base, 0) / 1e3 for _ in range(calls))
+        out[f"{label}_us"] = statistics.median(laps)
+        out[f"{label}_p99_us"] = laps[min(len(laps) - 1, int(0.99 * len(laps)))]
+    return out
+
+
+def _lap(clock: Any, fn: Any) -> int:
+    a: int = clock()
+    fn()
+    b: int = clock()
+    return b - a
 
 
 if __name__ == "__main__":

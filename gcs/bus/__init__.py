@@ -15,6 +15,7 @@ from gcs.bus.messages import BadMessage as BadMessage
 from gcs.bus.messages import BadRequest as BadRequest
 from gcs.bus.messages import CmdMsg as CmdMsg
 from gcs.bus.messages import CommandRequest as CommandRequest
+from gcs.bus.messages import Config as Config
 from gcs.bus.messages import ControllerRequest as ControllerRequest
 from gcs.bus.messages import Event as Event
 from gcs.bus.messages import GainsRequest as GainsRequest
@@ -35,7 +36,7 @@ from gcs.bus.messages import Telemetry as Telemetry
 from gcs.bus.messages import TrajectoryInfo as TrajectoryInfo
 from gcs.bus.messages import TrajectoryRequest as TrajectoryRequest
 from gcs.bus.messages import WaypointMsg as WaypointMsg
-from gcs.bus.messages import bench_encode as bench_encode
+from gcs.bus.messages import decode_config as decode_config
 from gcs.bus.messages import decode_event as decode_event
 from gcs.bus.messages import decode_heartbeat as decode_heartbeat
 from gcs.bus.messages import decode_pose as decode_pose
@@ -46,6 +47,7 @@ from gcs.bus.messages import decode_status as decode_status
 from gcs.bus.messages import decode_telemetry as decode_telemetry
 from gcs.bus.messages import encode as encode
 from gcs.bus.messages import encode_reply as encode_reply
+from gcs.bus.messages import encode_request as encode_request
 from gcs.bus.messages import encode_telemetry as encode_telemetry
 from gcs.bus.session import BusError as BusError
 from gcs.bus.session import check_endpoint as check_endpoint

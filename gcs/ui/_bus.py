@@ -30,11 +30,13 @@ from gcs.bus.messages import (
     Reply,
     Status,
     Telemetry,
+    decode_config,
     decode_event,
     decode_reply,
     decode_status,
     decode_telemetry,
     encode,
+    encode_request,
 )
 from gcs.ui._buffer import COLUMNS, TelemetryRing
 
@@ -246,11 +248,10 @@ class BusClient:
         self, key: str, what: str, vehicle: str, body: dict[str, Any] | None, timeout: float
     ) -> Reply:
         """One query signed by this operator; its reply, or a reply that says why not."""
-        payload = {**(body or {}), "requester": self.operator}
-        try:
-            data = json.dumps(payload, allow_nan=False).encode()
-        except ValueError:
-            return Reply(ok=False, error=f"{what}: values must be finite numbers")
+        try:  # the request struct, checked here as the controller will check it
+            data = encode_request(what, body, requester=self.operator)
+        except BadMessage as exc:
+            return Reply(ok=False, error=str(exc))
         try:
             replies = list(self.session.get(key, payload=data, timeout=timeout))
         except Exception as exc:
@@ -277,8 +278,10 @@ class BusClient:
         for reply in replies:
             if reply.ok is None:
                 continue
+            raw = reply.ok.payload.to_bytes()
             try:
-                config = json.loads(reply.ok.payload.to_bytes())
+                decode_config(raw)  # a config that is not one is not kept
+                config = json.loads(raw)
             except ValueError:
                 continue
             if isinstance(config, dict):

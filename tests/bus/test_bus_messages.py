@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from gcs.bench.bus import bench_encode
 from gcs.bus import messages as m
 from gcs.bus.keys import COMMAND_NAMES
 
@@ -205,7 +206,7 @@ def test_decoders_take_zbytes_like_payloads() -> None:
 
 
 def test_bench_encode_reports_medians() -> None:
-    out = m.bench_encode(calls=200)
+    out = bench_encode(calls=200)
     assert set(out) == {
         "telemetry_bytes",
         "encode_telemetry_us",
@@ -216,7 +217,7 @@ def test_bench_encode_reports_medians() -> None:
     assert 0 < out["encode_telemetry_us"] < 1000
     assert 200 < out["telemetry_bytes"] < 1000
     with pytest.raises(ValueError, match="bench calls"):
-        m.bench_encode(calls=10)
+        bench_encode(calls=10)
 
 
 # ------------------------------------------------------------------ other messages
