@@ -340,6 +340,12 @@ def _cmd_lesson(argv: Sequence[str]) -> int:
     return main_lesson(argv)
 
 
+def _cmd_secure(argv: Sequence[str]) -> int:
+    from gcs.secure.cli import main as secure_main
+
+    return secure_main(argv)
+
+
 def _cmd_replay(argv: Sequence[str]) -> int:
     from gcs.logs.cli import replay_main
 
@@ -357,8 +363,10 @@ COMMANDS = {
     "vehicle-emulator": _cmd_vehicle_emulator,
     "plugins": _cmd_plugins,
     "lesson": _cmd_lesson,
+    "secure": _cmd_secure,
 }
-USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,bench,logs,replay} ...
+USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,bench,logs,replay,
+           secure} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   lesson NAME              the demo, set up for a lesson (gcs lesson --help lists them)
@@ -373,9 +381,11 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
                            the hover throttle from a logged MAVLink hover
   replay FILE [--speed X]  publish a recorded flight on Zenoh as a replay vehicle
   plugins [--plugins DIR]  the trajectory, controller and plant plugins found
-  bench core|loop|bus|logs|mavlink|ui
-                           speed: kernels, the 120 Hz loop, the bus, recording, the
-                           MAVLink setpoint on the wire, the UI"""
+  secure init DIR          roles on the bus: certificates, passwords, one --zenoh file
+                           per role (docs/security.md)
+  bench core|loop|bus|fuzz|logs|mavlink|ui
+                           speed: kernels, the 120 Hz loop, the bus, hostile payloads,
+                           recording, the MAVLink setpoint on the wire, the UI"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -8,20 +8,26 @@ or router find each other. The liveliness lease is 1 s (Zenoh's default is 10 s)
 hung controller drops off ``gcs/*/alive`` within about a second.
 
 For anything else (LAN peers, routers, TLS) pass a json5 file to :func:`load_config`;
-``docs/protocol.md`` has examples.
+``docs/protocol.md`` has examples, and ``gcs secure init`` writes one per role with
+authentication and access control (``docs/security.md``). :func:`open_session` refuses a
+configuration that reaches past loopback with no authentication unless told
+``insecure=True`` (the ``--insecure`` flag), and warns whenever it listens on every
+interface.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import json
 import math
 import os
 import re
 import socket
-from collections.abc import Iterator, Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import zenoh
 
@@ -29,6 +35,7 @@ __all__ = [
     "MODES",
     "BusError",
     "check_endpoint",
+    "check_exposure",
     "default_config",
     "free_tcp_port",
     "load_config",
@@ -159,12 +166,136 @@ def load_config(path: str | os.PathLike[str]) -> zenoh.Config:
         raise ValueError(f"zenoh config {str(path)!r}: {_clean(str(exc))}") from None
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """Opens a Zenoh session. Close it (or use :func:`session_scope`).
+def _get(config: zenoh.Config, key: str) -> Any:
+    try:
+        return json.loads(config.get_json(key))
+    except (zenoh.ZError, ValueError):
+        return None
+
+
+def _endpoints(config: zenoh.Config, key: str, mode: str) -> list[str]:
+    value = _get(config, key)
+    if isinstance(value, dict):  # Zenoh's per-mode form: {router: [...], peer: [...]}
+        value = value.get(mode, [])
+    return [str(e) for e in value] if isinstance(value, list) else []
+
+
+def _host(endpoint: str) -> str:
+    body = endpoint.split("/", 1)[-1].split("#", 1)[0].split("?", 1)[0]
+    host = body.rsplit(":", 1)[0] if ":" in body else body
+    return host.strip("[]").split("%", 1)[0]
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a name: it may resolve to anything
+
+
+def _is_wildcard(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_unspecified
+    except ValueError:
+        return False
+
+
+def check_exposure(config: zenoh.Config, *, insecure: bool = False) -> list[str]:
+    """Refuses a session that reaches past loopback with no authentication.
+
+    Exposed: a listen or connect endpoint whose host is not a loopback address (a name
+    counts as exposed), or multicast scouting on. Authenticated: Zenoh's user/password
+    (``transport/auth/usrpwd``: ``user`` and ``password``, or a ``dictionary_file`` for the
+    listening side), or TLS with a CA (``transport/link/tls/root_ca_certificate``) on every
+    exposed endpoint, mutual (``enable_mtls``) where it listens.
+
+    Args:
+        config: The configuration about to be opened.
+        insecure: Allow an exposed session without authentication (``--insecure``); it
+            then comes back as a warning.
+
+    Returns:
+        Warnings to print at start, one line each: ``--insecure`` in use, or a listen
+        endpoint on every interface (``tcp/0.0.0.0:...``, ``tcp/[::]:...``).
 
     Raises:
+        ValueError: One line naming the endpoint and ``--insecure``.
+    """
+    mode = _get(config, "mode") or "peer"
+    listen = _endpoints(config, "listen/endpoints", mode)
+    connect = _endpoints(config, "connect/endpoints", mode)
+    warnings = [
+        f"warning: zenoh listens on every interface ({e}): anyone who can reach this machine "
+        "can connect; give the address of one interface to narrow it"
+        for e in listen
+        if _is_wildcard(_host(e))
+    ]
+    usrpwd = _get(config, "transport/auth/usrpwd") or {}
+    tls = _get(config, "transport/link/tls") or {}
+    has_usrpwd = bool(usrpwd.get("user") and usrpwd.get("password"))
+    has_dictionary = bool(usrpwd.get("dictionary_file"))
+    has_ca = bool(tls.get("root_ca_certificate"))
+    mtls = bool(tls.get("enable_mtls"))
+
+    def secured(endpoint: str, listening: bool) -> bool:
+        if has_dictionary if listening else has_usrpwd:
+            return True
+        return endpoint.split("/", 1)[0] in ("tls", "quic") and has_ca and (mtls or not listening)
+
+    exposed = [
+        (role, e)
+        for role, eps, listening in (("listen", listen, True), ("connect", connect, False))
+        for e in eps
+        if not _is_loopback(_host(e)) and not secured(e, listening)
+    ]
+    multicast = _get(config, "scouting/multicast/enabled")
+    if multicast is not False and not (has_dictionary or has_usrpwd):  # Zenoh's default: on
+        exposed.append(("multicast scouting", "on"))
+    if exposed:
+        role, e = exposed[0]
+        where = f"{role} endpoint {e}" if role != "multicast scouting" else "multicast scouting"
+        if not insecure:
+            raise ValueError(
+                f"zenoh: {where} reaches past loopback and the bus has no authentication: "
+                "set it up with `gcs secure init DIR` and --zenoh DIR/ROLE.json5, or pass "
+                "--insecure to allow it anyway"
+            )
+        warnings.insert(
+            0,
+            f"warning: --insecure: {where} is open with no authentication; anyone who can "
+            "reach it can arm, command and E-STOP the vehicles",
+        )
+    return warnings
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def open_session(
+    config: zenoh.Config,
+    *,
+    insecure: bool = False,
+    warn: Callable[[str], None] | None = None,
+) -> zenoh.Session:
+    """Opens a Zenoh session. Close it (or use :func:`session_scope`).
+
+    The configuration passes :func:`check_exposure` first; its warnings go to ``warn``
+    (standard error by default), on every start.
+
+    Args:
+        config: The configuration.
+        insecure: Allow reaching past loopback with no authentication (``--insecure``).
+        warn: Where warnings go, one line each.
+
+    Raises:
+        ValueError: A configuration that reaches past loopback with no authentication.
         BusError: One line, e.g. when a listen endpoint's port is in use.
     """
+    for line in check_exposure(config, insecure=insecure):
+        (warn or _stderr)(line)
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:
@@ -172,16 +303,17 @@ def open_session(config: zenoh.Config) -> zenoh.Session:
 
 
 @contextlib.contextmanager
-def session_scope(config: zenoh.Config) -> Iterator[zenoh.Session]:
+def session_scope(config: zenoh.Config, *, insecure: bool = False) -> Iterator[zenoh.Session]:
     """``with session_scope(cfg) as session:`` opens a session and always closes it.
 
     Closing matters: a process that still holds a Python-callback subscriber can hang at
     exit.
 
     Raises:
+        ValueError: A configuration that reaches past loopback with no authentication.
         BusError: If the session cannot be opened.
     """
-    session = open_session(config)
+    session = open_session(config, insecure=insecure)
     try:
         yield session
     finally:

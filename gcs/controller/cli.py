@@ -51,6 +51,11 @@ def _parser() -> Parser:
         help=f"Zenoh endpoint to listen on (default {DEFAULT_ENDPOINT})",
     )
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a Zenoh endpoint past loopback with no authentication (warns at every start)",
+    )
     p.add_argument("--no-bus", action="store_true", help="run without Zenoh (scenarios)")
     p.add_argument("--clock", choices=("real", "sim"), default="real")
     p.add_argument(
@@ -210,7 +215,7 @@ def _open_session(args: Any) -> Any:
         )
     )
     try:
-        return open_session(config)
+        return open_session(config, insecure=args.insecure)
     except BusError as exc:
         endpoints = ", ".join(args.listen or [DEFAULT_ENDPOINT])
         raise UsageError(f"zenoh: cannot open a session on {endpoints} ({exc})") from None

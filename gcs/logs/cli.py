@@ -114,13 +114,19 @@ def replay_main(argv: Sequence[str]) -> int:
         help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where gcs "
         "controller and gcs ui listen)",
     )
+    p.add_argument("--zenoh", metavar="FILE.json5", help="a full Zenoh configuration")
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a Zenoh endpoint past loopback with no authentication (warns at every start)",
+    )
     p.add_argument("--paused", action="store_true", help="start paused (resume from the UI)")
     p.add_argument("--once", action="store_true", help="exit at the end instead of waiting")
     args = p.parse_args(argv)
     flag_range("--speed", args.speed, 0.05, 50.0, "x")
     log = _read(args.file)
     from gcs.bus import keys
-    from gcs.bus.session import BusError, check_endpoint, default_config, open_session
+    from gcs.bus.session import BusError, check_endpoint, default_config, load_config, open_session
     from gcs.logs._replay import Replay, ReplayError, run_replay
 
     vehicle = args.vehicle or f"replay-{log.vehicle}"[:32]
@@ -132,13 +138,20 @@ def replay_main(argv: Sequence[str]) -> int:
         check_endpoint(e, role="listen endpoint", allow_port_zero=True)
     for e in args.connect:
         check_endpoint(e, role="connect endpoint")
+    if args.zenoh and (args.listen or args.connect):
+        raise UsageError("--zenoh takes the whole configuration; drop --listen/--connect")
     connect = args.connect or ([] if args.listen else ["tcp/127.0.0.1:7447"])
     try:
         replay = Replay(log, vehicle=vehicle, speed=args.speed, paused=args.paused)
     except ReplayError as exc:
         raise UsageError(str(exc)) from None
     try:
-        session = open_session(default_config(listen=args.listen, connect=connect))
+        config = (
+            load_config(args.zenoh)
+            if args.zenoh
+            else default_config(listen=args.listen, connect=connect)
+        )
+        session = open_session(config, insecure=args.insecure)
     except BusError as exc:
         raise UsageError(f"zenoh: cannot open a session ({exc})") from None
     try:

@@ -42,6 +42,11 @@ def _ui_parser() -> Parser:
         help=f"Zenoh endpoint of a controller or router (default {DEFAULT_CONTROLLER})",
     )  # fmt: skip
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a Zenoh endpoint past loopback with no authentication (warns at every start)",
+    )
     return p
 
 
@@ -54,7 +59,12 @@ def _stop_on_signals(stop: threading.Event) -> None:
 
 
 def _open_session(
-    *, zenoh_file: str | None, listen: list[str], connect: list[str], mode: str = "peer"
+    *,
+    zenoh_file: str | None,
+    listen: list[str],
+    connect: list[str],
+    mode: str = "peer",
+    insecure: bool = False,
 ) -> Any:
     from gcs.bus.session import BusError, default_config, load_config, open_session
 
@@ -71,8 +81,8 @@ def _open_session(
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     try:
-        return open_session(config)
-    except BusError as exc:
+        return open_session(config, insecure=insecure)
+    except (BusError, ValueError) as exc:
         raise UsageError(str(exc)) from None
 
 
@@ -106,7 +116,9 @@ def main_ui(argv: Sequence[str]) -> int:
     stop = threading.Event()
     _stop_on_signals(stop)
     connect = args.connect or ([] if args.zenoh or args.listen else [DEFAULT_CONTROLLER])
-    session = _open_session(zenoh_file=args.zenoh, listen=args.listen, connect=connect)
+    session = _open_session(
+        zenoh_file=args.zenoh, listen=args.listen, connect=connect, insecure=args.insecure
+    )
     try:
         return _serve(session, args, stop, banner="gcs ui")
     finally:

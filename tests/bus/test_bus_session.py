@@ -13,6 +13,7 @@ from gcs.bus import session as bus_session
 from gcs.bus.session import (
     BusError,
     check_endpoint,
+    check_exposure,
     default_config,
     free_tcp_port,
     load_config,
@@ -187,3 +188,67 @@ def test_session_scope_closes(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(RuntimeError, match="boom"), bus_session.session_scope(default_config()):
         raise RuntimeError("boom")
     assert closed == [True]
+
+
+# ---- exposure: past loopback needs authentication ----------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("listen", "connect"),
+    [
+        (["tcp/127.0.0.1:7447"], []),
+        (["tcp/[::1]:7447"], ["tcp/localhost:7448"]),
+        ([], ["tcp/127.0.0.5:7447"]),
+    ],
+)
+def test_loopback_needs_no_authentication(listen: list[str], connect: list[str]) -> None:
+    assert check_exposure(default_config(listen=listen, connect=connect)) == []
+
+
+@pytest.mark.parametrize(
+    ("listen", "connect", "where"),
+    [
+        (["tcp/0.0.0.0:7447"], [], "listen endpoint tcp/0.0.0.0:7447"),
+        (["tcp/192.168.1.10:7447"], [], "listen endpoint tcp/192.168.1.10:7447"),
+        ([], ["tcp/lab-pc:7447"], "connect endpoint tcp/lab-pc:7447"),
+        ([], ["tls/192.168.1.10:7447"], "connect endpoint tls/192.168.1.10:7447"),
+    ],
+)
+def test_past_loopback_without_authentication_is_refused(
+    listen: list[str], connect: list[str], where: str
+) -> None:
+    cfg = default_config(listen=listen, connect=connect)
+    with pytest.raises(ValueError) as info:
+        check_exposure(cfg)
+    assert str(info.value) == (
+        f"zenoh: {where} reaches past loopback and the bus has no authentication: set it up "
+        "with `gcs secure init DIR` and --zenoh DIR/ROLE.json5, or pass --insecure to allow "
+        "it anyway"
+    )
+    warnings = check_exposure(cfg, insecure=True)
+    assert warnings[0].startswith(f"warning: --insecure: {where} is open with no authentication")
+
+
+def test_every_interface_warns_even_with_authentication() -> None:
+    cfg = default_config(listen=["tcp/0.0.0.0:7447"])
+    cfg.insert_json5("transport/auth/usrpwd/dictionary_file", '"/tmp/passwords.txt"')
+    assert check_exposure(cfg) == [
+        "warning: zenoh listens on every interface (tcp/0.0.0.0:7447): anyone who can reach "
+        "this machine can connect; give the address of one interface to narrow it"
+    ]
+
+
+def test_a_file_with_zenohs_defaults_is_exposed() -> None:
+    # Zenoh's own defaults: a peer listens on tcp/[::]:0 and scouts by multicast.
+    with pytest.raises(ValueError, match=r"^zenoh: listen endpoint tcp/\[::\]:0 reaches"):
+        check_exposure(zenoh.Config())
+    cfg = zenoh.Config.from_json5('{mode: "client", connect: {endpoints: ["tcp/127.0.0.1:7447"]}}')
+    with pytest.raises(ValueError, match=r"^zenoh: multicast scouting reaches past loopback"):
+        check_exposure(cfg)
+
+
+def test_open_session_refuses_before_opening() -> None:
+    lines: list[str] = []
+    with pytest.raises(ValueError, match="--insecure"):
+        open_session(default_config(connect=["tcp/192.0.2.1:7447"]), warn=lines.append)
+    assert lines == []

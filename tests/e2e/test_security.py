@@ -1,0 +1,244 @@
+"""Roles on the bus, enforced by Zenoh itself (``gcs secure init``), with real processes.
+
+A real ``gcs controller`` listens with the lab's ``controller.json5`` (TLS with client
+certificates, user/password, ``access_control``) on a loopback port; each role connects
+with its own file. Nothing here filters anything itself: every refusal is Zenoh's.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from e2e.conftest import REPO, child_env, gcs_command, stop_process
+from gcs.bus import keys
+from gcs.bus.messages import Heartbeat, decode_reply, decode_status, encode
+from gcs.bus.session import free_tcp_port, load_config
+from gcs.secure import init_lab
+
+VID = "sec1"
+
+
+def _wait(predicate: Callable[[], bool], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    for _ in range(int(timeout / 0.05) + 1):
+        if predicate():
+            return True
+        if time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    return predicate()
+
+
+class Peer:
+    """A Zenoh session of one role that records what it sees of the vehicle."""
+
+    def __init__(self, config: zenoh.Config) -> None:
+        self.session = zenoh.open(config)
+        self.lock = threading.Lock()
+        self.telemetry = 0
+        self.status: list[Any] = []
+        self.alive = threading.Event()
+        self._subs = [
+            self.session.declare_subscriber(keys.telemetry(VID), self._on_telemetry),
+            self.session.declare_subscriber(keys.status(VID), self._on_status),
+            self.session.liveliness().declare_subscriber(
+                keys.alive(VID), lambda _: self.alive.set(), history=True
+            ),
+        ]
+
+    def _on_telemetry(self, sample: Any) -> None:
+        with self.lock:
+            self.telemetry += 1
+
+    def _on_status(self, sample: Any) -> None:
+        with self.lock:
+            self.status.append(decode_status(sample.payload))
+
+    def latest(self) -> Any:
+        with self.lock:
+            return self.status[-1] if self.status else None
+
+    def command(self, name: str, body: dict[str, Any] | None = None) -> bool | None:
+        """True/False: the controller's answer; None: no answer at all (refused by Zenoh)."""
+        data = json.dumps({**(body or {}), "requester": "test"}).encode()
+        replies = list(self.session.get(keys.cmd(VID, name), payload=data, timeout=1.5))
+        for reply in replies:
+            if reply.ok is not None:
+                return decode_reply(reply.ok.payload).ok
+        return None
+
+    def heartbeat(self) -> None:
+        beat = Heartbeat(operator="test", stamp_ns=time.time_ns())
+        self.session.put(keys.heartbeat(VID), encode(beat))
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self.session.close()  # type: ignore[no-untyped-call]
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, str]]:
+    directory = tmp_path_factory.mktemp("lab")
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    init_lab(directory, listen=endpoint)
+    err = (directory / "controller.err").open("wb")
+    argv = gcs_command("controller", "--vehicle", VID, "--operator-timeout", "0", "--no-log")
+    argv += ["--zenoh", str(directory / "controller.json5")]
+    proc = subprocess.Popen(argv, cwd=REPO, env=child_env(), stdout=subprocess.DEVNULL, stderr=err)
+    try:
+        yield directory, endpoint
+    finally:
+        stop_process(proc)
+        err.close()
+
+
+def _peer(lab: tuple[Path, str], role: str) -> Peer:
+    peer = Peer(load_config(lab[0] / f"{role}.json5"))
+    if not peer.alive.wait(60.0):
+        peer.close()
+        raise AssertionError(f"{role}: the controller's liveliness token never came")
+    return peer
+
+
+def _stranger(lab: tuple[Path, str], **extra: Any) -> Peer:
+    """A peer that trusts the lab's CA (so TLS can start) but has no role's credentials."""
+    tls: dict[str, Any] = {"root_ca_certificate": str(lab[0] / "ca.pem"), **extra}
+    cfg = {
+        "mode": "peer",
+        "listen": {"endpoints": []},
+        "connect": {"endpoints": [lab[1]]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": tls}},
+    }
+    return Peer(zenoh.Config.from_json5(json.dumps(cfg)))
+
+
+@pytest.mark.slow
+def test_observer_sees_telemetry_and_can_command_nothing(lab: tuple[Path, str]) -> None:
+    observer = _peer(lab, "observer")
+    try:
+        assert _wait(lambda: observer.telemetry > 60 and observer.latest() is not None, 10.0)
+        config = list(observer.session.get(keys.config(VID), timeout=2.0))
+        assert config and config[0].ok is not None
+        assert json.loads(config[0].ok.payload.to_bytes())["vehicle"] == VID
+        for name, body in (("arm", None), ("estop", None), ("gains", {"gains": {"lambda_x": 3.0}})):
+            assert observer.command(name, body) is None, f"observer got an answer to {name}"
+        for _ in range(10):
+            observer.heartbeat()
+            time.sleep(0.05)
+        time.sleep(1.0)
+        status = observer.latest()
+        assert status.armed is False and status.gains["lambda_x"] == 2.0
+        assert status.operator_age_s is None, "an observer's heartbeat reached the controller"
+    finally:
+        observer.close()
+
+
+@pytest.mark.slow
+def test_a_peer_without_credentials_gets_nothing(lab: tuple[Path, str]) -> None:
+    stranger = _stranger(lab)
+    # The operator's certificate without the operator's password is not enough either.
+    half = _stranger(
+        lab,
+        connect_certificate=str(lab[0] / "operator.pem"),
+        connect_private_key=str(lab[0] / "operator.key"),
+        enable_mtls=True,
+    )
+    try:
+        for peer in (stranger, half):
+            assert not peer.alive.wait(3.0)
+            assert peer.telemetry == 0
+            assert peer.command("arm") is None and peer.command("estop") is None
+    finally:
+        stranger.close()
+        half.close()
+
+
+@pytest.mark.slow
+def test_operator_commands_and_heartbeats(lab: tuple[Path, str]) -> None:
+    operator = _peer(lab, "operator")
+    try:
+        assert _wait(lambda: operator.latest() is not None, 10.0)
+        assert operator.command("gains", {"gains": {"lambda_x": 2.5}}) is True
+        operator.heartbeat()
+        assert _wait(lambda: operator.latest().operator_age_s is not None, 5.0)
+        assert operator.command("arm") is True
+        assert _wait(lambda: operator.latest().armed, 5.0)
+        assert operator.command("estop") is True
+        assert _wait(lambda: not operator.latest().armed, 5.0)
+        assert operator.command("reset") is True
+        assert operator.command("gains", {"gains": {"lambda_x": 2.0}}) is True
+    finally:
+        operator.close()
+
+
+@pytest.mark.slow
+def test_only_the_mocap_role_reaches_the_mocap_topic(tmp_path: Path) -> None:
+    """A listener with the lab's controller config (the same access control as the
+    controller) counts the poses and commands that each role gets through."""
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    init_lab(tmp_path, listen=endpoint)
+    listener = zenoh.open(load_config(tmp_path / "controller.json5"))
+    got: dict[str, int] = {"mocap": 0, "cmd": 0}
+    lock = threading.Lock()
+
+    def count(what: str) -> Callable[[Any], None]:
+        def on(item: Any) -> None:
+            with lock:
+                got[what] += 1
+
+        return on
+
+    sub = listener.declare_subscriber(keys.mocap(VID), count("mocap"))
+    queryable = listener.declare_queryable(keys.cmd_all(VID), count("cmd"))
+    peers = {
+        role: Peer(load_config(tmp_path / f"{role}.json5"))
+        for role in ("observer", "operator", "mocap")
+    }
+    try:
+        time.sleep(1.5)  # sessions up, declarations exchanged
+        for role in ("observer", "operator"):
+            for _ in range(5):
+                peers[role].session.put(
+                    keys.mocap(VID), b'{"stamp_ns": 1, "pos": [0,0,0], "quat": [1,0,0,0]}'
+                )
+        time.sleep(0.5)
+        assert got["mocap"] == 0, "a pose from the observer or the operator got through"
+        for _ in range(5):
+            peers["mocap"].session.put(
+                keys.mocap(VID), b'{"stamp_ns": 1, "pos": [0,0,0], "quat": [1,0,0,0]}'
+            )
+        assert _wait(lambda: got["mocap"] == 5, 3.0), got
+        list(peers["mocap"].session.get(keys.cmd(VID, "arm"), timeout=1.0))
+        list(peers["observer"].session.get(keys.cmd(VID, "arm"), timeout=1.0))
+        assert got["cmd"] == 0, "the mocap or the observer role reached a command"
+        list(peers["operator"].session.get(keys.cmd(VID, "arm"), timeout=1.0))
+        assert _wait(lambda: got["cmd"] == 1, 3.0), got
+    finally:
+        for peer in peers.values():
+            peer.close()
+        sub.undeclare()
+        queryable.undeclare()
+        listener.close()  # type: ignore[no-untyped-call]
+
+
+def test_a_lan_endpoint_without_authentication_is_refused_at_start() -> None:
+    # 192.0.2.1 is TEST-NET-1: the refusal comes before any socket is opened.
+    out = subprocess.run(
+        gcs_command("controller", "--vehicle", "x", "--connect", "tcp/192.0.2.1:7447"),
+        cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--insecure" in lines[0], out.stderr
+    assert "connect endpoint tcp/192.0.2.1:7447" in lines[0]
