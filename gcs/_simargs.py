@@ -33,7 +33,10 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     """``--controller``, ``--set NAME=VALUE`` (repeatable) and ``--gains FILE.toml``."""
     # Not argparse choices: a controller plugin's name is known only once plugins load.
     p.add_argument(
-        "--controller", default="smc", metavar="NAME", help="smc, smc-pid, pid or a plugin's"
+        "--controller",
+        default="smc",
+        metavar="NAME",
+        help="smc, smc-pid, pid, smc-i[-pid], stsmc[-pid], smc-adaptive[-pid] or a plugin's",
     )
     p.add_argument(
         "--set",

@@ -21,6 +21,7 @@ from gcs._simargs import (
     settings_from_args,
     trajectory_args,
 )
+from gcs.core.controller import CONTROLLER_KINDS
 
 __all__ = ["DEFAULT_ENDPOINT", "main"]
 
@@ -262,7 +263,7 @@ def _node_config(args: Any) -> Any:
     return NodeConfig(
         vehicle_id=args.vehicle,
         # A plugin flies through the node's ``law``; the built-in smc is its fallback.
-        controller=args.controller if args.controller in ("smc", "smc-pid", "pid") else "smc",
+        controller=args.controller if args.controller in CONTROLLER_KINDS else "smc",
         rate_hz=args.rate,
         clock=args.clock,
         plant_model=args.plant_model,

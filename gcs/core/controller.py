@@ -13,6 +13,8 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.core._jit import kernel
+from gcs.core.law_state import LAW_STATE_SIZE, S_READY
+from gcs.core.laws import compensate_autopilot, law_pid_step, law_start, law_step
 from gcs.core.layout import CMD_SIZE, DIAG_SIZE
 from gcs.core.params import VehicleParams
 from gcs.core.pid import PidGains, pid_step, smc_pid_step
@@ -27,15 +29,33 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-ControllerName = Literal["smc", "smc-pid", "pid"]
+ControllerName = Literal[
+    "smc",
+    "smc-pid",
+    "pid",
+    "smc-i",
+    "stsmc",
+    "smc-adaptive",
+    "smc-i-pid",
+    "stsmc-pid",
+    "smc-adaptive-pid",
+]
 
 CONTROLLER_SMC: Final = 0
 CONTROLLER_SMC_PID: Final = 1
 CONTROLLER_PID: Final = 2
+# 3–5: the laws of gcs.core.laws on all four axes (LAW_* + 2); 6–8: for x and y, with PID
+# for thrust and yaw (LAW_* + 5).
 CONTROLLER_KINDS: Final[dict[str, int]] = {
     "smc": CONTROLLER_SMC,
     "smc-pid": CONTROLLER_SMC_PID,
     "pid": CONTROLLER_PID,
+    "smc-i": 3,
+    "stsmc": 4,
+    "smc-adaptive": 5,
+    "smc-i-pid": 6,
+    "stsmc-pid": 7,
+    "smc-adaptive-pid": 8,
 }
 
 
@@ -69,21 +89,33 @@ def controller_step(
     cmd: FloatArray,
     diag: FloatArray,
 ) -> None:
-    """Runs the built-in controller ``kind`` (``CONTROLLER_KINDS``) for one tick."""
+    """Runs the built-in controller ``kind`` (``CONTROLLER_KINDS``) for one tick.
+
+    ``integral`` is the law's state (:mod:`gcs.core.law_state`), carried between ticks;
+    all zeros after a reset. The autopilot compensation option applies to every law.
+    """
+    law_start(gains, integral)
     if kind == CONTROLLER_SMC:
         smc_step(est, ref, gains, options, vp, cmd, diag)
     elif kind == CONTROLLER_SMC_PID:
         smc_pid_step(est, ref, gains, pid, options, vp, integral, dt, cmd, diag)
-    else:
+    elif kind == CONTROLLER_PID:
         pid_step(est, ref, pid, options, vp, integral, dt, cmd, diag)
+    elif kind <= 5:
+        law_step(kind - 2, est, ref, gains, options, vp, integral, dt, cmd, diag)
+    else:
+        law_pid_step(kind - 5, est, ref, gains, pid, options, vp, integral, dt, cmd, diag)
+    compensate_autopilot(cmd, options, integral, dt)
+    integral[S_READY] = 1.0
 
 
 class KernelController:
-    """A built-in controller: ``smc``, ``smc-pid`` or ``pid``.
+    """A built-in controller: one of :data:`CONTROLLER_KINDS`.
 
     Args:
         name: Which law to run.
-        gains: Sliding-mode gains (used by ``smc`` and ``smc-pid``).
+        gains: Sliding-mode gains (all but ``pid``; the laws beyond the paper read theirs
+            from the same object).
         pid_gains: PID gains (used by ``smc-pid`` and ``pid``).
         options: Drag readings, tilt and thrust limits.
         vehicle: The model the controller assumes (mass, drag, Iz).
@@ -115,7 +147,7 @@ class KernelController:
         self._pid = self.pid_gains.to_array()
         self._options = self.options.to_array()
         self._vp = self.vehicle.to_array()
-        self._integral = np.zeros(4)
+        self._integral = np.zeros(LAW_STATE_SIZE)
         self._cmd = np.zeros(CMD_SIZE)
         self._diag = np.zeros(DIAG_SIZE)
 
@@ -141,7 +173,7 @@ class KernelController:
         return self._gains, self._pid
 
     def reset(self) -> None:
-        """Clears the PID integrators."""
+        """Clears the law's state: PID integrators, ∫q̃, v, σ̂ (back to σ at the next step)."""
         self._integral[:] = 0.0
 
     def select(self, name: str) -> None:

@@ -27,7 +27,7 @@ from gcs.core.smc import (
     wrap_angle,
 )
 
-__all__ = ["PID_GAIN_NAMES", "PidGains", "pid_step", "smc_pid_step"]
+__all__ = ["PID_GAIN_NAMES", "PidGains", "pid_step", "pid_z_and_yaw", "smc_pid_step"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -118,7 +118,7 @@ def _pid_axis(
 
 
 @kernel
-def _pid_z_and_yaw(
+def pid_z_and_yaw(
     est: FloatArray,
     ref: FloatArray,
     pid: FloatArray,
@@ -171,7 +171,7 @@ def pid_step(
     in the equivalent column and zeros for s, sat(s) and the switching part.
     """
     mass = vp[0]
-    u1 = _pid_z_and_yaw(est, ref, pid, options, vp, integral, dt, cmd, diag)
+    u1 = pid_z_and_yaw(est, ref, pid, options, vp, integral, dt, cmd, diag)
     acc_x = _pid_axis(
         est[0] - ref[0],
         est[3] - ref[3],
@@ -221,6 +221,6 @@ def smc_pid_step(
 ) -> None:
     """One tick of the paper's hardware arrangement: SMC (eqs 14, 17, 18) for x and y,
     PID for thrust and yaw."""
-    u1 = _pid_z_and_yaw(est, ref, pid, options, vp, integral, dt, cmd, diag)
+    u1 = pid_z_and_yaw(est, ref, pid, options, vp, integral, dt, cmd, diag)
     sliding_xy(est, ref, gains, options, vp, u1, cmd, diag)
     guard_command(cmd, diag, vp[P_MASS] * vp[P_G])

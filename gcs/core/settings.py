@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from typing import Any, Final
 
 from gcs.core.pid import PID_GAIN_NAMES, PidGains
-from gcs.core.smc import GAIN_NAMES, SlidingModeGains, SmcOptions
+from gcs.core.smc import ALL_GAIN_NAMES, LAW_GAIN_LIMITS, SlidingModeGains, SmcOptions
 
 __all__ = [
     "ALL_NAMES",
@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 OPTION_NAMES: Final = tuple(f.name for f in dataclasses.fields(SmcOptions))
-ALL_NAMES: Final = GAIN_NAMES + PID_GAIN_NAMES + OPTION_NAMES
+ALL_NAMES: Final = ALL_GAIN_NAMES + PID_GAIN_NAMES + OPTION_NAMES
 
 # Tighter than the gain dataclasses' own sanity checks: a gain outside them is a typo or a
 # thought experiment, not a tuning step. λ in 1/s; σ in the units of eqs 15-18 (m/s² for
@@ -39,6 +39,7 @@ GAIN_LIMITS: Final[Mapping[str, tuple[float, float]]] = {
     "sigma_z": (0.0, 10.0),
     "sigma_psi": (0.0, 10.0),
     "epsilon": (1e-4, 5.0),
+    **LAW_GAIN_LIMITS,  # smc-i, stsmc, smc-adaptive
     **{name: (0.0, 100.0) for name in PID_GAIN_NAMES},
 }
 
@@ -64,7 +65,7 @@ def check_gain(
     if name in OPTION_NAMES:
         raise ValueError(f"{who}: {name} is a controller option, not a gain")
     if name not in limits:
-        allowed = ", ".join(n for n in GAIN_NAMES + PID_GAIN_NAMES if n in limits)
+        allowed = ", ".join(n for n in ALL_GAIN_NAMES + PID_GAIN_NAMES if n in limits)
         raise ValueError(f"{who}: unknown gain {name!r}; allowed: {allowed}")
     lo, hi = limits[name]
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -89,7 +90,7 @@ class ControllerSettings:
         unknown = [n for n in changes if n not in ALL_NAMES]
         if unknown:
             raise ValueError(f"setting {unknown[0]!r} is unknown; allowed: {', '.join(ALL_NAMES)}")
-        g = {k: v for k, v in changes.items() if k in GAIN_NAMES}
+        g = {k: v for k, v in changes.items() if k in ALL_GAIN_NAMES}
         p = {k: v for k, v in changes.items() if k in PID_GAIN_NAMES}
         o = {k: v for k, v in changes.items() if k in OPTION_NAMES}
         return ControllerSettings(

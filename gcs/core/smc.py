@@ -26,10 +26,28 @@ import numpy.typing as npt
 from gcs.core._jit import kernel
 from gcs.core._validate import check_range
 from gcs.core.angles import wrap_angle
-from gcs.core.layout import PHI, PSI, PSI_DOT, THETA, VX, VY, VZ, X, Y, Z
-from gcs.core.models import P_G, P_IZ, P_KFAZ, P_KFTX, P_KFTY, P_KFTZ, P_MASS
+from gcs.core.layout import DIAG_GUARD, PHI, PSI, PSI_DOT, THETA, VX, VY, VZ, X, Y, Z
+from gcs.core.models import (
+    P_G,
+    P_IZ,
+    P_KFAZ,
+    P_KFTX,
+    P_KFTY,
+    P_KFTZ,
+    P_MASS,
+    PITCH_INPUT,
+    PITCH_STIFFNESS,
+    ROLL_INPUT,
+    ROLL_STIFFNESS,
+)
 
 __all__ = [
+    "ALL_GAIN_NAMES",
+    "AUTOPILOT_COMPENSATION_MODES",
+    "GAIN_NAMES",
+    "LAW_GAIN_LIMITS",
+    "LAW_GAIN_NAMES",
+    "LAW_GAIN_SYMBOLS",
     "XY_DRAG_MODES",
     "SlidingModeGains",
     "SmcOptions",
@@ -47,7 +65,13 @@ FloatArray = npt.NDArray[np.float64]
 G_LAMBDA_X, G_LAMBDA_Y, G_LAMBDA_Z, G_LAMBDA_PSI = 0, 1, 2, 3
 G_SIGMA_X, G_SIGMA_Y, G_SIGMA_Z, G_SIGMA_PSI = 4, 5, 6, 7
 G_EPSILON = 8
+# The gains of the laws beyond the paper (gcs.core.laws), packed after Table I's nine.
+G_LAMBDA_I = 9  # + axis (x, y, z, ψ)
+G_K1 = 13  # + axis
+G_K2 = 17  # + axis
+G_GAMMA, G_RHO, G_SIGMA_MIN, G_SIGMA_MAX = 21, 22, 23, 24
 O_XY_DRAG, O_Z_DRAG, O_TILT_MAX, O_THRUST_MIN, O_THRUST_MAX = 0, 1, 2, 3, 4
+O_AP_COMP, O_AP_ROLL_GAIN, O_AP_PITCH_GAIN = 5, 6, 7
 
 GAIN_NAMES = (
     "lambda_x",
@@ -60,6 +84,39 @@ GAIN_NAMES = (
     "sigma_psi",
     "epsilon",
 )
+_AXES = ("x", "y", "z", "psi")
+LAW_GAIN_NAMES = (
+    *(f"lambda_i_{a}" for a in _AXES),
+    *(f"k1_{a}" for a in _AXES),
+    *(f"k2_{a}" for a in _AXES),
+    "gamma",
+    "rho",
+    "sigma_min",
+    "sigma_max",
+)
+"""Gains of ``smc-i`` (λᵢ), ``stsmc`` (k₁, k₂) and ``smc-adaptive`` (γ, ρ, σmin, σmax)."""
+ALL_GAIN_NAMES = GAIN_NAMES + LAW_GAIN_NAMES
+_SUB = {"x": "x", "y": "y", "z": "z", "psi": "ψ"}
+LAW_GAIN_SYMBOLS: dict[str, str] = {
+    **{f"lambda_i_{a}": f"λi{_SUB[a]}" for a in _AXES},
+    **{f"k1_{a}": f"k1{_SUB[a]}" for a in _AXES},
+    **{f"k2_{a}": f"k2{_SUB[a]}" for a in _AXES},
+    "gamma": "γ",
+    "rho": "ρ",
+    "sigma_min": "σmin",
+    "sigma_max": "σmax",
+}
+"""The paper-style symbols of :data:`LAW_GAIN_NAMES` (for sliders and typed gains)."""
+LAW_GAIN_LIMITS: dict[str, tuple[float, float]] = {
+    **{f"lambda_i_{a}": (0.0, 100.0) for a in _AXES},
+    **{f"k1_{a}": (0.0, 20.0) for a in _AXES},
+    **{f"k2_{a}": (0.0, 50.0) for a in _AXES},
+    "gamma": (0.0, 50.0),
+    "rho": (0.0, 10.0),
+    "sigma_min": (0.0, 10.0),
+    "sigma_max": (0.0, 10.0),
+}
+"""Ranges accepted in flight (the gains command, sliders), tighter than the core's checks."""
 LAMBDA_MAX = 1000.0
 SIGMA_MAX = 1000.0
 EPSILON_MAX = 100.0
@@ -79,6 +136,23 @@ class SlidingModeGains:
         sigma_z: σz, m/s^2.
         sigma_psi: σψ, rad/s^2.
         epsilon: ε, smoothing of sign(s) ≈ s/(|s|+ε), in the units of s.
+        lambda_i_x: λᵢx, integral slope of ``smc-i``'s surface s = ė + λe + λᵢ∫e, 1/s^2
+            (default λ²/2: the error on the surface has ζ = 1/√2).
+        lambda_i_y: λᵢy, 1/s^2.
+        lambda_i_z: λᵢz, 1/s^2.
+        lambda_i_psi: λᵢψ, 1/s^2.
+        k1_x: k₁x, ``stsmc``'s gain on |s|^½·sign(s), m^½/s^(3/2) (acceleration per √(m/s)).
+        k1_y: k₁y.
+        k1_z: k₁z.
+        k1_psi: k₁ψ.
+        k2_x: k₂x, ``stsmc``'s integral gain: v̇ = −k₂·sign(s), m/s^3.
+        k2_y: k₂y.
+        k2_z: k₂z.
+        k2_psi: k₂ψ.
+        gamma: γ, ``smc-adaptive``'s rate σ̇ = γ·|s| outside the boundary layer, 1/s.
+        rho: ρ, leakage of σ̂ back toward each axis' σ, 1/s.
+        sigma_min: Lower bound on the adapted σ̂, m/s^2.
+        sigma_max: Upper bound on the adapted σ̂, m/s^2.
     """
 
     lambda_x: float = 2.0
@@ -90,6 +164,22 @@ class SlidingModeGains:
     sigma_z: float = 1.0
     sigma_psi: float = 1.5
     epsilon: float = 0.5
+    lambda_i_x: float = 2.0
+    lambda_i_y: float = 2.0
+    lambda_i_z: float = 50.0
+    lambda_i_psi: float = 2.0
+    k1_x: float = 1.0
+    k1_y: float = 1.0
+    k1_z: float = 3.0
+    k1_psi: float = 1.0
+    k2_x: float = 0.3
+    k2_y: float = 0.3
+    k2_z: float = 2.0
+    k2_psi: float = 0.3
+    gamma: float = 2.0
+    rho: float = 0.2
+    sigma_min: float = 0.5
+    sigma_max: float = 5.0
 
     def __post_init__(self) -> None:
         for name in GAIN_NAMES[:4]:
@@ -97,30 +187,45 @@ class SlidingModeGains:
         for name in GAIN_NAMES[4:8]:
             check_range("gain", name, getattr(self, name), lo=0.0, hi=SIGMA_MAX)
         check_range("gain", "epsilon", self.epsilon, lo=0.0, hi=EPSILON_MAX, lo_open=True)
+        for name in LAW_GAIN_NAMES:
+            check_range("gain", name, getattr(self, name), lo=0.0, hi=SIGMA_MAX)
+        if self.sigma_min > self.sigma_max:
+            raise ValueError(
+                f"gain sigma_min must be at most sigma_max ({self.sigma_max:g}), "
+                f"got {self.sigma_min:g}"
+            )
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        """The gain names in the paper's order."""
-        return GAIN_NAMES
+        """The gain names: Table I's in the paper's order, then the laws' beyond it."""
+        return ALL_GAIN_NAMES
 
     def replace(self, changes: Mapping[str, Any]) -> SlidingModeGains:
         """Returns a copy with ``changes`` applied together (all or none)."""
-        unknown = sorted(set(changes) - set(GAIN_NAMES))
+        unknown = sorted(set(changes) - set(ALL_GAIN_NAMES))
         if unknown:
-            raise ValueError(f"gain {unknown[0]!r} is unknown; allowed: {', '.join(GAIN_NAMES)}")
+            raise ValueError(
+                f"gain {unknown[0]!r} is unknown; allowed: {', '.join(ALL_GAIN_NAMES)}"
+            )
         return dataclasses.replace(self, **dict(changes))
 
     def as_dict(self) -> dict[str, float]:
-        """Every gain by its paper name."""
-        return {name: float(getattr(self, name)) for name in GAIN_NAMES}
+        """Every gain by its paper name (Table I's, then the laws' beyond it)."""
+        return {name: float(getattr(self, name)) for name in ALL_GAIN_NAMES}
 
     def to_array(self) -> FloatArray:
-        """Packed for the kernels, in the paper's order."""
-        return np.array([getattr(self, name) for name in GAIN_NAMES], dtype=np.float64)
+        """Packed for the kernels: Table I's in the paper's order, then the laws' gains."""
+        return np.array([getattr(self, name) for name in ALL_GAIN_NAMES], dtype=np.float64)
 
 
 XY_DRAG_MODES = {"off": 0, "per_mass": 1, "printed": 2}
 XyDrag = Literal["off", "per_mass", "printed"]
+AUTOPILOT_COMPENSATION_MODES = {"off": 0, "dc": 1, "lead": 2}
+AutopilotCompensation = Literal["off", "dc", "lead"]
+# The DC gains of eq 13's attitude loops (erratum 2's sign): the angle the autopilot
+# settles at per radian commanded.
+ROLL_DC_GAIN = ROLL_INPUT / ROLL_STIFFNESS  # 0.669
+PITCH_DC_GAIN = PITCH_INPUT / PITCH_STIFFNESS  # 0.728
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -135,6 +240,12 @@ class SmcOptions:
         tilt_max_deg: Limit on each of φd and θd, degrees, in (0, 80].
         thrust_min: Lower thrust limit as a multiple of m·g.
         thrust_max: Upper thrust limit as a multiple of m·g.
+        autopilot_compensation: ``off`` (default: the paper's controller, which assumes an
+            attitude loop of unit gain), ``dc`` pre-scales φd and θd by the inverse of the
+            attitude loop's DC gain, ``lead`` also adds the lead term of eq 13's damping
+            (see :func:`gcs.core.laws.compensate_autopilot`).
+        ap_roll_gain: The roll loop's DC gain, settled φ per commanded φd (eq 13: 0.669).
+        ap_pitch_gain: The pitch loop's DC gain (eq 13: 0.728).
     """
 
     xy_drag: XyDrag = "per_mass"
@@ -142,6 +253,9 @@ class SmcOptions:
     tilt_max_deg: float = 30.0
     thrust_min: float = 0.1
     thrust_max: float = 2.5
+    autopilot_compensation: AutopilotCompensation = "off"
+    ap_roll_gain: float = ROLL_DC_GAIN
+    ap_pitch_gain: float = PITCH_DC_GAIN
 
     def __post_init__(self) -> None:
         if not isinstance(self.xy_drag, str) or self.xy_drag not in XY_DRAG_MODES:
@@ -153,9 +267,18 @@ class SmcOptions:
         check_range("option", "tilt_max_deg", self.tilt_max_deg, lo=0.0, hi=80.0, lo_open=True)
         check_range("option", "thrust_min", self.thrust_min, lo=0.0, hi=1.0, hi_open=True)
         check_range("option", "thrust_max", self.thrust_max, lo=1.0, hi=10.0, lo_open=True)
+        mode = self.autopilot_compensation
+        if not isinstance(mode, str) or mode not in AUTOPILOT_COMPENSATION_MODES:
+            raise ValueError(
+                "option autopilot_compensation must be one of "
+                f"{', '.join(AUTOPILOT_COMPENSATION_MODES)}, got {mode!r}"
+            )
+        check_range("option", "ap_roll_gain", self.ap_roll_gain, lo=0.1, hi=10.0)
+        check_range("option", "ap_pitch_gain", self.ap_pitch_gain, lo=0.1, hi=10.0)
 
     def to_array(self) -> FloatArray:
-        """Packed for the kernels: [xy_drag, z_drag, tilt_max rad, thrust_min, thrust_max]."""
+        """Packed for the kernels: [xy_drag, z_drag, tilt_max rad, thrust_min, thrust_max,
+        autopilot_compensation, ap_roll_gain, ap_pitch_gain]."""
         return np.array(
             [
                 XY_DRAG_MODES[self.xy_drag],
@@ -163,6 +286,9 @@ class SmcOptions:
                 math.radians(self.tilt_max_deg),
                 self.thrust_min,
                 self.thrust_max,
+                AUTOPILOT_COMPENSATION_MODES[self.autopilot_compensation],
+                self.ap_roll_gain,
+                self.ap_pitch_gain,
             ],
             dtype=np.float64,
         )
@@ -260,7 +386,7 @@ def guard_command(cmd: FloatArray, diag: FloatArray, hover_thrust: float) -> Non
         cmd[2] = 0.0
         cmd[3] = hover_thrust
         cmd[4] = 0.0
-    diag[16] = 1.0 if bad else 0.0
+    diag[DIAG_GUARD] = 1.0 if bad else 0.0
 
 
 @kernel

@@ -7,12 +7,13 @@ import dataclasses
 import sys
 from typing import Any
 
+from gcs.core.controller import CONTROLLER_KINDS
 from gcs.plugins._registry import Plugin, Registry, discover
 from gcs.plugins._sim import split_assignments
 
 __all__ = ["Chosen", "add_plugin_arguments", "choose_plugins", "report_problems"]
 
-BUILT_IN_CONTROLLERS = ("smc", "smc-pid", "pid")
+BUILT_IN_CONTROLLERS = tuple(CONTROLLER_KINDS)
 
 
 def add_plugin_arguments(p: argparse.ArgumentParser, *, trajectory: bool = True) -> None:

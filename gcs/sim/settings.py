@@ -21,7 +21,7 @@ __all__ = ["ControllerSettings", "parse_assignments", "settings_from_toml"]
 
 
 def _parse_value(name: str, text: str) -> Any:
-    if name == "xy_drag":
+    if name in ("xy_drag", "autopilot_compensation"):
         return text
     if name == "z_drag":
         lowered = text.strip().lower()

@@ -202,7 +202,8 @@ def test_gain_replace_is_all_or_nothing() -> None:
 
 
 def test_table_i_gains() -> None:
-    assert SlidingModeGains().as_dict() == {
+    table = SlidingModeGains().as_dict()
+    assert {k: table[k] for k in SlidingModeGains.names()[:9]} == {
         "lambda_x": 2.0,
         "lambda_y": 2.0,
         "lambda_z": 10.0,
