@@ -152,7 +152,8 @@ class SlidingModeGains:
         gamma: γ, ``smc-adaptive``'s rate σ̇ = γ·|s| outside the boundary layer, 1/s.
         rho: ρ, leakage of σ̂ back toward each axis' σ, 1/s.
         sigma_min: Lower bound on the adapted σ̂, m/s^2.
-        sigma_max: Upper bound on the adapted σ̂, m/s^2.
+        sigma_max: Upper bound on the adapted σ̂, m/s^2; it wins over ``sigma_min`` when the
+            two cross (so that each gain can be tuned alone, in any order).
     """
 
     lambda_x: float = 2.0
@@ -189,11 +190,6 @@ class SlidingModeGains:
         check_range("gain", "epsilon", self.epsilon, lo=0.0, hi=EPSILON_MAX, lo_open=True)
         for name in LAW_GAIN_NAMES:
             check_range("gain", name, getattr(self, name), lo=0.0, hi=SIGMA_MAX)
-        if self.sigma_min > self.sigma_max:
-            raise ValueError(
-                f"gain sigma_min must be at most sigma_max ({self.sigma_max:g}), "
-                f"got {self.sigma_min:g}"
-            )
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

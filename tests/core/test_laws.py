@@ -138,6 +138,13 @@ def test_adaptive_sigma_stays_within_its_limits(
         assert 0.5 <= st_[S_SIGMA] <= 5.0
 
 
+def test_adaptive_sigma_max_wins_when_the_limits_cross() -> None:
+    st_ = _state()
+    st_[S_SIGMA] = 1.5
+    adaptive_axis(1.0, 0.0, 0.0, 2.0, 1.5, 0.5, 2.0, 0.2, 3.0, 2.0, st_, S_SIGMA, DT)
+    assert st_[S_SIGMA] == 2.0
+
+
 def test_adaptive_sigma_stays_put_under_mocap_noise() -> None:
     """3 mm of position noise (10× the default) keeps |s| inside the layer: σ̂ barely moves."""
     from gcs.core.estimator import MocapNoise
@@ -205,8 +212,6 @@ def test_law_gains_and_options_through_set() -> None:
         ControllerSettings().apply({"autopilot_compensation": "full"})
     with pytest.raises(ValueError, match=r"gain k1_z must be in \[0, 1000\]"):
         SlidingModeGains(k1_z=-1.0)
-    with pytest.raises(ValueError, match="gain sigma_min must be at most sigma_max"):
-        SlidingModeGains(sigma_min=3.0, sigma_max=2.0)
 
 
 def test_catalog_has_each_law_alone_and_in_the_hardware_arrangement() -> None:

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 from gcs.core.metrics import RollingRmse
 from gcs.core.pid import PID_GAIN_NAMES
 from gcs.core.settings import GAIN_LIMITS, ControllerSettings, check_gain
-from gcs.core.smc import GAIN_NAMES
+from gcs.core.smc import ALL_GAIN_NAMES
 
 
 def test_every_gain_has_a_range_that_builds() -> None:
-    assert set(GAIN_LIMITS) == set(GAIN_NAMES + PID_GAIN_NAMES)
+    assert set(GAIN_LIMITS) == set(ALL_GAIN_NAMES + PID_GAIN_NAMES)
     for name, (lo, hi) in GAIN_LIMITS.items():
         floor = max(lo, 1e-4)  # λ and ε are open at 0 in the dataclasses
         for value in (floor, hi):
