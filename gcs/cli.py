@@ -203,10 +203,15 @@ def _cmd_compare(argv: Sequence[str]) -> int:
     p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    from gcs.sim.compare import run_compare
+    from gcs.plugins import discover, simulate_with_plugins
+    from gcs.sim.compare import GUST, run_compare
     from gcs.sim.report import compare_table
 
-    rows = run_compare(seed=args.seed)
+    gust = discover().of("plant").get("gust")  # the checkout's plugins/gust.py
+    fly_gust = None
+    if gust is not None:
+        fly_gust = lambda s: simulate_with_plugins(s, plant_options=[gust.plant_option(GUST)])  # noqa: E731
+    rows = run_compare(seed=args.seed, fly_gust=fly_gust)
     if args.json:
         print(json.dumps({"rows": rows}, allow_nan=False))
     else:

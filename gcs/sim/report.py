@@ -52,16 +52,23 @@ def summary_table(summary: dict[str, Any]) -> str:
 def compare_table(rows: list[dict[str, Any]]) -> str:
     """The ``gcs sim compare`` table, one line per (case, controller)."""
     header = (
-        f"{'case':<18} {'controller':<8} {'RMSE x':>7} {'RMSE y':>7} {'RMSE z':>7} "
-        f"{'max err':>8} {'chatter':>8}  paper"
+        f"{'case':<18} {'controller':<12} {'RMSE x':>7} {'RMSE y':>7} {'RMSE z':>7} "
+        f"{'max err':>8} {'chatter':>8} {'recovery':>8}  paper"
     )
-    units = f"{'':<18} {'':<8} {'mm':>7} {'mm':>7} {'mm':>7} {'mm':>8} {'°/tick':>8}"
+    units = f"{'':<18} {'':<12} {'mm':>7} {'mm':>7} {'mm':>7} {'mm':>8} {'°/tick':>8} {'s':>8}"
     out = [header, units, "-" * len(header)]
     for r in rows:
         m = r["rmse_mm"]
+        rec = r.get("recovery_s")
+        recovery = (
+            ""
+            if rec is None and "gust" not in r["case"]
+            else ("never" if rec is None else f"{rec:.2f}")
+        )
         out.append(
-            f"{r['case']:<18} {r['controller']:<8} {m['x']:7.2f} {m['y']:7.2f} {m['z']:7.2f} "
-            f"{r['max_error_mm']:8.2f} {r['chatter_deg_per_tick']:8.3f}  {r['paper']}"
+            f"{r['case']:<18} {r['controller']:<12} {m['x']:7.2f} {m['y']:7.2f} {m['z']:7.2f} "
+            f"{r['max_error_mm']:8.2f} {r['chatter_deg_per_tick']:8.3f} {recovery:>8}  "
+            f"{r['paper']}"
         )
     return "\n".join(out)
 
