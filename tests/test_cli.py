@@ -49,6 +49,27 @@ TABLE_I_GAINS = {
     "sigma_psi": 1.5,
     "epsilon": 0.5,
 }
+# After Table I's nine, in the JSON as in SlidingModeGains: the gains of smc-i, stsmc and
+# smc-adaptive (docs/paper.md, "Beyond the boundary layer").
+DEFAULT_GAINS = {
+    **TABLE_I_GAINS,
+    "lambda_i_x": 2.0,
+    "lambda_i_y": 2.0,
+    "lambda_i_z": 50.0,
+    "lambda_i_psi": 2.0,
+    "k1_x": 1.0,
+    "k1_y": 1.0,
+    "k1_z": 3.0,
+    "k1_psi": 1.0,
+    "k2_x": 0.3,
+    "k2_y": 0.3,
+    "k2_z": 2.0,
+    "k2_psi": 0.3,
+    "gamma": 2.0,
+    "rho": 0.2,
+    "sigma_min": 0.5,
+    "sigma_max": 5.0,
+}
 
 WAYPOINTS_TOML = """\
 # t in s; x, y, z in m; yaw_deg in degrees
@@ -178,7 +199,7 @@ def assert_summary_contract(data: dict[str, Any], scenario: str, seconds: float)
     settings = data["settings"]
     for key in ("controller", "plant", "gains", "seed"):
         assert key in settings, f"settings lack {key}"
-    assert list(settings["gains"]) == list(TABLE_I_GAINS), "gains by paper names, in order"
+    assert list(settings["gains"]) == list(DEFAULT_GAINS), "gains by paper names, in order"
 
 
 # ---------------------------------------------------------------- end to end (processes)
@@ -196,7 +217,7 @@ def test_sim_circle_json_contract(tmp_path: Path) -> None:
     assert settings["controller"] == "smc"
     assert settings["plant"] == "autopilot"
     assert settings["seed"] == 0
-    assert settings["gains"] == TABLE_I_GAINS
+    assert settings["gains"] == DEFAULT_GAINS
 
 
 def test_sim_step_json_has_step_response(tmp_path: Path) -> None:
@@ -330,7 +351,7 @@ def test_set_is_reflected_in_settings(capsys: pytest.CaptureFixture[str]) -> Non
         "xy_drag=printed",
     )
     gains = data["settings"]["gains"]
-    assert gains == {**TABLE_I_GAINS, "lambda_x": 3.0, "sigma_y": 0.7}
+    assert gains == {**DEFAULT_GAINS, "lambda_x": 3.0, "sigma_y": 0.7}
     assert data["settings"]["options"]["xy_drag"] == "printed"
 
 
@@ -343,7 +364,7 @@ def test_gains_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: st
     path = tmp_path / "gains.toml"
     path.write_text(text, encoding="utf-8")
     data = sim_json(capsys, "hover", "--duration", "1", "--gains", str(path))
-    assert data["settings"]["gains"] == {**TABLE_I_GAINS, "lambda_x": 3.0, "sigma_z": 2.0}
+    assert data["settings"]["gains"] == {**DEFAULT_GAINS, "lambda_x": 3.0, "sigma_z": 2.0}
 
 
 def test_set_overrides_gains_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
