@@ -160,6 +160,23 @@ LESSONS: Mapping[str, Lesson] = types.MappingProxyType(
                 vehicles=(VehicleSpec(wind=(0.2, 0.0, 0.0), label="0.2 N along x"),),
             ),
             Lesson(
+                name="beyond",
+                title="Beyond the boundary layer: laws that reject the wind",
+                page="beyond.md",
+                expect=(
+                    "In a 0.2 N wind along x, smc settles about 144 mm off; smc-i (an "
+                    "integral surface) and stsmc (super-twisting, no boundary layer) hold "
+                    "the hover within 5 mm, at no more than 1 °/tick of chatter."
+                ),
+                watch="offset_x",
+                trajectory=_HOVER,
+                vehicles=(
+                    VehicleSpec(controller="smc", wind=(0.2, 0.0, 0.0), label="smc"),
+                    VehicleSpec(controller="smc-i", wind=(0.2, 0.0, 0.0), label="smc-i"),
+                    VehicleSpec(controller="stsmc", wind=(0.2, 0.0, 0.0), label="stsmc"),
+                ),
+            ),
+            Lesson(
                 name="smc-vs-pid",
                 title="SMC against PID on the same circle",
                 page="smc-vs-pid.md",

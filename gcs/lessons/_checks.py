@@ -120,6 +120,22 @@ def _wind() -> tuple[dict[str, Any], bool]:
     return out, holds
 
 
+def _beyond() -> tuple[dict[str, Any], bool]:
+    out: dict[str, Any] = {}
+    quiet = MocapNoise(position_mm=0.0, angle_mrad=0.0)
+    for law in ("smc", "smc-i", "stsmc"):
+        r = _fly(trajectory=Hover(duration=20.0), wind=(0.2, 0.0, 0.0), controller=law, mocap=quiet)
+        noisy = _fly(trajectory=Hover(duration=10.0), wind=(0.2, 0.0, 0.0), controller=law)
+        out[f"offset_x_mm_{law}"] = 1e3 * float(np.mean(r.truth[-600:, 0] - r.reference[-600:, 0]))
+        out[f"chatter_deg_per_tick_{law}"] = noisy.summary()["chatter_deg_per_tick"]
+    holds = (
+        130.0 < out["offset_x_mm_smc"] < 160.0
+        and all(abs(out[f"offset_x_mm_{law}"]) < 5.0 for law in ("smc-i", "stsmc"))
+        and all(out[f"chatter_deg_per_tick_{law}"] <= 1.0 for law in ("smc-i", "stsmc"))
+    )
+    return out, holds
+
+
 def _smc_vs_pid() -> tuple[dict[str, Any], bool]:
     smc = _fly(trajectory=CIRCLE, controller="smc").summary()["rmse_mm"]
     pid = _fly(trajectory=CIRCLE, controller="pid").summary()["rmse_mm"]
@@ -137,6 +153,7 @@ CHECKS: dict[str, Callable[[], tuple[dict[str, Any], bool]]] = {
     "chattering": _chattering,
     "mismatch": _mismatch,
     "wind": _wind,
+    "beyond": _beyond,
     "smc-vs-pid": _smc_vs_pid,
 }
 

@@ -95,6 +95,16 @@ def write_figures(folder: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     save(fig, "wind.png")
 
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for controller in ("smc", "smc-i", "stsmc"):
+        r = _fly(trajectory=Hover(duration=15.0), wind=(0.2, 0.0, 0.0), controller=controller,
+                 mocap=quiet)  # fmt: skip
+        ax.plot(r.t, 1e3 * (r.truth[:, 0] - r.reference[:, 0]), label=controller)
+    ax.set(xlabel="time (s)", ylabel="x error (mm)", title="Wind 0.2 N along x, three laws")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    save(fig, "beyond.png")
+
     fig, ax = plt.subplots(figsize=(4.2, 4.2))
     for controller in ("smc", "pid"):
         r = _fly(trajectory=circle, controller=controller)

@@ -32,6 +32,16 @@ def test_the_wind_offset_is_the_boundary_layer_s() -> None:
     assert 130.0 < m["offset_x_mm_eps_0.5"] < 160.0  # "about 144 mm", as the page says
 
 
+def test_beyond_the_boundary_layer_removes_the_wind_offset() -> None:
+    m = check_lesson("beyond").measured
+    assert 130.0 < m["offset_x_mm_smc"] < 160.0  # the boundary layer's offset, as in `wind`
+    assert abs(m["offset_x_mm_smc-i"]) < 5.0 and abs(m["offset_x_mm_stsmc"]) < 5.0
+    assert m["chatter_deg_per_tick_smc-i"] <= 1.0 and m["chatter_deg_per_tick_stsmc"] <= 1.0
+    lesson = get_lesson("beyond")
+    assert [v.controller for v in lesson.vehicles] == ["smc", "smc-i", "stsmc"]
+    assert all(v.wind == (0.2, 0.0, 0.0) for v in lesson.vehicles)
+
+
 @pytest.mark.parametrize("name", list(LESSONS))
 def test_every_lesson_has_its_page_and_a_trajectory_the_vehicle_knows(name: str) -> None:
     lesson = get_lesson(name)
