@@ -344,6 +344,7 @@ def _apply_trajectory(
 ) -> Result:
     traj, info = prepared
     node.flight.set_trajectory(traj, checked=True)
+    node.controller.new_reference()  # smc-i's ∫q̃ belongs to the old reference
     node.trajectory_info = info
     return {"duration": traj.duration}
 

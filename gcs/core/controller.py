@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.core._jit import kernel
-from gcs.core.law_state import LAW_STATE_SIZE, S_READY
+from gcs.core.law_state import LAW_STATE_SIZE, S_INTEGRAL, S_READY
 from gcs.core.laws import compensate_autopilot, law_pid_step, law_start, law_step
 from gcs.core.layout import CMD_SIZE, DIAG_SIZE
 from gcs.core.params import VehicleParams
@@ -175,6 +175,11 @@ class KernelController:
     def reset(self) -> None:
         """Clears the law's state: PID integrators, ∫q̃, v, σ̂ (back to σ at the next step)."""
         self._integral[:] = 0.0
+
+    def new_reference(self) -> None:
+        """Clears ``smc-i``'s integral ∫q̃ (and nothing else) after a change of trajectory:
+        the offset it learnt belongs to the old reference. Other laws are unaffected."""
+        self._integral[S_INTEGRAL : S_INTEGRAL + 4] = 0.0
 
     def select(self, name: str) -> None:
         """Switches to another built-in law in place, keeping the gain arrays (so a ramp

@@ -256,3 +256,20 @@ def test_a_status_every_period_even_when_overruns_skip_its_deadline() -> None:
     assert n.throttle.due(0)  # and the next run still gets its first status at once
     n.throttle.dirty = True
     assert n.throttle.due(2)  # a change is published at once
+
+
+def test_smc_i_forgets_its_integral_on_a_new_trajectory(running: ControllerNode) -> None:
+    n = running
+    assert _cmd(n, "controller", name="smc-i")["ok"]
+    cleared: list[float] = []
+    real = n.controller.new_reference
+
+    def spy() -> None:  # runs on the loop's thread, inside the command
+        cleared.append(n.t)
+        real()
+
+    n.controller.new_reference = spy  # type: ignore[method-assign]
+    _hover(n)
+    assert cleared == []  # flying alone does not clear it
+    assert _cmd(n, "trajectory", name="circle", params={"laps": 1})["ok"]
+    assert len(cleared) == 1

@@ -235,6 +235,22 @@ def test_select_and_reset_clear_the_laws_state() -> None:
     assert not np.any(c.kernel_args()[5])
 
 
+def test_a_new_reference_clears_only_the_integral() -> None:
+    c = KernelController("smc-i")
+    ref = np.array([0.0, 0.0, 1.0, *[0.0] * 9])
+    est = ref.copy()
+    est[0] = 0.05
+    for _ in range(10):
+        c.step(est, ref)
+    state = c.kernel_args()[5]
+    assert state[S_INTEGRAL] != 0.0
+    before = state.copy()
+    c.new_reference()
+    assert not np.any(state[S_INTEGRAL : S_INTEGRAL + 4])
+    rest = np.r_[0:S_INTEGRAL, S_INTEGRAL + 4 : LAW_STATE_SIZE]
+    np.testing.assert_array_equal(state[rest], before[rest])
+
+
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
