@@ -141,8 +141,14 @@ def _add_mavlink_arguments(p: Parser) -> None:
     p.add_argument(
         "--heartbeat-timeout",
         type=finite_float,
-        default=1.0,
-        help="vehicle heartbeat silence that is a lost link, s",
+        default=3.0,
+        help="vehicle heartbeat silence that is a lost link, s (3 heartbeat periods)",
+    )
+    p.add_argument(
+        "--mavlink-key-file",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key shared with the vehicle (64 hex digits or a passphrase)",
     )
     p.add_argument(
         "--forward-mocap",
@@ -187,8 +193,17 @@ def _mavlink_config(args: Any) -> Any:
         parts = host_port.rsplit(":", 1)
         if len(parts) != 2 or not parts[1].isdigit() or not 1 <= int(parts[1]) <= 65535:
             raise UsageError(f"--mavlink {url!r}: the port must be a number in [1, 65535]")
+    key = None
+    if args.mavlink_key_file is not None:
+        from gcs.vehicles._mav import load_signing_key
+
+        try:
+            key = load_signing_key(args.mavlink_key_file)
+        except ValueError as exc:
+            raise UsageError(f"--mavlink-key-file: {exc}") from None
     return MavlinkConfig(
         url=url,
+        signing_key=key,
         autopilot=args.autopilot,
         system_id=args.sysid,
         component_id=args.compid,

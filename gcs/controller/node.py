@@ -499,6 +499,8 @@ class ControllerNode:
             for ev in hw.events():
                 if ev.kind == "fault":
                     self.safety.link_fault(ev.name, ev.detail, ev.data)
+                elif ev.kind == "clear":  # the link says the cause is gone
+                    self.faults.clear(ev.name, event=f"{ev.name}_cleared", detail=ev.detail)
                 else:
                     self.event("info", ev.name, detail=ev.detail, data=ev.data)
         if self.port is not None:

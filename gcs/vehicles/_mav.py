@@ -8,6 +8,7 @@ it on first use, never at import of this package (the core and the sim never loa
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
 import os
 import struct
@@ -23,6 +24,7 @@ __all__ = [
     "ParamRequirement",
     "decode_param",
     "encode_param",
+    "load_signing_key",
     "mavutil",
     "profile",
 ]
@@ -42,6 +44,9 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+FORCE_DISARM = 21196.0  # param2 of ARM_DISARM: disarm even in the air (both firmwares)
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
@@ -207,3 +212,25 @@ def decode_param(raw: float, param_type: int, *, bytewise: bool) -> float:
     if param_type == MAV_PARAM_TYPE_INT32 and bytewise:
         return float(struct.unpack("<i", struct.pack("<f", raw))[0])
     return float(raw)
+
+
+def load_signing_key(path: str) -> bytes:
+    """The 32-byte MAVLink 2 signing key in file ``path``: 64 hex digits, or a passphrase
+    (its SHA-256, as MAVProxy's ``signing setup`` makes it).
+
+    Raises:
+        ValueError: One line naming the file, when it cannot be read or is empty.
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read(4096).strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"signing key file {path!r}: cannot read it ({exc})") from None
+    if not text:
+        raise ValueError(f"signing key file {path!r}: empty (64 hex digits or a passphrase)")
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text)
+        except ValueError:
+            pass
+    return hashlib.sha256(text.encode()).digest()

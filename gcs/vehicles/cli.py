@@ -42,6 +42,24 @@ def _parser() -> Parser:
     p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0)
     p.add_argument("--wind", type=vector3, default=(0.0, 0.0, 0.0), metavar="X,Y,Z", help="N")
     p.add_argument("--no-odometry", action="store_true", help="do not stream ODOMETRY")
+    p.add_argument(
+        "--no-message-interval",
+        action="store_true",
+        help="refuse SET_MESSAGE_INTERVAL, as old firmware (ArduPilot then streams only "
+        "what REQUEST_DATA_STREAM turns on)",
+    )
+    p.add_argument(
+        "--spool-up",
+        type=finite_float,
+        default=2.5,
+        help="ArduPilot's motor spool-up after arming, s",
+    )
+    p.add_argument(
+        "--key-file",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key (64 hex digits or a passphrase): take only signed messages",
+    )
     p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
     return p
 
@@ -55,9 +73,16 @@ def main(argv: Sequence[str]) -> int:
     flag_range("--hover-throttle", args.hover_throttle, 0.05, 0.95, "")
     flag_range("--noise-mm", args.noise_mm, 0.0, 100.0, "mm")
     flag_range("--noise-mrad", args.noise_mrad, 0.0, 100.0, "mrad")
+    flag_range("--spool-up", args.spool_up, 0.0, 10.0, "s")
     if args.duration is not None:
         flag_range("--duration", args.duration, 0.1, 86400.0, "s")
+    from gcs.vehicles._mav import load_signing_key
     from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
+
+    try:
+        key = None if args.key_file is None else load_signing_key(args.key_file)
+    except ValueError as exc:
+        raise UsageError(f"--key-file: {exc}") from None
 
     config = EmulatorConfig(
         listen=args.listen,
@@ -72,6 +97,9 @@ def main(argv: Sequence[str]) -> int:
         seed=args.seed,
         wind=args.wind,
         odometry=not args.no_odometry,
+        message_interval=not args.no_message_interval,
+        spool_up_s=args.spool_up,
+        signing_key=key,
     )
     try:
         emulator = VehicleEmulator(config)
@@ -103,7 +131,8 @@ def main(argv: Sequence[str]) -> int:
         # What it took in, for whoever ran it (tests read this line).
         print(
             f"gcs vehicle-emulator: setpoints {emulator.setpoints} mocap_rx {emulator.mocap_rx} "
-            f"bad_rx {emulator.bad_rx} foreign_rx {emulator.foreign_rx}",
+            f"bad_rx {emulator.bad_rx} foreign_rx {emulator.foreign_rx} "
+            f"bad_signature {emulator.bad_signature} forwarded {emulator.forwarded}",
             file=sys.stderr,
             flush=True,
         )

@@ -57,6 +57,33 @@ CLIMB_KP = 2.0  # 1/s: vertical-speed loop of the emulated land and altitude hol
 PILOT_SPEED_UP = 2.5  # m/s: ArduPilot's climb rate at thrust 1.0 when thrust is a rate
 PX4_LAND_SPEED = 0.7  # m/s (MPC_LAND_SPEED)
 STREAM_GAP_S = 0.5  # PX4 needs setpoints at > 2 Hz: a longer gap restarts the count
+SPOOL_UP_S = 2.5  # ArduPilot after arming: motors spool to spin-min before they lift
+AP_LAND_DETECT_S = 1.0  # ArduPilot's landing detector: low throttle, still, this long
+PX4_DISARM_LAND_S = 2.0  # PX4's COM_DISARM_LAND: disarm this long after landing
+
+# Message ids the emulator can stream, and what each firmware streams without being asked
+# (Hz): stock ArduPilot Copter nothing (its SRn_/MAVn_ rates default to 0); PX4 its
+# onboard-link defaults, ODOMETRY at 30 Hz among them.
+ATTITUDE, LOCAL_POSITION_NED, ODOMETRY = 30, 32, 331
+SYS_STATUS, EXTENDED_SYS_STATE, EKF_STATUS_REPORT, ESTIMATOR_STATUS = 1, 245, 193, 230
+GLOBAL_POSITION_INT, AHRS2, SYSTEM_TIME, VFR_HUD = 33, 178, 2, 74
+PX4_DEFAULT_HZ = {
+    ODOMETRY: 30.0,
+    ATTITUDE: 50.0,
+    LOCAL_POSITION_NED: 30.0,
+    SYS_STATUS: 1.0,
+    EXTENDED_SYS_STATE: 1.0,
+    ESTIMATOR_STATUS: 1.0,
+    VFR_HUD: 4.0,  # not read by the controller
+}
+# ArduPilot's REQUEST_DATA_STREAM groups (MAV_DATA_STREAM id: messages), as its SRn_ rates.
+AP_STREAMS = {
+    2: (SYS_STATUS, EXTENDED_SYS_STATE),  # EXTENDED_STATUS
+    6: (LOCAL_POSITION_NED, GLOBAL_POSITION_INT),  # POSITION
+    10: (ATTITUDE, AHRS2),  # EXTRA1
+    12: (EKF_STATUS_REPORT, SYSTEM_TIME),  # EXTRA3
+}
+AP_STREAM_MAX_HZ = 50.0
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -79,6 +106,11 @@ class EmulatorConfig:
         wind: Constant world-frame force, N.
         odometry: Also stream ODOMETRY.
         start: Where the vehicle starts, x, y, z (ENU, m).
+        message_interval: Honour MAV_CMD_SET_MESSAGE_INTERVAL (False: refuse it, as old
+            firmware does, so only REQUEST_DATA_STREAM turns ArduPilot's streams on).
+        spool_up_s: ArduPilot's spool-up after arming, s (0: none).
+        signing_key: The 32-byte MAVLink 2 signing key, or None: with one, only messages
+            signed with it are taken, and everything sent is signed.
     """
 
     listen: str
@@ -94,6 +126,9 @@ class EmulatorConfig:
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     odometry: bool = True
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    message_interval: bool = True
+    spool_up_s: float = SPOOL_UP_S
+    signing_key: bytes | None = dataclasses.field(default=None, repr=False)
 
 
 class VehicleEmulator:
@@ -118,6 +153,23 @@ class VehicleEmulator:
             dialect=_mav.DIALECT,
         )
         self.mav = self.conn.mav
+        self.mav.robust_parsing = True
+        if config.signing_key is not None:
+            self.mav.setup_signing(config.signing_key, sign_outgoing=True)
+        # Message id -> interval, s (0: off). What streams before anyone asks.
+        self.intervals: dict[int, float] = (
+            {m: 1.0 / hz for m, hz in PX4_DEFAULT_HZ.items()} if self.px4 else {}
+        )
+        if not config.odometry:
+            self.intervals.pop(ODOMETRY, None)
+        self._next_send: dict[int, float] = {}
+        self.gcs_system: int | None = None  # the first ground station heard
+        self.forwarded = 0
+        self.bad_signature = 0
+        self.armed_at: float | None = None
+        self.land_complete = True
+        self.took_off = False
+        self._low_since: float | None = None
         self.plant = SimPlant("autopilot", yaw_input="rate", wind=config.wind)
         self.plant.step(np.zeros(CMD_SIZE), 1.0 / config.rate_hz)  # load the kernel now
         state = np.zeros(STATE_SIZE)
@@ -187,7 +239,20 @@ class VehicleEmulator:
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self.bad_rx += 1
+            rejected = self.mav.signing.reject_count if self.config.signing_key else 0
+            if rejected != self.bad_signature:
+                self.bad_signature = rejected
+            else:
+                self.bad_rx += 1
+            return
+        if kind == "HEARTBEAT":
+            if self.gcs_system is None:
+                self.gcs_system = msg.get_srcSystem()
+            elif msg.get_srcSystem() not in (self.gcs_system, self.config.system_id):
+                # ArduPilot routes MAVLink between its links: another ground station's
+                # heartbeat reaches ours.
+                self.conn.write(msg.get_msgbuf())
+                self.forwarded += 1
             return
         target = getattr(msg, "target_system", None)
         if target is not None and target not in (0, self.config.system_id):
@@ -209,6 +274,8 @@ class VehicleEmulator:
             self._send_param(str(msg.param_id))
         elif kind == "PARAM_SET":
             self._on_param_set(msg)
+        elif kind == "REQUEST_DATA_STREAM":
+            self._on_data_stream(msg)
         elif kind == "PARAM_REQUEST_LIST":
             for name in self.params:
                 self._send_param(name)
@@ -242,10 +309,45 @@ class VehicleEmulator:
             self.failsafe = False  # ArduPilot resumes guided flight when setpoints return
             self._text(6, "Guided: setpoints resumed")
 
+    def _on_data_stream(self, msg: Any) -> None:
+        if self.px4:
+            return  # PX4 ignores REQUEST_DATA_STREAM
+        groups = AP_STREAMS if msg.req_stream_id == 0 else {}
+        if msg.req_stream_id in AP_STREAMS:
+            groups = {msg.req_stream_id: AP_STREAMS[msg.req_stream_id]}
+        hz = min(float(msg.req_message_rate), AP_STREAM_MAX_HZ)
+        for ids in groups.values():
+            for m in ids:
+                if msg.start_stop and hz > 0:
+                    self.intervals[m] = 1.0 / hz
+                else:
+                    self.intervals.pop(m, None)
+
+    def _on_interval(self, msg: Any) -> int:
+        if not self.config.message_interval:
+            return _mav.MAV_RESULT_UNSUPPORTED
+        m, interval_us = int(msg.param1), float(msg.param2)
+        known = {*PX4_DEFAULT_HZ, *(i for ids in AP_STREAMS.values() for i in ids), ODOMETRY}
+        if m not in known or (m == ODOMETRY and not self.config.odometry):
+            return _mav.MAV_RESULT_DENIED
+        if interval_us < 0:
+            self.intervals.pop(m, None)
+        elif interval_us == 0:  # the default rate
+            default = PX4_DEFAULT_HZ.get(m) if self.px4 else None
+            if default:
+                self.intervals[m] = 1.0 / default
+            else:
+                self.intervals.pop(m, None)
+        else:
+            self.intervals[m] = interval_us / 1e6
+        return _mav.MAV_RESULT_ACCEPTED
+
     def _on_command(self, msg: Any, now: float) -> None:
         cmd = int(msg.command)
         result = _mav.MAV_RESULT_UNSUPPORTED
-        if cmd == _mav.MAV_CMD_COMPONENT_ARM_DISARM:
+        if cmd == _mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._on_interval(msg)
+        elif cmd == _mav.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:
                 result = self._arm(now)
             else:
@@ -304,6 +406,10 @@ class VehicleEmulator:
             self._text(4, "Arming denied: offboard setpoints not streaming")
             return _mav.MAV_RESULT_DENIED
         self.armed = True
+        self.armed_at = now
+        self.land_complete = True
+        self.took_off = False
+        self._low_since = None
         self.landed_since = None
         self._text(6, "Armed")
         return _mav.MAV_RESULT_ACCEPTED
@@ -311,7 +417,9 @@ class VehicleEmulator:
     def _disarm(self, *, force: bool) -> int:
         if not self.armed:
             return _mav.MAV_RESULT_ACCEPTED
-        if not force and self.plant.state[Z] > 0.1:
+        if not force and not self.land_complete:
+            # ArduPilot: a MAVLink disarm only once its landing detector says landed;
+            # PX4 likewise refuses one in the air. Forced (21196) always works.
             self._text(4, "Disarming denied: not landed")
             return _mav.MAV_RESULT_DENIED
         self.armed = False
@@ -367,8 +475,18 @@ class VehicleEmulator:
                 self._text(2, "Failsafe: offboard lost, landing")
             else:
                 self._text(2, "Guided: setpoints timed out, level, holding altitude")
+        self._detect_landing(now)
+        if not self.armed:
+            return
+        spooling = (
+            not self.px4
+            and self.armed_at is not None
+            and now - self.armed_at < self.config.spool_up_s
+        )
         if in_attitude_mode and not self.failsafe and self.setpoint is not None:
             roll, pitch, yaw, throttle = self.setpoint
+            if spooling:
+                return  # motors still spooling to spin-min: nothing lifts yet
             phi_d, theta_d, psi_d = euler_ned_to_enu(roll, pitch, yaw)
             sign = -1.0 if self.config.mirrored else 1.0
             cmd[0] = sign * phi_d
@@ -391,6 +509,27 @@ class VehicleEmulator:
         else:
             self.landed_since = None
 
+    def _detect_landing(self, now: float) -> None:
+        """The firmware's landing detector: low throttle, on the ground and still, for a
+        while. ArduPilot then allows a MAVLink disarm; PX4 disarms by itself."""
+        s = self.plant.state
+        throttle = self.setpoint[3] if self.setpoint is not None else 0.0
+        low = s[Z] < 0.05 and abs(s[VZ]) < 0.2 and throttle < 0.5 * self.config.hover_throttle
+        if s[Z] > 0.1:
+            self.land_complete = False
+            self.took_off = True
+        if not low:
+            self._low_since = None
+            return
+        if self._low_since is None:
+            self._low_since = now
+        held = now - self._low_since
+        if not self.land_complete and held >= AP_LAND_DETECT_S:
+            self.land_complete = True
+        if self.px4 and self.armed and self.took_off and held >= PX4_DISARM_LAND_S:
+            self.armed = False  # only after a flight, as PX4's COM_DISARM_LAND
+            self._text(6, "Disarmed by landing")
+
     def _advance(self, now: float) -> None:
         """Integrates the model from the last advance to ``now`` under the current mode."""
         dt = now - self._t_phys
@@ -404,10 +543,10 @@ class VehicleEmulator:
         """Brings the physics up to now, then sends the pose stream (and the slow traffic)."""
         now = self.now()
         self._advance(now)
-        if self.pose_on:
-            self._send_pose()
+        self._send_streams(now)
         if now >= self._next_heartbeat:
-            self._next_heartbeat = now + 1.0
+            # Exactly 1 Hz, as both firmwares: the next one a second after the last due.
+            self._next_heartbeat = max(self._next_heartbeat + 1.0, now - 0.5)
             self._heartbeat()
         if now >= self._next_report:
             self._next_report = now + 1.0
@@ -416,9 +555,8 @@ class VehicleEmulator:
             self.mav.named_value_int_send(boot, b"bad_rx", self.bad_rx)
 
     def _landed_state(self) -> int:
-        if not self.armed:
-            return 1  # MAV_LANDED_STATE_ON_GROUND
-        return 2 if self.plant.state[Z] > 0.05 else 1
+        """MAV_LANDED_STATE: 1 on the ground (the landing detector's word), 2 in the air."""
+        return 1 if not self.armed or self.land_complete else 2
 
     def _heartbeat(self) -> None:
         base = _mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -430,9 +568,51 @@ class VehicleEmulator:
         self.mav.heartbeat_send(
             _mav.MAV_TYPE_QUADROTOR, self.profile.autopilot_id, base, self.mode, status
         )
-        self.mav.extended_sys_state_send(0, self._landed_state())
 
-    def _send_pose(self) -> None:
+    def _due(self, now: float) -> set[int]:
+        due = set()
+        for m, interval in self.intervals.items():
+            if interval <= self.dt * 1.01:  # as fast as the physics: every step
+                due.add(m)
+                continue
+            nxt = self._next_send.get(m, 0.0)
+            if now >= nxt - 0.5 * self.dt:  # a tick early rather than a tick late
+                due.add(m)
+                self._next_send[m] = max(nxt + interval, now - interval)
+        return due
+
+    def _send_streams(self, now: float) -> None:
+        due = self._due(now)
+        if not due:
+            return
+        if self.pose_on:
+            self._send_pose(due)
+        boot = self._boot_ms()
+        s = self.plant.state
+        if SYS_STATUS in due:
+            sensors = 0x1 | 0x2 | 0x20  # gyro, accelerometer, absolute pressure
+            self.mav.sys_status_send(
+                sensors, sensors, sensors, 200, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+            )
+        if EXTENDED_SYS_STATE in due:
+            self.mav.extended_sys_state_send(0, self._landed_state())
+        if EKF_STATUS_REPORT in due:
+            self.mav.ekf_status_report_send(0x1FF, 0.1, 0.1, 0.1, 0.1, 0.0)
+        if ESTIMATOR_STATUS in due:
+            self.mav.estimator_status_send(
+                int(now * 1e6), 0x7FF, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0
+            )
+        if GLOBAL_POSITION_INT in due:
+            alt = int(s[Z] * 1000)
+            self.mav.global_position_int_send(boot, 0, 0, alt, alt, 0, 0, 0, 0)
+        if AHRS2 in due:
+            self.mav.ahrs2_send(float(s[PHI]), float(-s[THETA]), 0.0, 0.0, 0, 0)
+        if SYSTEM_TIME in due:
+            self.mav.system_time_send(time.time_ns() // 1000, boot)
+        if VFR_HUD in due:
+            self.mav.vfr_hud_send(0.0, 0.0, 0, 0, float(s[Z]), float(s[VZ]))
+
+    def _send_pose(self, due: set[int]) -> None:
         s = self.plant.state.copy()
         if self.config.noise_mm > 0.0:
             s[0:3] += self.rng.normal(0.0, self.config.noise_mm * 1e-3, 3)
@@ -443,9 +623,11 @@ class VehicleEmulator:
         p, q, r = body_rates_flu(s[6], s[7], s[9], s[10], s[11])
         n, e, d = enu_to_ned(s[X], s[Y], s[Z])
         vn, ve, vd = enu_to_ned(s[VX], s[VY], s[VZ])
-        self.mav.attitude_send(boot, roll, pitch, yaw, p, -q, -r)
-        self.mav.local_position_ned_send(boot, n, e, d, vn, ve, vd)
-        if self.config.odometry:
+        if ATTITUDE in due:
+            self.mav.attitude_send(boot, roll, pitch, yaw, p, -q, -r)
+        if LOCAL_POSITION_NED in due:
+            self.mav.local_position_ned_send(boot, n, e, d, vn, ve, vd)
+        if ODOMETRY in due and self.config.odometry:
             quat = euler_to_quat(roll, pitch, yaw)
             nan21 = [math.nan] * 21
             self.mav.odometry_send(

@@ -1,13 +1,22 @@
 """The MAVLink vehicle: a real (or emulated) autopilot behind one link.
 
-Threads. A receiver thread parses what arrives (pymavlink, ~10 µs a message) and keeps
-the newest heartbeat, parameters, acks and the vehicle's own pose, handed to the loop
-through a lock and a bounded event deque, so a vehicle that floods, stalls or talks garbage
-can never hold up a tick; it never sends. It also stays off the GIL from just before each
-tick until that tick's setpoint is out (:meth:`MavlinkLink._wait_out_tick`): parsing in
-the tick itself, tried first, put ~0.3 ms of parsing between tick start and wire. The loop
-thread does all the sending: one SET_ATTITUDE_TARGET per tick, as soon as the command
-exists, then HEARTBEAT at 1 Hz, parameter checks and the arming sequence.
+The link is a façade over pure state machines, each a function of time and inputs with its
+own unit tests: :mod:`~gcs.vehicles._handlers` (what each message does to the view of the
+vehicle), :mod:`~gcs.vehicles._params` (parameter sync), :mod:`~gcs.vehicles._sequence`
+(arm, mode and disarm with ack, retry and timeout) and :mod:`~gcs.vehicles._streams`
+(asking for the messages read and measuring their rates). What is left here is I/O.
+
+Threads. A receiver thread owns every read and every link error: it reads datagrams (or
+the TCP stream) itself, drops what comes from another address than the vehicle's once its
+first heartbeat pinned it (cheaply, unparsed), parses the rest (pymavlink, ~10 µs a
+message) and keeps the newest heartbeat, parameters, acks and the vehicle's own pose,
+handed to the loop through a lock and a bounded event deque. It reconnects a dead TCP
+link; a write that fails in the tick is counted, never raised. It also stays off the GIL
+from just before each tick until that tick's setpoint is out (:meth:`_wait_out_tick`),
+and spends at most :data:`RX_DUTY` of its time parsing, so a flood cannot starve the loop.
+The loop thread does all the sending: one SET_ATTITUDE_TARGET per tick, as soon as the
+command exists, then HEARTBEAT at 1 Hz, stream requests, parameter checks and the arming
+sequence.
 
 What goes on the wire is what the paper's autopilot takes: desired roll and pitch, a yaw
 setpoint (the controller's yaw-rate command integrated) and thrust, as a quaternion with
@@ -20,12 +29,14 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import errno
 import logging
 import math
 import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Literal
 
 from gcs.core._validate import check_range
@@ -35,42 +46,36 @@ from gcs.core.frames import (
     euler_ned_to_enu,
     euler_to_quat,
     ned_to_enu,
-    quat_to_euler,
     wrap_angle,
 )
 from gcs.mocap.gating import PoseSlot
 from gcs.vehicles import _mav
+from gcs.vehicles._events import LinkEvent
 from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
+from gcs.vehicles._handlers import HANDLERS, PoseFix, VehicleView
+from gcs.vehicles._params import ParamRead, ParamSync
+from gcs.vehicles._sequence import CommandSequence, CommandStep
+from gcs.vehicles._streams import (
+    DataStreamRequest,
+    IntervalRequest,
+    RateMeter,
+    StreamRequests,
+    wants_for,
+)
 
-__all__ = ["LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
+__all__ = ["HEARTBEAT_TIMEOUT_S", "LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
 
 _log = logging.getLogger(__name__)
 ForwardMocap = Literal["none", "att_pos_mocap", "vision"]
 
-# Messages the link reads; any other type from the vehicle is counted as unexpected.
-EXPECTED = frozenset(
-    {
-        "HEARTBEAT",
-        "ATTITUDE",
-        "LOCAL_POSITION_NED",
-        "ODOMETRY",
-        "COMMAND_ACK",
-        "STATUSTEXT",
-        "PARAM_VALUE",
-        "NAMED_VALUE_INT",
-        "SYS_STATUS",
-        "EXTENDED_SYS_STATE",
-        "ATTITUDE_TARGET",
-        "TIMESYNC",
-    }
-)
-ACK_TIMEOUT_S = 1.0
-ACK_RETRIES = 3
-PARAM_RETRY_S = 1.0
-POLL_LIMIT = 64  # messages parsed per tick at most (the vehicle streams ~3 per tick)
+HEARTBEAT_TIMEOUT_S = 3.0
+POLL_LIMIT = 256  # datagrams read per pass at most
 POLL_BUDGET_S = 0.002  # and at most this long before checking the tick guard again
+RX_DUTY = 0.3  # the receiver parses at most this fraction of the time; the rest is dropped
 RECEIVE_BUFFER_BYTES = 1 << 20
 TICK_GUARD_NS = 400_000  # the receiver keeps off the GIL this long before a tick
+RECONNECT_S = 1.0  # a dead TCP link is dialled again this often, on the receiver thread
+BAD_DATA_GRACE_S = 2.0  # bad bytes this soon after the first heartbeat are the connect's
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -86,11 +91,17 @@ class MavlinkConfig:
         target_system: The vehicle's system id; messages from any other are counted.
         target_component: The autopilot's component id.
         heartbeat_timeout_s: Vehicle heartbeat silence that counts as a lost link, s.
+            3 s by default: both firmwares send exactly one heartbeat a second, so a 1 s
+            timeout flaps on ordinary jitter; three periods ride out two lost heartbeats
+            on a lossy radio. Pose freshness is judged apart (the mocap hold, 50 ms).
         hover_throttle: Normalised thrust that holds m·g, (0, 1).
         thrust_exponent: Thrust curve exponent (:class:`ThrustMap`).
         attitude_sign: ``normal`` or ``mirrored`` roll/pitch command frame.
         forward_mocap: Send each mocap pose to the vehicle as ``att_pos_mocap``
             (PX4) or ``vision`` (VISION_POSITION_ESTIMATE, ArduPilot), or ``none``.
+        signing_key: The 32-byte MAVLink 2 signing key shared with the vehicle, or None
+            (unsigned). With a key, every message out is signed and an unsigned or
+            wrongly signed message in is dropped and counted (``bad_signature``).
     """
 
     url: str
@@ -99,11 +110,12 @@ class MavlinkConfig:
     component_id: int = 190
     target_system: int = 1
     target_component: int = 1
-    heartbeat_timeout_s: float = 1.0
+    heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S
     hover_throttle: float = 0.5
     thrust_exponent: float = 1.0
     attitude_sign: Literal["normal", "mirrored"] = "normal"
     forward_mocap: ForwardMocap = "none"
+    signing_key: bytes | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         _mav.profile(self.autopilot)
@@ -123,38 +135,15 @@ class MavlinkConfig:
             "mavlink", "heartbeat_timeout_s", self.heartbeat_timeout_s, lo=0.1, hi=60.0, unit="s"
         )
         AttitudeSigns.named(self.attitude_sign)
+        if self.signing_key is not None and (
+            not isinstance(self.signing_key, bytes) or len(self.signing_key) != 32
+        ):
+            raise ValueError("mavlink signing_key must be 32 bytes (64 hex digits)")
         if self.forward_mocap not in ("none", "att_pos_mocap", "vision"):
             raise ValueError(
                 f"mavlink forward_mocap must be none, att_pos_mocap or vision, "
                 f"got {self.forward_mocap!r}"
             )
-
-
-@dataclasses.dataclass(frozen=True)
-class LinkEvent:
-    """Something the loop should publish as an event: kind ``fault`` or ``info``."""
-
-    kind: Literal["fault", "info"]
-    name: str
-    detail: str
-    data: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-
-@dataclasses.dataclass
-class _VehicleView:
-    """What the receiver thread last heard (guarded by the link's lock)."""
-
-    heartbeat_ns: int | None = None
-    last_rx_ns: int | None = None
-    armed: bool = False
-    custom_mode: int = -1
-    system_status: int = 0
-    params: dict[str, tuple[float, int]] = dataclasses.field(default_factory=dict)
-    acks: dict[int, int] = dataclasses.field(default_factory=dict)  # command -> result
-    roll_pitch_yaw: tuple[float, float, float] | None = None
-    named: dict[str, int] = dataclasses.field(default_factory=dict)
-    odometry_seen: bool = False
-    landed_state: int | None = None
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -207,13 +196,18 @@ class MavlinkLink:
         self.tilt_max = tilt_max
         self.pose_slot = pose_slot
         self.counts: collections.Counter[str] = collections.Counter()
+        self.unread: collections.Counter[str] = collections.Counter()  # by message type
+        self.foreign: collections.Counter[int] = collections.Counter()  # by system id
         # Called on the receiver thread with (name, fields, stamp_ns) for each message
         # from the vehicle (a recorder); empty: nothing is converted.
         self.message_observers: list[Any] = []
         self.events: collections.deque[LinkEvent] = collections.deque(maxlen=1000)
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._view = _VehicleView()
+        self._view = VehicleView(
+            bytewise_params=self.profile.bytewise_params,
+            autopilot_component=config.target_component,
+        )
         mavutil = _mav.mavutil()
         self._mavlink = mavutil.mavlink
         try:
@@ -222,16 +216,31 @@ class MavlinkLink:
                 source_system=config.system_id,
                 source_component=config.component_id,
                 dialect=_mav.DIALECT,
-                autoreconnect=True,
+                autoreconnect=False,  # reconnecting is the receiver's job, never the tick's
             )
         except Exception as exc:
             raise ValueError(f"mavlink {config.url!r}: cannot open ({exc})") from None
         self.mav = self.conn.mav
+        self.mav.robust_parsing = True
+        if config.signing_key is not None:
+            self.mav.signature_stamp = 0
+            self.mav.setup_signing(
+                config.signing_key, sign_outgoing=True, allow_unsigned_callback=None
+            )
+        self._kind: Literal["udp", "tcp", "other"] = "other"
         port = getattr(self.conn, "port", None)
-        if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
+        if isinstance(port, socket.socket):
+            self._kind = "udp" if port.type == socket.SOCK_DGRAM else "tcp"
+        if self._kind == "udp":
+            assert isinstance(port, socket.socket)
             # ~3 s of the vehicle's stream: a stalled process loses no ack or status text.
             with contextlib.suppress(OSError):
                 port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+            if not getattr(self.conn, "udp_server", True):
+                self.bound = _bind_toward(port, self.conn.destination_addr)
+        self.pinned: Any = None  # the vehicle's address, from its first valid heartbeat
+        self._heard_first_ns: int | None = None
+        self._reconnect_ns = 0
         self.opened_ns = time.monotonic_ns()
         self.yaw_sp = 0.0
         # False: send_tick sends no SET_ATTITUDE_TARGET at all (heartbeats, parameters and
@@ -241,39 +250,61 @@ class MavlinkLink:
         self.sent = 0
         self.last_send_ns = 0
         self._next_heartbeat_ns = 0
-        self._param_state: dict[str, str] = {p.name: "unknown" for p in self.profile.params}
-        self._param_next_ns = 0
-        self._sequence: list[tuple[str, int, tuple[float, ...]]] = []
-        self._pending: tuple[str, int, tuple[float, ...], int, int] | None = None
-        self._sequence_started_ns = 0
-        self._refusal = ""
+        self.params = ParamSync(self.profile.params)
+        self.sequence = CommandSequence(
+            stream_before_mode_s=self.profile.stream_before_mode_s,
+            mode_name=self.profile.attitude_mode_name,
+        )
+        self.streams = StreamRequests(
+            wants_for(config.autopilot, pose=pose_slot is not None), kind=config.autopilot
+        )
+        self.rates = RateMeter()
         self._seen_armed = False
-        self.phase: Literal["idle", "arming", "armed", "disarming"] = "idle"
-        self._was_lost = False
-        self._was_airborne_armed = False
-        self._announced: dict[str, int] = {}
+        self._announced: set[str] = set()
+        self._bad_baseline: int | None = None
+        self._faults: set[str] = set()  # raised by the link, cleared when their cause clears
         self._period_ns = 0
+        self._rx_busy_ns = 0
+        self._rx_window_ns = time.monotonic_ns()
         self._thread = threading.Thread(target=self._receive, name="gcs-mavlink-rx", daemon=True)
         self._thread.start()
 
+    @property
+    def phase(self) -> Literal["idle", "arming", "armed", "disarming"]:
+        """Where the arming sequence is: idle, arming, armed or disarming."""
+        return self.sequence.phase
+
     # ---- receiving (receiver thread) ---------------------------------------------------
     def _receive(self) -> None:
-        fd = getattr(self.conn, "fd", None)
         while not self._stop.is_set():
+            fd = self._fd()
             try:
                 if fd is not None:
                     select.select([fd], [], [], 0.05)
                 else:
-                    time.sleep(0.002)
+                    time.sleep(0.002 if self._kind == "other" else 0.05)
             except (OSError, ValueError):  # closed under us
                 if self._stop.is_set():
                     return
                 time.sleep(0.05)
+            if self._stop.is_set():
+                return
             self._wait_out_tick()
-            self.poll()
+            try:
+                self.poll()
+            except Exception:  # whatever the link throws stays on this thread
+                _log.debug("mavlink receive failed", exc_info=True)
+                self._count("link_errors")
+                time.sleep(0.05)
+
+    def _fd(self) -> int | None:
+        if self._kind == "other":
+            return getattr(self.conn, "fd", None)
+        port = getattr(self.conn, "port", None)
+        return port.fileno() if isinstance(port, socket.socket) and port.fileno() >= 0 else None
 
     def _wait_out_tick(self) -> None:
-        """Sleeps (GIL released) from TICK_GUARD_S before the next tick until its setpoint
+        """Sleeps (GIL released) from TICK_GUARD_NS before the next tick until its setpoint
         was sent (at most a period), so parsing never delays a tick's send."""
         period, last = self._period_ns, self.last_send_ns
         if period <= 0 or last <= 0:
@@ -288,49 +319,171 @@ class MavlinkLink:
             time.sleep(0.0002)
 
     def poll(self, *, limit: int = POLL_LIMIT, budget_s: float = POLL_BUDGET_S) -> int:
-        """Parses what has arrived, without waiting; returns the messages handled.
+        """Reads what has arrived, without waiting; returns the messages handled.
 
-        Bounded in count and time, so a flood (or a stream of garbage) costs a tick at most
-        ``budget_s`` and the rest waits in the socket for the next tick.
+        Bounded in count and time, so a flood (or a stream of garbage) costs at most
+        ``budget_s`` a pass, and at most :data:`RX_DUTY` of the receiver's time in parsing:
+        beyond that, datagrams are read and dropped unparsed (``rx_dropped``).
         """
+        if self._kind == "udp":
+            return self._poll_udp(limit, budget_s)
+        if self._kind == "tcp":
+            return self._poll_tcp(budget_s)
+        return self._poll_other(limit, budget_s)
+
+    def _over_duty(self, now: int) -> bool:
+        if now - self._rx_window_ns > 100_000_000:
+            self._rx_window_ns, self._rx_busy_ns = now, 0
+        return self._rx_busy_ns > RX_DUTY * 100_000_000
+
+    def _poll_udp(self, limit: int, budget_s: float) -> int:
+        port = self.conn.port
+        start = time.perf_counter_ns()
+        deadline = start + int(budget_s * 1e9)
+        handled = 0
+        for i in range(limit):
+            try:
+                data, addr = port.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:  # ECONNREFUSED: an ICMP from a vehicle not up yet
+                if exc.errno != errno.ECONNREFUSED:
+                    self._count("link_errors")
+                break
+            if self.pinned is not None and addr != self.pinned:
+                self._count("foreign_address")
+                continue
+            t0 = time.thread_time_ns()  # this thread's CPU: waiting for the GIL is not parsing
+            if self._over_duty(time.monotonic_ns()):
+                self._count("rx_dropped")
+                continue
+            if self.pinned is None and getattr(self.conn, "udp_server", False):
+                self.conn.clients.add(addr)  # pymavlink's udpin answers whoever talked
+                self.conn.clients_last_alive[addr] = time.time()
+            handled += self._parse(data, addr)
+            self._rx_busy_ns += time.thread_time_ns() - t0
+            if time.perf_counter_ns() > deadline:
+                break
+            if i % 8 == 7:
+                self._wait_out_tick()
+        return handled
+
+    def _poll_tcp(self, budget_s: float) -> int:
+        port = self.conn.port
+        now = time.monotonic_ns()
+        if port is None:
+            if now >= self._reconnect_ns:
+                self._reconnect_ns = now + int(RECONNECT_S * 1e9)
+                self._reconnect()
+            return 0
+        deadline = time.perf_counter_ns() + int(budget_s * 1e9)
+        handled = 0
+        for _ in range(64):
+            try:
+                data = port.recv(4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # ECONNRESET, EPIPE: the vehicle's end died
+                self._drop_tcp("reset")
+                break
+            if not data:
+                self._drop_tcp("closed")
+                break
+            handled += self._parse(data, None)
+            if time.perf_counter_ns() > deadline:
+                break
+        return handled
+
+    def _drop_tcp(self, why: str) -> None:
+        self._count("link_errors")
+        with contextlib.suppress(OSError):
+            self.conn.port.close()
+        self.conn.port = None  # the tick's writes see None and send nothing
+        self._reconnect_ns = time.monotonic_ns() + int(RECONNECT_S * 1e9)
+        self.events.append(LinkEvent("info", "link_dropped", f"TCP link {why}; redialling"))
+
+    def _reconnect(self) -> None:
+        conn = self.conn
+        conn.retries = 0  # one try now; the next one after RECONNECT_S
+        try:
+            conn.do_connect()
+        except OSError as exc:
+            conn.port = None
+            self._count("link_errors")
+            _log.debug("mavlink reconnect: %s", exc)
+            return
+        conn.fd = conn.port.fileno()
+        self.events.append(LinkEvent("info", "link_redialled", "TCP link connected again"))
+
+    def _poll_other(self, limit: int, budget_s: float) -> int:
         deadline = time.perf_counter() + budget_s
         n = 0
-        for n in range(1, limit + 1):
+        for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
-            except Exception:  # a frame the parser chokes on, or a closed socket
+            except Exception:  # a frame the parser chokes on, or a closed port
                 self._count("bad_data")
                 continue
             if msg is None:
-                return n - 1
-            try:
-                self._on_message(msg)
-            except Exception:
-                _log.exception("mavlink: handling %s failed", msg.get_type())
-                self._count("bad_data")
+                break
+            n += self._handle(msg, None)
             if time.perf_counter() > deadline:
                 break
-            if n % 8 == 0:
-                self._wait_out_tick()
-        self._count("poll_budget_spent")
         return n
 
-    def _count(self, what: str) -> None:
-        with self._lock:
-            self.counts[what] += 1
+    def _parse(self, data: bytes, addr: Any) -> int:
+        rejected = self.mav.signing.reject_count if self.config.signing_key else 0
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:  # a frame the parser chokes on
+            self._count("bad_data")
+            return 0
+        if self.config.signing_key and self.mav.signing.reject_count != rejected:
+            self._count("bad_signature", self.mav.signing.reject_count - rejected)
+            msgs = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        n = 0
+        for msg in msgs:
+            n += self._handle(msg, addr)
+        return n
 
-    def _on_message(self, msg: Any) -> None:
+    def _count(self, what: str, n: int = 1) -> None:
+        with self._lock:
+            self.counts[what] += n
+
+    def _handle(self, msg: Any, addr: Any) -> int:
+        try:
+            return self._on_message(msg, addr)
+        except Exception:
+            _log.exception("mavlink: handling %s failed", msg.get_type())
+            self._count("bad_data")
+            return 0
+
+    def _on_message(self, msg: Any, addr: Any) -> int:
         kind = msg.get_type()
         now = time.monotonic_ns()
-        if kind == "BAD_DATA":
+        if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
+            # UNKNOWN_n: an id the dialect lacks, so pymavlink could not check its CRC:
+            # noise that happened to start like a frame, or a message we cannot read.
             self._count("bad_data")
-            return
+            return 0
         if msg.get_srcSystem() != self.config.target_system:
-            self._count("foreign_system")
-            return
-        if kind not in EXPECTED:
-            self._count("unexpected")
-            return
+            with self._lock:
+                self.foreign[msg.get_srcSystem()] += 1
+                self.counts["foreign_system"] += 1
+            return 0
+        handler = HANDLERS.get(kind)
+        if handler is None:
+            with self._lock:
+                self.unread[kind] += 1
+                self.counts["unread"] += 1
+            return 0
+        if (
+            kind == "HEARTBEAT"
+            and self.pinned is None
+            and addr is not None
+            and msg.get_srcComponent() == self.config.target_component
+        ):
+            self._pin(addr)
         if self.message_observers:  # the flight log's /vehicle/NAME channels
             fields = msg.to_dict()
             stamp = time.time_ns()
@@ -340,70 +493,34 @@ class MavlinkLink:
             self.counts["received"] += 1
             view = self._view
             view.last_rx_ns = now
-            if kind == "HEARTBEAT":
-                if msg.get_srcComponent() != self.config.target_component:
-                    return  # a camera or gimbal on the same system: not the autopilot
-                view.heartbeat_ns = now
-                view.armed = bool(msg.base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED)
-                view.custom_mode = int(msg.custom_mode)
-                view.system_status = int(msg.system_status)
-            elif kind == "PARAM_VALUE":
-                name = str(msg.param_id)
-                value = _mav.decode_param(
-                    float(msg.param_value),
-                    int(msg.param_type),
-                    bytewise=self.profile.bytewise_params,
-                )
-                view.params[name] = (value, int(msg.param_type))
-            elif kind == "COMMAND_ACK":
-                view.acks[int(msg.command)] = int(msg.result)
-                self.events.append(
-                    LinkEvent(
-                        "info",
-                        "command_ack",
-                        f"{_command_name(int(msg.command))}: "
-                        f"{_mav.RESULT_NAMES.get(int(msg.result), str(msg.result))}",
-                        {"command": int(msg.command), "result": int(msg.result)},
-                    )
-                )
-            elif kind == "STATUSTEXT":
-                text = str(msg.text)
-                self.events.append(
-                    LinkEvent("info", "statustext", text, {"severity": int(msg.severity)})
-                )
-            elif kind == "NAMED_VALUE_INT":
-                view.named[str(msg.name)] = int(msg.value)
-            elif kind == "EXTENDED_SYS_STATE":
-                view.landed_state = int(msg.landed_state)
-            elif kind == "ATTITUDE":
-                view.roll_pitch_yaw = (float(msg.roll), float(msg.pitch), float(msg.yaw))
-            elif kind == "LOCAL_POSITION_NED":
-                if not view.odometry_seen and view.roll_pitch_yaw is not None:
-                    self._put_pose(
-                        (float(msg.x), float(msg.y), float(msg.z)),
-                        view.roll_pitch_yaw,
-                        msg.time_boot_ms / 1e3,
-                        now,
-                    )
-            elif kind == "ODOMETRY":
-                view.odometry_seen = True
-                rpy = quat_to_euler(*(float(v) for v in msg.q))
-                self._put_pose(
-                    (float(msg.x), float(msg.y), float(msg.z)), rpy, msg.time_usec / 1e6, now
-                )
+            view.arrivals[kind] = view.arrivals.get(kind, 0) + 1
+            outcome = handler(view, msg, now)
+            if kind == "HEARTBEAT" and self._heard_first_ns is None and view.heartbeat_ns:
+                self._heard_first_ns = now
+        if isinstance(outcome, LinkEvent):
+            self.events.append(outcome)
+        elif isinstance(outcome, PoseFix):
+            self._put_pose(outcome, now)
+        return 1
 
-    def _put_pose(
-        self,
-        ned: tuple[float, float, float],
-        rpy: tuple[float, float, float],
-        stamp_s: float,
-        arrival_ns: int,
-    ) -> None:
+    def _pin(self, addr: Any) -> None:
+        """The vehicle's address, from here on the only one heard (UDP)."""
+        self.pinned = addr
+        if getattr(self.conn, "udp_server", False):
+            self.conn.clients = {addr}
+            self.conn.clients_last_alive = {addr: time.time()}
+        self.events.append(
+            LinkEvent(
+                "info", "vehicle_address", f"vehicle at {addr[0]}:{addr[1]}", {"port": addr[1]}
+            )
+        )
+
+    def _put_pose(self, fix: PoseFix, arrival_ns: int) -> None:
         if self.pose_slot is None:
             return
-        x, y, z = ned_to_enu(*ned)
-        phi, theta, psi = euler_ned_to_enu(*rpy)
-        self.pose_slot.put((x, y, z, phi, theta, psi), stamp_s, arrival_ns)
+        x, y, z = ned_to_enu(*fix.ned)
+        phi, theta, psi = euler_ned_to_enu(*fix.rpy)
+        self.pose_slot.put((x, y, z, phi, theta, psi), fix.stamp_s, arrival_ns)
 
     # ---- views (any thread) -------------------------------------------------------------
     def link_age_s(self) -> float | None:
@@ -419,12 +536,10 @@ class MavlinkLink:
         return None if last is None else (time.monotonic_ns() - last) / 1e9
 
     def link_ok(self) -> bool:
-        """Whether the vehicle is talking: a message within the timeout, and a heartbeat
-        within the timeout plus a heartbeat period (autopilots send them at 1 Hz, so a
-        1 s timeout on heartbeats alone would flap)."""
-        age, hb = self.link_age_s(), self.heartbeat_age_s()
-        timeout = self.config.heartbeat_timeout_s
-        return age is not None and hb is not None and age <= timeout and hb <= timeout + 1.5
+        """Whether the vehicle is talking: its last heartbeat within ``heartbeat_timeout_s``
+        (pose freshness is judged apart, by the mocap hold)."""
+        hb = self.heartbeat_age_s()
+        return hb is not None and hb <= self.config.heartbeat_timeout_s
 
     def vehicle_state(self) -> VehicleState:
         """The vehicle's own view: armed flag, mode and landed state (heartbeat-fresh or not:
@@ -459,7 +574,7 @@ class MavlinkLink:
 
     def params_ok(self) -> bool:
         """Whether every required parameter was confirmed by a PARAM_VALUE."""
-        return all(state == "ok" for state in self._param_state.values())
+        return self.params.ok()
 
     def named_value(self, name: str) -> int | None:
         """The last NAMED_VALUE_INT ``name`` the vehicle sent."""
@@ -467,11 +582,18 @@ class MavlinkLink:
             return self._view.named.get(name)
 
     def snapshot_counts(self) -> dict[str, int]:
-        """Messages received, sent and refused, by kind."""
+        """Messages received, sent, refused and dropped, by kind; unread types and foreign
+        systems by name (``unread_GLOBAL_POSITION_INT``, ``foreign_sysid_254``)."""
         with self._lock:
             out = dict(self.counts)
+            out.update({f"unread_{k}": n for k, n in self.unread.items()})
+            out.update({f"foreign_sysid_{k}": n for k, n in self.foreign.items()})
         out["sent_attitude_targets"] = self.sent
         return out
+
+    def message_rates(self) -> dict[str, float]:
+        """Measured rates of the messages read, Hz (over the last second or so)."""
+        return dict(self.rates.rates)
 
     # ---- requests from the loop ------------------------------------------------------
     def check_arm(self) -> None:
@@ -480,42 +602,36 @@ class MavlinkLink:
             age = self.heartbeat_age_s()
             seen = "no heartbeat yet" if age is None else f"last heartbeat {age:.1f} s ago"
             raise ValueError(f"arm: no link to the {self.profile.kind} vehicle ({seen})")
-        missing = [
-            f"{p.name} ({p.why})"
-            for p in self.profile.params
-            if self._param_state.get(p.name) != "ok"
-        ]
+        missing = self.params.missing()
         if missing:
-            raise ValueError(f"arm: parameter not confirmed: {missing[0]}")
+            p = missing[0]
+            raise ValueError(f"arm: parameter not confirmed: {p.name} ({p.why})")
+        short = self.streams.arm_shortfall(self.rates.rates, pose=self.pose_slot is not None)
+        if short is not None:
+            raise ValueError(f"arm: {short}")
 
     def request_arm(self) -> None:
         """Starts the sequence: (stream), attitude mode, arm; each step waits for its ack."""
         mode_p2, mode_p3 = self.profile.set_mode_params
-        self._sequence = [
-            (
-                "mode",
-                _mav.MAV_CMD_DO_SET_MODE,
-                (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
-            ),
-            ("arm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0)),
-        ]
-        self._pending = None
-        self._sequence_started_ns = time.monotonic_ns()
-        self.phase = "arming"
+        self.sequence.start(
+            "arming",
+            [
+                CommandStep(
+                    "mode",
+                    _mav.MAV_CMD_DO_SET_MODE,
+                    (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
+                ),
+                CommandStep("arm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0)),
+            ],
+        )
         self._seen_armed = False
 
     def request_disarm(self, *, force: bool = False) -> None:
         """Disarms (``force``: at once, also in the air: an estop)."""
-        self._sequence = [
-            (
-                "disarm",
-                _mav.MAV_CMD_COMPONENT_ARM_DISARM,
-                (0.0, 21196.0 if force else 0.0, 0.0),
-            )
-        ]
-        self._pending = None
-        self._sequence_started_ns = time.monotonic_ns()
-        self.phase = "disarming"
+        p2 = _mav.FORCE_DISARM if force else 0.0
+        self.sequence.start(
+            "disarming", [CommandStep("disarm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, p2, 0.0))]
+        )
         if force:  # an estop does not wait for the loop's next turn
             self._step_sequence(time.monotonic_ns())
 
@@ -563,7 +679,8 @@ class MavlinkLink:
             self.yaw_sp = psi_estimate if math.isfinite(psi_estimate) else 0.0
             q = euler_to_quat(*euler_enu_to_ned(0.0, 0.0, self.yaw_sp))
             thrust = 0.0
-        self.mav.set_attitude_target_send(
+        self._send(
+            self.mav.set_attitude_target_send,
             _boot_ms(self.opened_ns, now),
             self.config.target_system,
             self.config.target_component,
@@ -587,177 +704,184 @@ class MavlinkLink:
         roll, pitch, yaw = euler_enu_to_ned(pose[3], pose[4], pose[5])
         usec = int(stamp_s * 1e6) & 0xFFFFFFFFFFFFFFFF
         if mode == "att_pos_mocap":
-            self.mav.att_pos_mocap_send(usec, euler_to_quat(roll, pitch, yaw), n, e, d)
+            self._send(self.mav.att_pos_mocap_send, usec, euler_to_quat(roll, pitch, yaw), n, e, d)
         else:
-            self.mav.vision_position_estimate_send(usec, n, e, d, roll, pitch, yaw)
+            self._send(self.mav.vision_position_estimate_send, usec, n, e, d, roll, pitch, yaw)
+
+    def _send(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Sends one message; a link error is counted here and dealt with on the receiver."""
+        try:
+            fn(*args)
+        except Exception:
+            self._count("send_errors")
 
     def _slow_traffic(self, now: int) -> None:
         if now >= self._next_heartbeat_ns:
             self._next_heartbeat_ns = now + 1_000_000_000
-            self.mav.heartbeat_send(_mav.MAV_TYPE_GCS, 8, 0, 0, _mav.MAV_STATE_ACTIVE)  # 8: INVALID
+            # 8: MAV_AUTOPILOT_INVALID, as a ground station says
+            self._send(self.mav.heartbeat_send, _mav.MAV_TYPE_GCS, 8, 0, 0, _mav.MAV_STATE_ACTIVE)
+        acks = self._take_acks()
+        for command, result in acks:
+            if command == _mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.streams.on_ack(None, result)
+            else:
+                self.sequence.on_ack(command, result)
+        self._check_streams(now)
         self._check_params(now)
         self._step_sequence(now)
         self._watch(now)
 
+    def _take_acks(self) -> list[tuple[int, int]]:
+        with self._lock:
+            acks, self._view.acks = self._view.acks, []
+        return acks
+
+    def _check_streams(self, now: int) -> None:
+        with self._lock:
+            arrivals = dict(self._view.arrivals)
+        rates = self.rates.update(now, arrivals)
+        requests, events = self.streams.step(now, link_up=self.link_ok(), rates=rates)
+        self.events.extend(events)
+        ts, tc = self.config.target_system, self.config.target_component
+        for r in requests:
+            if isinstance(r, IntervalRequest):
+                self._send(
+                    self.mav.command_long_send,
+                    ts,
+                    tc,
+                    _mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    0,
+                    float(r.msg_id),
+                    float(r.interval_us),
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                )
+            elif isinstance(r, DataStreamRequest):
+                self._send(self.mav.request_data_stream_send, ts, tc, r.stream, r.hz, 1)
+
     def _check_params(self, now: int) -> None:
         with self._lock:
             heard = dict(self._view.params)
-        for req in self.profile.params:
-            state = self._param_state[req.name]
-            got = heard.get(req.name)
-            if got is not None:
-                value, ptype = got
-                if req.satisfied(value):
-                    if state != "ok":
-                        self._param_state[req.name] = "ok"
-                        self.events.append(
-                            LinkEvent("info", "param_ok", f"{req.name} = {value:g} confirmed")
-                        )
-                    continue
-                if state == "ok":  # it changed under us (someone set it back)
-                    self._param_state[req.name] = "unknown"
-            if got is None and now < self._param_next_ns:
-                continue
-            if got is not None and state == "setting" and now < self._param_next_ns:
-                continue  # a PARAM_SET is on its way; its PARAM_VALUE will tell
-            if got is None:
-                self.mav.param_request_read_send(
-                    self.config.target_system,
-                    self.config.target_component,
-                    req.name.encode(),
-                    -1,
-                )
+        sends, events = self.params.step(now, heard)
+        self.events.extend(events)
+        ts, tc = self.config.target_system, self.config.target_component
+        for s in sends:
+            if isinstance(s, ParamRead):
+                self._send(self.mav.param_request_read_send, ts, tc, s.name.encode(), -1)
             else:
-                value, ptype = got
-                wanted = req.wanted(value)
-                self._param_state[req.name] = "setting"
-                self.events.append(
-                    LinkEvent(
-                        "info", "param_set", f"{req.name}: {value:g} -> {wanted:g} ({req.why})"
-                    )
+                raw = _mav.encode_param(
+                    s.value, s.param_type, bytewise=self.profile.bytewise_params
                 )
-                self.mav.param_set_send(
-                    self.config.target_system,
-                    self.config.target_component,
-                    req.name.encode(),
-                    _mav.encode_param(wanted, ptype, bytewise=self.profile.bytewise_params),
-                    ptype,
-                )
-        if now >= self._param_next_ns:
-            self._param_next_ns = now + int(PARAM_RETRY_S * 1e9)
+                self._send(self.mav.param_set_send, ts, tc, s.name.encode(), raw, s.param_type)
 
     def _step_sequence(self, now: int) -> None:
-        if self.phase == "arming" and self._pending is None and self._sequence:
-            # PX4 takes OFFBOARD only after a second of setpoints: wait for the stream.
-            since = self._stream_since_ns
-            streamed = 0.0 if since is None else (now - since) / 1e9
-            if self._sequence[0][0] == "mode" and streamed < self.profile.stream_before_mode_s:
-                return
-        if self._pending is None:
-            if not self._sequence:
-                return
-            name, command, params = self._sequence.pop(0)
-            with self._lock:
-                self._view.acks.pop(command, None)
-            self._send_command(command, params)
-            self._pending = (name, command, params, now, 1)
-            self._refusal = ""
-            return
-        name, command, params, sent_ns, tries = self._pending
-        with self._lock:
-            result = self._view.acks.pop(command, None)
-        if result is not None and result != _mav.MAV_RESULT_ACCEPTED:
-            # A refusal may be temporary (PX4 counts the setpoint stream itself): ask
-            # again after the retry time, at most ACK_RETRIES times in all.
-            self._refusal = f"refused ({_mav.RESULT_NAMES.get(result, str(result))})"
-            if tries >= ACK_RETRIES:
-                self._sequence_failed(name, f"{self._refusal}, {tries} tries")
-            return
-        if result is None:
-            if (now - sent_ns) / 1e9 < ACK_TIMEOUT_S:
-                return
-            if tries >= ACK_RETRIES:
-                self._sequence_failed(name, self._refusal or f"no COMMAND_ACK, {tries} tries")
-                return
-            self._send_command(command, params)
-            self._pending = (name, command, params, now, tries + 1)
-            return
-        self._pending = None
-        if not self._sequence:
-            if self.phase == "arming":
-                self.phase = "armed"
-                self.events.append(
-                    LinkEvent(
-                        "info",
-                        "vehicle_ready",
-                        f"armed in {self.profile.attitude_mode_name}",
-                    )
-                )
-            elif self.phase == "disarming":
-                self.phase = "idle"
-                self.events.append(LinkEvent("info", "vehicle_disarmed", "disarm accepted"))
+        since = self._stream_since_ns
+        streamed = 0.0 if since is None else (now - since) / 1e9
+        before = self.sequence.phase
+        sends, events = self.sequence.step(now, streamed_s=streamed)
+        for step in sends:
+            p = [*step.params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+            self._send(
+                self.mav.command_long_send,
+                self.config.target_system,
+                self.config.target_component,
+                step.command,
+                0,
+                *p,
+            )
+        for ev in events:
+            if ev.kind == "fault":
+                self._faults.add(ev.name)
+            self.events.append(ev)
+        if before == "arming" and self.sequence.phase == "armed":
+            self._clear("arm_failed", "mode_failed", "vehicle_disarmed")
+        elif before == "disarming" and any(e.name == "vehicle_disarmed" for e in events):
+            self._clear("disarm_failed", "vehicle_mode")
 
-    def _sequence_failed(self, name: str, why: str) -> None:
-        self._sequence = []
-        self._pending = None
-        failed = self.phase
-        self.phase = "idle"
-        self.events.append(
-            LinkEvent("fault", f"{name}_failed", f"{name}: {why}", {"phase": failed})
-        )
+    def _clear(self, *names: str) -> None:
+        for name in names:
+            if name in self._faults:
+                self._faults.discard(name)
+                self.events.append(LinkEvent("clear", name, f"{name} is over"))
 
-    def _send_command(self, command: int, params: tuple[float, ...]) -> None:
-        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.mav.command_long_send(
-            self.config.target_system, self.config.target_component, command, 0, *p
-        )
+    def _announce_once(self, what: str, detail: str, data: dict[str, Any]) -> None:
+        if what not in self._announced:
+            self._announced.add(what)
+            self.events.append(LinkEvent("info", what, detail, data))
 
     def _watch(self, now: int) -> None:
         """Vehicle-side changes the loop must hear about (once each, on the edge)."""
-        counts = self.snapshot_counts()
-        for what in ("bad_data", "foreign_system", "unexpected"):
-            n = counts.get(what, 0)
-            if (
-                n
-                and n != self._announced.get(what)
-                and now >= self._announced.get(what + "_next", 0)
-            ):
-                self._announced[what] = n
-                self._announced[what + "_next"] = now + 1_000_000_000
-                self.events.append(
-                    LinkEvent(
-                        "fault",
-                        f"mavlink_{what}",
-                        f"{n} MAVLink {what.replace('_', ' ')} message(s) so far, ignored",
-                        {"count": n},
-                    )
+        with self._lock:
+            unread = dict(self.unread)
+            foreign = dict(self.foreign)
+            counts = dict(self.counts)
+            first = self._heard_first_ns
+        if unread:
+            kind = max(unread.items(), key=lambda kv: kv[1])[0]
+            self._announce_once(
+                "mavlink_unread",
+                f"the vehicle sends message types the controller does not read ({kind} "
+                "and others); counted in the link counts, otherwise ignored",
+                {"types": sorted(unread)},
+            )
+        if foreign:
+            self._announce_once(
+                "mavlink_foreign_system",
+                f"messages from other MAVLink systems ({', '.join(map(str, sorted(foreign)))}), "
+                "e.g. a second ground station; counted, otherwise ignored",
+                {"systems": sorted(foreign)},
+            )
+        if counts.get("foreign_address"):
+            self._announce_once(
+                "mavlink_foreign_address",
+                "packets from another address than the vehicle's; counted and dropped",
+                {"count": counts["foreign_address"]},
+            )
+        if counts.get("bad_signature"):
+            self._announce_once(
+                "mavlink_bad_signature",
+                "unsigned or wrongly signed MAVLink messages; counted and dropped",
+                {"count": counts["bad_signature"]},
+            )
+        if first is not None and now - first > BAD_DATA_GRACE_S * 1e9:
+            bad = counts.get("bad_data", 0)
+            if self._bad_baseline is None:
+                self._bad_baseline = bad  # what the connect itself left behind
+            elif bad > self._bad_baseline:
+                self._announce_once(
+                    "mavlink_bad_data",
+                    "bytes the MAVLink parser could not take (noise on the link?); counted",
+                    {"count": bad},
                 )
-        if self.phase != "armed":
+        if self.sequence.phase != "armed":
             return
         armed, in_mode = self.vehicle_armed(), self.in_attitude_mode()
         if armed and in_mode:
             self._seen_armed = True  # the heartbeat (1 Hz) has caught up with the acks
-            self._announced.pop("mode", None)
+            self._clear("vehicle_mode")
         if not self._seen_armed or not self.link_ok():
             return
         if not armed:
-            self.phase = "idle"
+            self.sequence.phase = "idle"
             self._seen_armed = False
+            self._faults.add("vehicle_disarmed")
             self.events.append(
                 LinkEvent("fault", "vehicle_disarmed", "the vehicle disarmed on its own")
             )
-        elif not in_mode:
+        elif not in_mode and "vehicle_mode" not in self._faults:
             with self._lock:
                 mode = self._view.custom_mode
-            if self._announced.get("mode") != mode:
-                self._announced["mode"] = mode
-                self.events.append(
-                    LinkEvent(
-                        "fault",
-                        "vehicle_mode",
-                        f"the vehicle left {self.profile.attitude_mode_name} (custom mode {mode})",
-                    )
+            self._faults.add("vehicle_mode")
+            self.events.append(
+                LinkEvent(
+                    "fault",
+                    "vehicle_mode",
+                    f"the vehicle left {self.profile.attitude_mode_name} (custom mode {mode})",
                 )
+            )
 
     def close(self) -> None:
         """Stops the receiver and closes the link."""
@@ -769,12 +893,19 @@ class MavlinkLink:
             _log.debug("close failed", exc_info=True)
 
 
+def _bind_toward(port: socket.socket, destination: tuple[str, int]) -> str:
+    """Binds an unbound UDP socket to the local address that routes to ``destination``
+    (not 0.0.0.0: only the interface that reaches the vehicle hears our port)."""
+    try:
+        host = socket.gethostbyname(destination[0])
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.connect((host, destination[1]))  # no packet: only asks the routing table
+            local = str(probe.getsockname()[0])
+        port.bind((local, 0))
+    except OSError:
+        return ""
+    return local
+
+
 def _boot_ms(opened_ns: int, now_ns: int) -> int:
     return ((now_ns - opened_ns) // 1_000_000) & 0xFFFFFFFF
-
-
-def _command_name(command: int) -> str:
-    return {
-        _mav.MAV_CMD_COMPONENT_ARM_DISARM: "COMPONENT_ARM_DISARM",
-        _mav.MAV_CMD_DO_SET_MODE: "DO_SET_MODE",
-    }.get(command, str(command))

@@ -117,7 +117,10 @@ def _flight(
     """An emulator and a controller flying it, connected to a bus client (through a
     sniffing relay, appended to ``relays``, when that list is given)."""
     port = _free_udp_port()
-    with _emulator(port, log_dir, "--autopilot", autopilot, *emulator) as emu:
+    # The controller's takeoff does not wait for ArduPilot's 2.5 s spool-up yet (issue 11):
+    # these flights fly an emulator without it; the spool-up has its own tests.
+    spool = ("--spool-up", "0") if autopilot == "ardupilot" else ()
+    with _emulator(port, log_dir, "--autopilot", autopilot, *spool, *emulator) as emu:
         relay = _Relay(port) if relays is not None else None
         if relay is not None and relays is not None:
             relays.append(relay)
@@ -301,7 +304,8 @@ def test_vehicle_killed_mid_flight_is_link_lost_and_the_loop_goes_on(log_dir: Pa
         killed = time.monotonic()
         ev = _wait_event(bus, "link_lost", 5.0)
         lag = time.monotonic() - killed
-        assert lag < 2.5, f"link loss noticed after {lag:.2f} s"
+        # The heartbeat timeout is 3 s (three 1 Hz periods), counted from the last one.
+        assert lag < 4.5, f"link loss noticed after {lag:.2f} s"
         assert ev.kind == "fault"
         st = bus.wait_status(lambda s: "link_lost" in s.faults, 3.0)
         assert st is not None and st.flight_state == "LANDING"
@@ -415,9 +419,13 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
         assert reads == {"GUID_OPTIONS"}
         assert controller is not None
 
-        # Fuzz: garbage, truncated frames, a wrong system id, unexpected messages.
+        # The vehicle's first heartbeat pins its address; bad bytes within 2 s of it are
+        # a connect's, not news.
+        vehicle.sendto(me.heartbeat_encode(2, 3, 1, 0, 3).pack(me), controller)
+        time.sleep(2.5)
+        # Fuzz: garbage, truncated frames, a wrong system id, unread message types.
         rng = random.Random(5)
-        good = me.heartbeat_encode(2, 3, 0, 0, 3).pack(me)
+        good = me.heartbeat_encode(2, 3, 1, 0, 3).pack(me)
         for i in range(300):
             kind = i % 4
             if kind == 0:
@@ -432,26 +440,39 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
             vehicle.sendto(payload, controller)
             if i % 30 == 0:
                 vehicle.sendto(os.urandom(2000), controller)
+        # A spoofer on another port claims to be the vehicle (sysid 1, compid 1), armed:
+        # after the pin, its packets are counted and dropped unread.
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as spoofer:
+            spoofer.bind(("127.0.0.1", 0))
+            for _ in range(10):
+                spoofer.sendto(me.heartbeat_encode(2, 3, 128 | 1, 20, 4).pack(me), controller)
         got, _ = collect(1.5)
         targets = [m for _, m in got if m.get_type() == "SET_ATTITUDE_TARGET"]
         assert len(targets) >= 150, f"setpoints stalled under fuzzing: {len(targets)} in 1.5 s"
         assert all(np.isfinite(m.q).all() and np.isfinite(m.thrust) for m in targets)
-        st = v.bus.wait_status(
-            lambda s: (
-                {"mavlink_bad_data", "mavlink_foreign_system", "mavlink_unexpected"}
-                <= set(s.faults)
-            ),
-            5.0,
-        )
-        assert st is not None, v.bus.latest_status()
-        counts = {e.name: e.data["count"] for e in v.bus.snapshot_events()
-                  if e.name.startswith("mavlink_")}  # fmt: skip
-        assert counts["mavlink_foreign_system"] >= 1 and counts["mavlink_unexpected"] >= 1
-        assert counts["mavlink_bad_data"] >= 1
+        wanted = {
+            "mavlink_bad_data",
+            "mavlink_foreign_system",
+            "mavlink_unread",
+            "mavlink_foreign_address",
+        }
+        assert v.bus.wait_for(lambda: wanted <= {e.name for e in v.bus.snapshot_events()}, 5.0), [
+            (e.name, e.kind) for e in v.bus.snapshot_events()
+        ]
+        link_events = [e for e in v.bus.snapshot_events() if e.name in wanted]
+        # Each once, as information: none is a fault, and status lists none of them.
+        assert sorted(e.name for e in link_events) == sorted(wanted)
+        assert all(e.kind == "info" for e in link_events)
+        unread = next(e for e in link_events if e.name == "mavlink_unread")
+        assert "GPS_RAW_INT" in unread.data["types"]
+        foreign = next(e for e in link_events if e.name == "mavlink_foreign_system")
+        assert 42 in foreign.data["systems"]
+        st = v.bus.latest_status()
+        assert st is not None and not {f for f in st.faults if f.startswith("mavlink_")}
         assert v.proc.alive()
-        # Arming is refused with a reason (the stranger's heartbeats were not the vehicle's).
+        # Arming is refused with a reason (the spoofer's "armed" changed nothing).
         reply = v.bus.command("arm")
-        assert not reply.ok and "no link to the ardupilot vehicle" in (reply.error or "")
+        assert not reply.ok and reply.error
     finally:
         vehicle.close()
         with contextlib.suppress(StopIteration):

@@ -91,19 +91,55 @@ def _mode(emu: VehicleEmulator) -> tuple[float, float]:
     return emu.profile.set_mode_params
 
 
-def test_streams_pose_and_heartbeat(pair: tuple[VehicleEmulator, Client]) -> None:
+def _rate(c: Client, kind: str, seconds: float = 1.0) -> float:
+    c.got.clear()
+    c.pump(seconds)
+    return sum(m.get_type() == kind for m in c.got) / seconds
+
+
+def test_streams_what_the_firmware_streams_and_what_is_asked_for(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
     emu, c = pair
     c.got.clear()
     c.pump(1.2)
     kinds = [m.get_type() for m in c.got]
-    assert 100 <= kinds.count("ATTITUDE") <= 160  # 120 Hz for 1.2 s
-    # One of each per tick; the window's two ends can cut a tick's group in half.
-    assert abs(kinds.count("LOCAL_POSITION_NED") - kinds.count("ATTITUDE")) <= 1
-    assert kinds.count("ODOMETRY") >= 100
+    if emu.px4:  # PX4's defaults: ODOMETRY at 30 Hz among them
+        assert 28 <= kinds.count("ODOMETRY") <= 44, kinds.count("ODOMETRY")
+        assert "VFR_HUD" in kinds  # a type the controller does not read
+    else:  # stock ArduPilot: stream rates all 0, nothing but heartbeats until asked
+        assert {"ATTITUDE", "LOCAL_POSITION_NED", "ODOMETRY", "SYS_STATUS"}.isdisjoint(kinds)
+    pose = 331 if emu.px4 else 30
+    assert c.command(_mav.MAV_CMD_SET_MESSAGE_INTERVAL, pose, 1e6 / 120) == 0
+    assert 100 <= _rate(c, "ODOMETRY" if emu.px4 else "ATTITUDE", 1.2) / 1.0 <= 160
     if not any(m.get_type() == "HEARTBEAT" for m in c.got):
-        c.pump(1.5)  # 1 Hz, scheduled from the last one: a loaded machine may drift past 1.2 s
+        c.pump(1.5)  # 1 Hz: a loaded machine may drift past 1.2 s
     beat = next(m for m in c.got if m.get_type() == "HEARTBEAT")
     assert beat.autopilot == emu.profile.autopilot_id and beat.type == 2
+    assert c.command(_mav.MAV_CMD_SET_MESSAGE_INTERVAL, pose, -1) == 0  # -1: off
+    c.pump(0.1)
+    assert _rate(c, "ODOMETRY" if emu.px4 else "ATTITUDE", 0.5) == 0
+
+
+def test_ardupilot_data_streams_turn_on_groups_with_unread_types(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
+    emu, c = pair
+    if emu.px4:
+        pytest.skip("PX4 ignores REQUEST_DATA_STREAM")
+    c.conn.mav.request_data_stream_send(1, 1, 10, 20, 1)  # EXTRA1 at 20 Hz
+    c.pump(0.2)
+    c.got.clear()
+    c.pump(1.0)
+    kinds = [m.get_type() for m in c.got]
+    assert 15 <= kinds.count("ATTITUDE") <= 26 and kinds.count("AHRS2") >= 15
+
+
+def test_heartbeat_is_1_hz(pair: tuple[VehicleEmulator, Client]) -> None:
+    _, c = pair
+    c.got.clear()
+    c.pump(3.3)
+    assert 3 <= sum(m.get_type() == "HEARTBEAT" for m in c.got) <= 4
 
 
 def test_parameters_read_and_set(pair: tuple[VehicleEmulator, Client]) -> None:

@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 
+from gcs.mocap.gating import PoseGate, PoseSlot
 from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
 from gcs.vehicles.mavlink import MavlinkConfig, MavlinkLink
 
@@ -26,10 +27,16 @@ def _port() -> int:
 class Bench:
     """An emulator on its own thread and a link ticked here, at 120 Hz."""
 
-    def __init__(self, autopilot: str, **link: object) -> None:
+    def __init__(
+        self, autopilot: str, *, emulator: dict[str, object] | None = None, **link: object
+    ) -> None:
         port = _port()
         self.emu = VehicleEmulator(
-            EmulatorConfig(listen=f"udpin:127.0.0.1:{port}", autopilot=autopilot)  # type: ignore[arg-type]
+            EmulatorConfig(
+                listen=f"udpin:127.0.0.1:{port}",
+                autopilot=autopilot,  # type: ignore[arg-type]
+                **(emulator or {}),  # type: ignore[arg-type]
+            )
         )
         self._thread = threading.Thread(target=self.emu.run, kwargs={"duration": 30.0})
         self._thread.start()
@@ -37,6 +44,7 @@ class Bench:
             MavlinkConfig(url=f"udpout:127.0.0.1:{port}", autopilot=autopilot, **link),  # type: ignore[arg-type]
             weight=4.9,
             tilt_max=0.5,
+            pose_slot=PoseSlot(PoseGate(None)),
         )
         self.command = np.zeros(5)
         self.command[3] = 4.9
@@ -87,4 +95,66 @@ def test_setpoints_off_sends_no_attitude_target_but_keeps_the_link(bench: Bench)
     assert bench.emu.setpoints == 0 and bench.link.sent == 0
     bench.link.setpoints_enabled = True
     bench.run(0.5)
-    assert 40 <= bench.emu.setpoints <= 70 and bench.link.sent == bench.emu.setpoints
+    assert 40 <= bench.link.sent <= 70
+    for _ in range(50):  # the last few are still in flight to the emulator's thread
+        if bench.emu.setpoints == bench.link.sent:
+            break
+        time.sleep(0.01)
+    assert bench.emu.setpoints == bench.link.sent
+
+
+def _arm_line(link: MavlinkLink) -> str:
+    try:
+        link.check_arm()
+    except ValueError as exc:
+        return str(exc)
+    return ""
+
+
+def test_stock_ardupilot_streams_once_asked_and_arming_waits_for_it() -> None:
+    b = Bench("ardupilot")
+    try:
+        assert b.run(3.0, until=b.link.link_ok)
+        assert b.emu.intervals  # the link asked (stock ArduPilot streams nothing)
+        assert b.run(4.0, until=lambda: b.link.message_rates().get("ATTITUDE", 0.0) > 90.0)
+        assert b.run(3.0, until=lambda: _arm_line(b.link) == ""), _arm_line(b.link)
+        rates = b.link.message_rates()
+        assert rates["LOCAL_POSITION_NED"] > 90.0 and 1.0 <= rates["SYS_STATUS"] <= 3.5
+    finally:
+        b.close()
+
+
+def test_firmware_that_ignores_set_message_interval_gets_request_data_stream() -> None:
+    b = Bench("ardupilot", emulator={"message_interval": False})
+    try:
+        assert b.run(3.0, until=b.link.link_ok)
+        line = _arm_line(b.link)
+        assert "arrives at 0.0 Hz, needs >= 25 Hz" in line and "MAV1_EXTRA1" in line, line
+        # The first check (2 s after link-up) finds nothing and falls back.
+        assert b.run(6.0, until=lambda: b.link.message_rates().get("ATTITUDE", 0.0) > 40.0)
+        assert b.link.streams.fallback
+        assert b.run(3.0, until=lambda: _arm_line(b.link) == ""), _arm_line(b.link)
+        # ArduPilot's groups carry types the controller does not read: counted, one event.
+        b.run(0.5)
+        counts = b.link.snapshot_counts()
+        assert counts.get("unread_AHRS2", 0) > 10
+        events = list(b.link.events)
+        assert [e.name for e in events].count("mavlink_unread") == 1
+        assert not [e for e in events if e.kind == "fault"]
+    finally:
+        b.close()
+
+
+def test_heartbeat_timeout_is_three_periods_and_does_not_flap() -> None:
+    b = Bench("ardupilot")
+    try:
+        assert b.link.config.heartbeat_timeout_s == 3.0
+        assert b.run(3.0, until=b.link.link_ok)
+        worst = 0.0
+        for _ in range(25):  # 2.5 s of 1 Hz heartbeats: the link never drops
+            b.run(0.1)
+            assert b.link.link_ok()
+            worst = max(worst, b.link.heartbeat_age_s() or 0.0)
+        assert 0.8 < worst < 1.6  # the age does reach a heartbeat period
+    finally:
+        b.close()
