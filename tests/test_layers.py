@@ -22,6 +22,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "sim": frozenset({"core"}),
     "bus": frozenset({"core"}),
     "mocap": frozenset({"core", "bus"}),
+    "secure": frozenset({"_cliutil", "bus"}),
     "plugins": frozenset({"core", "sim"}),
     "lessons": frozenset({"core", "sim"}),
     "vehicles": frozenset({"_cliutil", "core", "sim", "mocap"}),
@@ -49,16 +50,17 @@ ALLOWED: dict[str, frozenset[str]] = {
             "ui",
             "bench",
             "lessons",
+            "secure",
         }
     ),
     "__main__": frozenset({"cli"}),
     "__init__": frozenset(),
 }
 
-# Module-level edges that the package table allows but the layering does not want. The
-# controller's gains import the sim only for ControllerSettings, which is moving into the
-# core (issue 14, item 3): allowed until that lands, then this entry goes.
-TEMPORARY: frozenset[tuple[str, str]] = frozenset({("gcs.controller.gains", "gcs.sim")})
+# Module-level edges that the package table allows but the layering does not want: the
+# controller's gains took the sim only for ControllerSettings, which lives in the core now.
+# An entry in TEMPORARY allows one such edge while a move is under way.
+TEMPORARY: frozenset[tuple[str, str]] = frozenset()
 FORBIDDEN_MODULE_EDGES: dict[str, frozenset[str]] = {"gcs.controller.gains": frozenset({"sim"})}
 
 

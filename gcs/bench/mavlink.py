@@ -42,6 +42,15 @@ def _free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _port_taken(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+    return False
+
+
 def _relay(listen_port: int, emulator_port: int, out_path: str) -> None:
     """Forwards controller ⇄ emulator; records kernel stamps of SET_ATTITUDE_TARGET."""
     a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -121,7 +130,17 @@ def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
         ok("trajectory", {"name": "circle", "params": {"laps": laps}})
         ok("start")
         duration = 10.0 * laps + 15.0
-        _wait(lambda: node.flight.trajectory_progress(node.t) >= 1.0, duration, "the circle", node)
+        # Done when flown to its end, or when the flight left TRACKING at its end (a loaded
+        # machine's poll can miss the last tick of the trajectory leg).
+        _wait(
+            lambda: (
+                node.flight.trajectory_progress(node.t) >= 1.0
+                or node.flight.state != FlightState.TRACKING
+            ),
+            duration,
+            "the circle",
+            node,
+        )
     finally:
         node.stop()
         runner.join(timeout=5.0)
@@ -184,7 +203,10 @@ def bench_mavlink(
     )
     tick_ns: list[int] = []
     try:
-        time.sleep(1.5)  # both bind their ports
+        # Both bind their ports (a loaded machine takes seconds to start a Python): a
+        # setpoint sent before the relay listens is lost and shifts the tick matching.
+        for port in (emu_port, relay_port):
+            _wait(lambda p=port: _port_taken(p), 20.0, f"UDP port {port} bound")
         config = NodeConfig(
             vehicle_id="bench",
             plant="mavlink",

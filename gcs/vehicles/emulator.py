@@ -578,7 +578,8 @@ class VehicleEmulator:
             nxt = self._next_send.get(m, 0.0)
             if now >= nxt - 0.5 * self.dt:  # a tick early rather than a tick late
                 due.add(m)
-                self._next_send[m] = max(nxt + interval, now - interval)
+                # On schedule; after a gap (or at the first), from now: never a burst.
+                self._next_send[m] = max(nxt + interval, now + interval - self.dt)
         return due
 
     def _send_streams(self, now: float) -> None:

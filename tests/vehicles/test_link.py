@@ -115,7 +115,8 @@ def test_stock_ardupilot_streams_once_asked_and_arming_waits_for_it() -> None:
     b = Bench("ardupilot")
     try:
         assert b.run(3.0, until=b.link.link_ok)
-        assert b.emu.intervals  # the link asked (stock ArduPilot streams nothing)
+        # The link asks on its next tick (stock ArduPilot streams nothing until then).
+        assert b.run(1.0, until=lambda: bool(b.emu.intervals))
         assert b.run(4.0, until=lambda: b.link.message_rates().get("ATTITUDE", 0.0) > 90.0)
         assert b.run(3.0, until=lambda: _arm_line(b.link) == ""), _arm_line(b.link)
         rates = b.link.message_rates()
