@@ -72,11 +72,8 @@ def _truncated(rng: random.Random, name: str) -> bytes:
 def _wrong_type(rng: random.Random, name: str) -> bytes:
     body = dict(_FIELDS[name])
     field = rng.choice([*body, "requester", "schema"])
-    body[field] = rng.choice(
-        ["text", [1, 2], {"a": 1}, True, 1.5] if field != "requester" else [1, [], {}]
-    )
-    if field in ("schema",):
-        body[field] = rng.choice(["1", 2, -1, [1]])
+    # A list of lists fits no field of any request (strings, numbers, objects, object lists).
+    body[field] = rng.choice([[[1, 2]], [["x"]], "1"] if field == "schema" else [[[1, 2]], [["x"]]])
     return _dumps(body)
 
 
@@ -288,16 +285,14 @@ def bench_fuzz(
             raise RuntimeError("the vehicle did not reach HOVER within 30 s")
         time.sleep(2.0)  # settle
         items = payloads(count, seed=seed, giant=giant)
-        before = watch.mean_position(1.0)
-        rss_before = _rss_mb(child.pid)
-        with watch.lock:
-            overruns_before = watch.overruns or 0
-        tally = {"clear_error": 0, "internal_error": 0, "accepted": 0, "timeout": 0, "multiline": 0}
+        tally = dict.fromkeys(
+            ("clear_error", "internal_error", "accepted", "timeout", "multiline"), 0
+        )
         accepted: list[str] = []
         internal: list[str] = []
         latencies: list[float] = []
         lock = threading.Lock()
-        queue = list(items)
+        queue: list[Payload] = []
 
         def sender() -> None:
             while True:
@@ -333,13 +328,39 @@ def bench_fuzz(
                     elif verdict == "internal_error":
                         internal.append(f"{item.name}/{item.kind}")
 
-        started = time.perf_counter()
-        workers = [threading.Thread(target=sender, daemon=True) for _ in range(threads)]
-        for w in workers:
-            w.start()
-        for w in workers:
-            w.join()
-        wall = time.perf_counter() - started
+        def blast(batch: list[Payload]) -> float:
+            queue[:] = batch
+            started = time.perf_counter()
+            workers = [threading.Thread(target=sender, daemon=True) for _ in range(threads)]
+            for w in workers:
+                w.start()
+            for w in workers:
+                w.join()
+            return time.perf_counter() - started
+
+        # The same machine's load without the fuzz, for comparison (status is 2 Hz).
+        with watch.lock:
+            idle_start = watch.overruns or 0
+        idle_s = 5.0
+        time.sleep(idle_s)
+        with watch.lock:
+            idle_overruns = (watch.overruns or 0) - idle_start
+        # One round of every kind on every key first (its figures are not counted): the
+        # code paths it loads once (trajectory building, plugin lookup, Zenoh's buffers
+        # for a 32 MB message) are not growth.
+        blast(payloads(len(COMMAND_NAMES) * len(_KINDS), seed=seed + 1, giant=min(giant, 1)))
+        warmup = dict(tally)
+        for k in tally:
+            tally[k] = 0
+        accepted.clear()
+        internal.clear()
+        latencies.clear()
+        time.sleep(1.0)
+        before = watch.mean_position(1.0)
+        rss_before = _rss_mb(child.pid)
+        with watch.lock:
+            overruns_before = watch.overruns or 0
+        wall = blast(items)
         time.sleep(1.0)
         after = watch.mean_position(1.0)
         rss_after = _rss_mb(child.pid)
@@ -361,9 +382,14 @@ def bench_fuzz(
             "rss_before_mb": rss_before,
             "rss_after_mb": rss_after,
             "overruns": overruns_after - overruns_before,
+            "overruns_per_1000": 1000.0
+            * (overruns_after - overruns_before)
+            / (120.0 * (wall + 2.0)),
+            "idle_overruns_per_1000": 1000.0 * idle_overruns / (120.0 * idle_s),
             "drift_mm": 1e3 * math.dist(before, after),
             "max_error_mm": 1e3 * max_error,
             "flight_state_after": state,
+            "warmup": warmup,
         }
     finally:
         for sub in subs:
@@ -391,7 +417,8 @@ def format_fuzz(f: dict[str, Any]) -> str:
         f"  timeouts            {f['timeout']:>6}   target 0",
         f"  crashed             {'yes' if f['crashed'] else 'no':>6}   target no",
         f"  reply p50 / p99     {f['reply_p50_ms']:.2f} / {f['reply_p99_ms']:.2f} ms",
-        f"  loop overruns       {f['overruns']:>6}",
+        f"  loop overruns       {f['overruns']:>6}   ({f['overruns_per_1000']:.0f} per 1000 ticks;"
+        f" {f['idle_overruns_per_1000']:.0f} per 1000 idle just before)",
         f"  controller RSS      {f['rss_before_mb']:.0f} -> {f['rss_after_mb']:.0f} MB"
         f" ({rss:+.1f})   target <= +20",
         f"  hover drift         {f['drift_mm']:.2f} mm   target <= 5"

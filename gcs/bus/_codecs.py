@@ -322,7 +322,7 @@ def _decode(cls: type[_M], data: bytes, what: str, error: type[BadMessage]) -> _
         raise error(f"{what}: {explain_json(str(exc), data)}") from None
     schema = getattr(msg, "schema", SCHEMA)
     if schema != SCHEMA:
-        raise error(f"{what}: schema {schema} is not supported (this side speaks {SCHEMA})")
+        raise error(f"{what}: schema {show(schema)} is not supported (this side speaks {SCHEMA})")
     return msg
 
 

@@ -283,12 +283,15 @@ class Pose(msgspec.Struct, kw_only=True, frozen=True, gc=False, forbid_unknown_f
         stamp_ns: Time of the measurement (wall clock), ns since the Unix epoch.
         pos: x, y, z, m (world, z up).
         quat: Attitude quaternion w, x, y, z (body to world).
+        source: The bridge's id, e.g. ``"vicon-1"``: the controller's gate trusts one
+            (the first it accepts, unless configured) and refuses the others.
     """
 
     schema: int = SCHEMA
     stamp_ns: int
     pos: Vec3
     quat: Vec4
+    source: str | None = None
 
 
 # --------------------------------------------------------------------------- requests

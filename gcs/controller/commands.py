@@ -31,6 +31,7 @@ from gcs.bus.messages import (
     CommandRequest,
     ControllerRequest,
     GainsRequest,
+    Payload,
     PlantOptionsRequest,
     PlantRequest,
     SimpleRequest,
@@ -110,7 +111,7 @@ class CommandQueue:
         command = self._commands.get(name)
         return command is not None and command.prepare is not None
 
-    def submit(self, name: str, payload: bytes) -> bytes:
+    def submit(self, name: str, payload: Payload) -> bytes:
         """Decodes a command, has the loop apply it at the next tick, returns the reply.
 
         Called on a Zenoh thread (or a test's); blocks only that thread.

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from gcs.bus import keys
 from gcs.bus.history import declare_event_publisher
-from gcs.bus.messages import Event, encode, encode_reply, encode_telemetry
+from gcs.bus.messages import Event, Payload, encode, encode_reply, encode_telemetry
 from gcs.controller._publisher import BackgroundPublisher
 
 if TYPE_CHECKING:
@@ -140,7 +140,9 @@ class BusPort:
         except ValueError as exc:
             query.reply(query.key_expr, encode_reply(ok=False, error=str(exc)))
             return
-        payload = query.payload.to_bytes() if query.payload is not None else b""
+        # Not copied here: decode_request measures a ZBytes first, so a 32 MB payload past its
+        # command's cap is refused by its length, without a 32 MB copy (that glibc keeps).
+        payload: Payload = query.payload
         if not self._node.commands.is_prepared(name):
             self._answer(query, name, payload)
             return
@@ -155,14 +157,14 @@ class BusPort:
             return
         self._worker.submit(self._answer_prepared, query, name, payload)
 
-    def _answer_prepared(self, query: Any, name: str, payload: bytes) -> None:
+    def _answer_prepared(self, query: Any, name: str, payload: Payload) -> None:
         try:
             self._answer(query, name, payload)
         finally:
             with self._jobs_lock:
                 self._jobs -= 1
 
-    def _answer(self, query: Any, name: str, payload: bytes) -> None:
+    def _answer(self, query: Any, name: str, payload: Payload) -> None:
         try:
             reply = self._node.commands.submit(name, payload)
         except Exception as exc:  # every query gets its one reply, whatever went wrong

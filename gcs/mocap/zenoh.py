@@ -37,15 +37,22 @@ class ZenohPoseSource:
 
     def _on_sample(self, sample: Any) -> None:
         arrival = time.monotonic_ns()
+        wall = time.time()
         try:
-            pose = decode_pose(sample.payload.to_bytes())
+            pose = decode_pose(sample.payload)
         except ValueError:
             self.malformed += 1
             return
         self.received += 1
         phi, theta, psi = quat_to_euler(*pose.quat)
         x, y, z = pose.pos
-        self.slot.put((x, y, z, phi, theta, psi), pose.stamp_ns / 1e9, arrival)
+        self.slot.put(
+            (x, y, z, phi, theta, psi),
+            pose.stamp_ns / 1e9,
+            arrival,
+            source=pose.source,
+            wall_s=wall,  # the bridge stamps with the wall clock: future stamps are caught
+        )
 
     def close(self) -> None:
         """Undeclares the subscriber."""

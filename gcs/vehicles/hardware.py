@@ -87,6 +87,8 @@ class HardwarePlant:
         q = self.link.events
         for _ in range(len(q)):
             out.append(q.popleft())
+        # The mocap gate's alarms (source change, step, reject burst) are faults too.
+        out += [LinkEvent("fault", a.name, a.detail, a.data) for a in self.slot.alarms()]
         return out
 
     def counts(self) -> dict[str, int]:

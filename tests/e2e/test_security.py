@@ -7,6 +7,7 @@ with its own file. Nothing here filters anything itself: every refusal is Zenoh'
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import threading
@@ -242,3 +243,102 @@ def test_a_lan_endpoint_without_authentication_is_refused_at_start() -> None:
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "--insecure" in lines[0], out.stderr
     assert "connect endpoint tcp/192.0.2.1:7447" in lines[0]
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+    return port
+
+
+@pytest.mark.slow
+def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
+    """A real controller on the MAVLink emulator with ``--mocap zenoh``: a second publisher
+    with stamps an hour ahead, or with another bridge id, neither moves the estimate nor
+    locks out the live bridge; a 1 m jump after a gap is not taken as a fresh fix; each
+    raises a fault and an event."""
+    from e2e.conftest import start_vehicle
+    from gcs.bus.messages import Pose
+    from gcs.bus.session import default_config
+
+    port = _free_udp_port()
+    emu = subprocess.Popen(
+        gcs_command("vehicle-emulator", "--listen", f"udpin:127.0.0.1:{port}"),
+        cwd=REPO, env=child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    args = ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}", "--mocap", "zenoh",
+            "--operator-timeout", "0", "--no-log"]  # fmt: skip
+    gen = start_vehicle("hijack", args, tmp_path)
+    v = next(gen)
+    key = keys.mocap("hijack")
+    live = threading.Event()
+    live.set()
+    stop = threading.Event()
+    honest_x = [0.0]
+
+    def honest(session: Any) -> None:
+        for _ in range(6000):  # 100 Hz, bounded (60 s)
+            if stop.is_set():
+                return
+            if live.is_set():
+                pose = Pose(stamp_ns=time.time_ns(), pos=(honest_x[0], 0.0, 0.0),
+                            quat=(1, 0, 0, 0), source="vicon-1")  # fmt: skip
+                session.put(key, encode(pose))
+            time.sleep(0.01)
+
+    bridge = zenoh.open(default_config(connect=[v.proc.endpoint]))
+    intruder = zenoh.open(default_config(connect=[v.proc.endpoint]))
+    thread = threading.Thread(target=honest, args=(bridge,), daemon=True)
+    thread.start()
+    try:
+        bus = v.bus
+
+        def fresh() -> bool:
+            st = bus.latest_status()
+            return st is not None and st.mocap_age_s is not None and st.mocap_age_s < 0.1
+
+        assert bus.wait_for(fresh, 20.0), "the live bridge was never acquired"
+        # An hour ahead, with the live bridge's own id: refused, and the live bridge stays.
+        for k in range(100):
+            ahead = time.time_ns() + 3600 * 10**9
+            pose = Pose(stamp_ns=ahead + k, pos=(0.6, 0.0, 0.0), quat=(1, 0, 0, 0),
+                        source="vicon-1")  # fmt: skip
+            intruder.put(key, encode(pose))
+            time.sleep(0.005)
+        # Another bridge id with good stamps: refused as a source change.
+        for _ in range(20):
+            pose = Pose(stamp_ns=time.time_ns(), pos=(0.0, 0.0, 0.0), quat=(1, 0, 0, 0),
+                        source="intruder")  # fmt: skip
+            intruder.put(key, encode(pose))
+            time.sleep(0.005)
+        assert bus.wait_for(lambda: "mocap_source" in bus.latest_status().faults, 5.0)
+        assert "mocap_rejects" in bus.latest_status().faults  # 100 future stamps in 0.5 s
+        assert fresh(), "the live bridge was locked out"
+        assert abs(bus.telemetry[-1][1].state.pos[0]) < 0.05, "the estimate moved"
+        # A gap, then the live bridge (or anyone) 1 m away: not a fresh fix.
+        live.clear()
+        time.sleep(0.8)
+        honest_x[0] = 1.0
+        live.set()
+        assert bus.wait_for(lambda: "mocap_step" in bus.latest_status().faults, 5.0)
+
+        def unseen() -> bool:  # the 1 m poses keep coming, and none of them is taken
+            age = bus.latest_status().mocap_age_s
+            return age is not None and age > 1.5
+
+        assert bus.wait_for(unseen, 5.0), "a 1 m jump was taken"
+        names = {e.name for e in bus.events if e.kind == "fault"}
+        assert {"mocap_source", "mocap_rejects", "mocap_step"} <= names
+        honest_x[0] = 0.0  # back where it was predicted: reacquired after 3 agreeing fixes
+        assert bus.wait_for(fresh, 5.0), "never reacquired"
+    finally:
+        stop.set()
+        thread.join(5.0)
+        bridge.close()  # type: ignore[no-untyped-call]
+        intruder.close()  # type: ignore[no-untyped-call]
+        with contextlib.suppress(StopIteration):
+            next(gen)
+        stop_process(emu)
