@@ -184,6 +184,43 @@ def _apply_ground(state: FloatArray, out: FloatArray) -> None:
 
 
 @kernel
+def _kinematic_rows(state: FloatArray, out: FloatArray) -> None:
+    """d(position)/dt = velocity and d(angles)/dt = angle rates, shared by every model."""
+    out[0] = state[3]
+    out[1] = state[4]
+    out[2] = state[5]
+    out[6] = state[9]
+    out[7] = state[10]
+    out[8] = state[11]
+
+
+@kernel
+def _translation_eq11(
+    state: FloatArray, u1: float, vp: FloatArray, wind: FloatArray, out: FloatArray
+) -> tuple[float, float, float]:
+    """The translational rows of eq 11 with a constant world-frame force Fw (N):
+    ẍ = ((CφSθCψ + SφSψ)·u1 − Kftx·ẋ + Fwx)/m, likewise y, and z with −g.
+
+    Returns the thrust direction, so that a caller need not compute it again."""
+    m = vp[P_MASS]
+    dx, dy, dz = thrust_direction(state[6], state[7], state[8])
+    out[3] = (dx * u1 - vp[P_KFTX] * state[3] + wind[0]) / m
+    out[4] = (dy * u1 - vp[P_KFTY] * state[4] + wind[1]) / m
+    out[5] = (dz * u1 - vp[P_KFTZ] * state[5] + wind[2]) / m - vp[P_G]
+    return dx, dy, dz
+
+
+@kernel
+def _autopilot_rows(state: FloatArray, cmd: FloatArray, vp: FloatArray, yaw_input: int,
+                    out: FloatArray) -> None:  # fmt: skip
+    """Roll and pitch by the eq 13 autopilot, yaw by eq 11's row (or a rate loop)."""
+    out[9], out[10] = autopilot_attitude_accel(
+        state[6], state[9], cmd[0], state[7], state[10], cmd[1]
+    )
+    out[11] = _yaw_accel(state, cmd, vp, yaw_input, AUTOPILOT_YAW_RATE_KP)
+
+
+@kernel
 def derivative_autopilot(
     state: FloatArray,
     cmd: FloatArray,
@@ -198,22 +235,9 @@ def derivative_autopilot(
     ẍ = ((CφSθCψ + SφSψ)·u1 − Kftx·ẋ + Fwx)/m, and likewise y, z (with −g on z);
     ``wind`` is a constant world-frame force Fw in N.
     """
-    m = vp[P_MASS]
-    u1 = cmd[3]
-    dx, dy, dz = thrust_direction(state[6], state[7], state[8])
-    out[0] = state[3]
-    out[1] = state[4]
-    out[2] = state[5]
-    out[3] = (dx * u1 - vp[P_KFTX] * state[3] + wind[0]) / m
-    out[4] = (dy * u1 - vp[P_KFTY] * state[4] + wind[1]) / m
-    out[5] = (dz * u1 - vp[P_KFTZ] * state[5] + wind[2]) / m - vp[P_G]
-    out[6] = state[9]
-    out[7] = state[10]
-    out[8] = state[11]
-    out[9], out[10] = autopilot_attitude_accel(
-        state[6], state[9], cmd[0], state[7], state[10], cmd[1]
-    )
-    out[11] = _yaw_accel(state, cmd, vp, yaw_input, AUTOPILOT_YAW_RATE_KP)
+    _kinematic_rows(state, out)
+    _translation_eq11(state, cmd[3], vp, wind, out)
+    _autopilot_rows(state, cmd, vp, yaw_input, out)
     if ground:
         _apply_ground(state, out)
 
@@ -237,22 +261,12 @@ def derivative_identified(
     has no z row, so z follows eq 11.
     """
     m = vp[P_MASS]
-    u1 = cmd[3]
-    k = u1 / (m * vp[P_G])
-    dx, dy, dz = thrust_direction(state[6], state[7], state[8])
-    out[0] = state[3]
-    out[1] = state[4]
-    out[2] = state[5]
+    k = cmd[3] / (m * vp[P_G])
+    _kinematic_rows(state, out)
+    dx, dy, _ = _translation_eq11(state, cmd[3], vp, wind, out)  # z stays eq 11's
     out[3] = ID_GAIN_X * k * dx - ID_DRAG_X * state[3] + ID_BIAS_X + wind[0] / m
     out[4] = ID_GAIN_Y * k * dy - ID_DRAG_Y * state[4] + ID_BIAS_Y + wind[1] / m
-    out[5] = (dz * u1 - vp[P_KFTZ] * state[5] + wind[2]) / m - vp[P_G]
-    out[6] = state[9]
-    out[7] = state[10]
-    out[8] = state[11]
-    out[9], out[10] = autopilot_attitude_accel(
-        state[6], state[9], cmd[0], state[7], state[10], cmd[1]
-    )
-    out[11] = _yaw_accel(state, cmd, vp, yaw_input, AUTOPILOT_YAW_RATE_KP)
+    _autopilot_rows(state, cmd, vp, yaw_input, out)
     if ground:
         _apply_ground(state, out)
 
@@ -306,7 +320,6 @@ def derivative_full(
     the vehicle feels the saturated u1…u4, not the requested ones. The θ row uses Kfay
     (eq 11 prints Kfax, erratum 1).
     """
-    m = vp[P_MASS]
     d = vp[P_ARM]
     Kp = fp[F_KP]
     Kd = fp[F_KD]
@@ -331,16 +344,8 @@ def derivative_full(
     w4 = min(max(w4, lo), hi)
     u1, u2, u3, u4 = mix_forward(w1, w2, w3, w4, Kp, Kd)
 
-    dx, dy, dz = thrust_direction(phi, theta, state[8])
-    out[0] = state[3]
-    out[1] = state[4]
-    out[2] = state[5]
-    out[3] = (dx * u1 - vp[P_KFTX] * state[3] + wind[0]) / m
-    out[4] = (dy * u1 - vp[P_KFTY] * state[4] + wind[1]) / m
-    out[5] = (dz * u1 - vp[P_KFTZ] * state[5] + wind[2]) / m - vp[P_G]
-    out[6] = phi_dot
-    out[7] = theta_dot
-    out[8] = psi_dot
+    _kinematic_rows(state, out)
+    _translation_eq11(state, u1, vp, wind, out)
     out[9] = (d * u2 - vp[P_KFAX] * phi_dot) / vp[P_IX]
     out[10] = (d * u3 - vp[P_KFAY] * theta_dot) / vp[P_IY]
     out[11] = (u4 - vp[P_KFAZ] * psi_dot) / vp[P_IZ]
