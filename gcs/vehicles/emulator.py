@@ -155,7 +155,9 @@ class VehicleEmulator:
         self.mav = self.conn.mav
         self.mav.robust_parsing = True
         if config.signing_key is not None:
-            self.mav.setup_signing(config.signing_key, sign_outgoing=True)
+            self.conn.setup_signing(
+                config.signing_key, sign_outgoing=True, allow_unsigned_callback=lambda m, i: False
+            )
         # Message id -> interval, s (0: off). What streams before anyone asks.
         self.intervals: dict[int, float] = (
             {m: 1.0 / hz for m, hz in PX4_DEFAULT_HZ.items()} if self.px4 else {}

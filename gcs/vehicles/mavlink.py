@@ -223,9 +223,10 @@ class MavlinkLink:
         self.mav = self.conn.mav
         self.mav.robust_parsing = True
         if config.signing_key is not None:
-            self.mav.signature_stamp = 0
-            self.mav.setup_signing(
-                config.signing_key, sign_outgoing=True, allow_unsigned_callback=None
+            # pymavlink's signing: outgoing signed; incoming unsigned or badly signed
+            # messages rejected (robust parsing turns them into BAD_DATA, counted here).
+            self.conn.setup_signing(
+                config.signing_key, sign_outgoing=True, allow_unsigned_callback=_refuse_unsigned
             )
         self._kind: Literal["udp", "tcp", "other"] = "other"
         port = getattr(self.conn, "port", None)
@@ -905,6 +906,11 @@ def _bind_toward(port: socket.socket, destination: tuple[str, int]) -> str:
     except OSError:
         return ""
     return local
+
+
+def _refuse_unsigned(mav: Any, msg_id: int) -> bool:
+    """No message goes unsigned (with a callback, pymavlink counts each refusal)."""
+    return False
 
 
 def _boot_ms(opened_ns: int, now_ns: int) -> int:

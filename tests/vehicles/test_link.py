@@ -159,3 +159,52 @@ def test_heartbeat_timeout_is_three_periods_and_does_not_flap() -> None:
         assert 0.8 < worst < 1.6  # the age does reach a heartbeat period
     finally:
         b.close()
+
+
+KEY = bytes(range(32))
+
+
+def test_signed_link_flies_and_the_emulator_drops_unsigned_and_wrong_keys() -> None:
+    b = Bench("px4", emulator={"signing_key": KEY}, signing_key=KEY)
+    try:
+        assert b.run(3.0, until=b.link.link_ok)
+        b.run(0.5)
+        assert b.emu.setpoints > 30 and b.emu.bad_signature == 0
+        assert b.link.snapshot_counts().get("bad_signature", 0) == 0
+    finally:
+        b.close()
+    b = Bench("px4", emulator={"signing_key": KEY})  # we send unsigned
+    try:
+        b.run(1.5)
+        assert b.emu.setpoints == 0 and b.emu.bad_signature > 30
+    finally:
+        b.close()
+    b = Bench("px4", emulator={"signing_key": KEY}, signing_key=bytes(32))  # a wrong key
+    try:
+        b.run(2.0)
+        assert not b.link.link_ok() and b.emu.setpoints == 0
+        assert b.link.snapshot_counts().get("bad_signature", 0) > 30
+    finally:
+        b.close()
+
+
+def test_udpout_binds_the_interface_that_reaches_the_vehicle(bench: Bench) -> None:
+    assert bench.link.conn.port.getsockname()[0] == "127.0.0.1"  # not 0.0.0.0
+
+
+def test_the_vehicles_address_is_pinned_and_spoofed_heartbeats_are_dropped(bench: Bench) -> None:
+    assert bench.run(3.0, until=lambda: bench.link.pinned is not None)
+    assert bench.run(2.0, until=lambda: bench.link.vehicle_state().armed is False)
+    from gcs.vehicles import _mav
+
+    mav = _mav.mavutil().mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    armed_in_mode = mav.heartbeat_encode(2, 3, 128 | 1, 20, 4).pack(mav)
+    target = bench.link.conn.port.getsockname()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as spoofer:
+        spoofer.bind(("127.0.0.1", 0))
+        for _ in range(20):
+            spoofer.sendto(armed_in_mode, target)
+        bench.run(0.3)
+    assert bench.link.snapshot_counts().get("foreign_address", 0) == 20
+    assert bench.link.vehicle_state().armed is False  # the claim changed nothing
+    assert "mavlink_foreign_address" in [e.name for e in bench.link.events]
