@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.core.settings import GAIN_LIMITS
-from gcs.core.smc import GAIN_NAMES, SlidingModeGains
+from gcs.core.smc import ALL_GAIN_NAMES, GAIN_NAMES, LAW_GAIN_SYMBOLS, SlidingModeGains
 from gcs.ui._bus import BusClient
 from gcs.ui._panel import VehiclePanel
 
@@ -44,8 +44,9 @@ GAIN_SYMBOLS: dict[str, str] = {
     "epsilon": "ε",
 }
 """Slider labels: the paper's symbols for the names on the bus."""
+_SYMBOLS = {**GAIN_SYMBOLS, **LAW_GAIN_SYMBOLS}  # typed and preset: smc-i, stsmc, … too
 
-DEFAULT_LIMITS: dict[str, tuple[float, float]] = {name: GAIN_LIMITS[name] for name in GAIN_NAMES}
+DEFAULT_LIMITS: dict[str, tuple[float, float]] = {n: GAIN_LIMITS[n] for n in ALL_GAIN_NAMES}
 """The sliders' ranges until the controller's ``gain_limits`` arrive (the core's table)."""
 LIVE_MIN_INTERVAL_S = 0.05  # at most 20 gain commands a second while dragging
 _PRESET_NAME = re.compile(r"[A-Za-z0-9_-]{1,40}")
@@ -57,7 +58,7 @@ def default_preset_dir() -> Path:
 
 def format_preset(gains: dict[str, float]) -> str:
     lines = ["# Sliding-mode gains (paper names; λ in 1/s, σ and ε as in eqs 15-18)", "[gains]"]
-    lines += [f"{name} = {float(gains[name])!r}" for name in GAIN_NAMES if name in gains]
+    lines += [f"{name} = {float(gains[name])!r}" for name in ALL_GAIN_NAMES if name in gains]
     return "\n".join(lines) + "\n"
 
 
@@ -86,8 +87,8 @@ def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str,
         raise ValueError("preset: needs a [gains] table with at least one gain")
     out: dict[str, float] = {}
     for name, value in table.items():
-        if name not in GAIN_SYMBOLS:
-            raise ValueError(f"preset: unknown gain {name!r}; allowed: {', '.join(GAIN_NAMES)}")
+        if name not in _SYMBOLS:
+            raise ValueError(f"preset: unknown gain {name!r}; allowed: {', '.join(ALL_GAIN_NAMES)}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             lo, hi = limits.get(name, DEFAULT_LIMITS[name])
             raise ValueError(f"preset: {name} must be a number in [{lo:g}, {hi:g}]")
@@ -96,8 +97,8 @@ def parse_preset(text: str, limits: dict[str, tuple[float, float]]) -> dict[str,
 
 
 _GAIN_BY_TYPED: dict[str, str] = {
-    **{name: name for name in GAIN_NAMES},
-    **{symbol: name for name, symbol in GAIN_SYMBOLS.items()},
+    **{name: name for name in ALL_GAIN_NAMES},
+    **{symbol: name for name, symbol in _SYMBOLS.items()},
     "eps": "epsilon",
 }
 
@@ -123,7 +124,7 @@ def parse_typed_gains(text: str, limits: dict[str, tuple[float, float]]) -> dict
         if name is None:
             allowed = " ".join(GAIN_SYMBOLS.values())
             raise ValueError(f"typed gains: unknown gain {typed!r}; allowed: {allowed}")
-        label = f"{GAIN_SYMBOLS[name]} ({name})"
+        label = f"{_SYMBOLS[name]} ({name})"
         if name in out:
             raise ValueError(f"typed gains: {label} is typed twice")
         try:

@@ -91,3 +91,14 @@ def test_presets_round_trip_and_refuse_out_of_range() -> None:
         parse_preset("[gains]\nlambda_x = 99\n", LIMITS)
     with pytest.raises(ValueError, match="not valid TOML"):
         parse_preset("[gains", LIMITS)
+
+
+def test_the_laws_gains_can_be_typed_and_kept_in_a_preset() -> None:
+    typed = parse_typed_gains("λix=3 k2y: 0.5 gamma 4", LIMITS)
+    assert typed == {"lambda_i_x": 3.0, "k2_y": 0.5, "gamma": 4.0}
+    with pytest.raises(ValueError, match=r"k1z \(k1_z\) must be in \[0, 20\], got 30"):
+        parse_typed_gains("k1z=30", LIMITS)
+    assert parse_preset(format_preset({"lambda_x": 2.0, "rho": 0.1}), LIMITS) == {
+        "lambda_x": 2.0,
+        "rho": 0.1,
+    }
