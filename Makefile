@@ -34,6 +34,8 @@ chromium:
 test: $(STAMP) lint chromium
 	$(BIN)/python -m pytest -q
 
+# The pure and in-process tests, no real-clock flight: about a minute on an idle 2-core
+# machine. `make test` runs everything; both print the ten slowest tests (pyproject's addopts).
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m 'not slow'
 

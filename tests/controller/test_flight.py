@@ -74,6 +74,7 @@ def _max_jump(
     return float(np.max(steps))
 
 
+@pytest.mark.slow  # 19 s of pure state machine and plant, tick by tick
 def test_a_whole_flight_is_smooth_and_ends_disarmed() -> None:
     rig = Rig()
     f = rig.flight

@@ -6,6 +6,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pytest
+
 from gcs.bus import keys
 from gcs.bus.history import EVENT_HISTORY
 from gcs.bus.messages import Event, encode
@@ -15,6 +17,7 @@ from gcs.ui._bus import BusClient as UiBusClient
 from .conftest import BusClient, ControllerProcess
 
 
+@pytest.mark.slow  # a real-clock controller flown to hover
 def test_a_ui_that_joins_late_gets_the_events_it_missed(tmp_path: Path) -> None:
     proc = ControllerProcess("hist1", "--operator-timeout", "0", "--no-log", log_dir=tmp_path)
     bus: BusClient | None = None

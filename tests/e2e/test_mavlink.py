@@ -36,6 +36,9 @@ from tests.e2e.conftest import (
     stop_process,
 )
 
+# Every test here flies an emulated vehicle on the real clock: not in `make test-fast`.
+pytestmark = pytest.mark.slow
+
 HOVER_TIMEOUT_S = 25.0
 
 

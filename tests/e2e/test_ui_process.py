@@ -61,6 +61,7 @@ def test_demo_rejects_bad_vehicle_counts() -> None:
     assert res.returncode == 2 and "--vehicles" in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow  # real-clock controllers and a UI
 def test_vehicle_lost_keeps_its_trail_and_comes_back(tmp_path: Path) -> None:
     s = UiStack(tmp_path, vehicle="lost1")
     try:
@@ -76,6 +77,7 @@ def test_vehicle_lost_keeps_its_trail_and_comes_back(tmp_path: Path) -> None:
         s.close()
 
 
+@pytest.mark.slow
 def test_gain_refusal_from_the_controller_is_shown(stack: UiStack) -> None:
     gains = stack.station.gains
     assert not gains.send({"lambda_x": 500.0}, None)
@@ -88,6 +90,7 @@ def test_gain_refusal_from_the_controller_is_shown(stack: UiStack) -> None:
     gains.send({"lambda_y": 2.0}, None)
 
 
+@pytest.mark.slow
 def test_trajectory_the_controller_refuses_shows_its_reason(stack: UiStack) -> None:
     editor = stack.station.editor
     editor.source.value = "circle"
@@ -102,6 +105,7 @@ def test_trajectory_the_controller_refuses_shows_its_reason(stack: UiStack) -> N
         editor.source.value = "waypoints"
 
 
+@pytest.mark.slow
 def test_gcs_ui_process_serves_the_page_for_a_controller(stack: UiStack) -> None:
     port = free_tcp_port()
     proc = subprocess.Popen(

@@ -13,6 +13,7 @@ from gcs.plugins import discover
 ASSETS = Path(__file__).resolve().parents[2] / "web_assets" / "lessons"
 
 
+@pytest.mark.slow  # each flies its lesson's variants whole, in the simulator
 @pytest.mark.parametrize("name", list(LESSONS))
 def test_the_lesson_s_claim_holds_in_simulation(name: str) -> None:
     finding = check_lesson(name)

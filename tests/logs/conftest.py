@@ -2,43 +2,18 @@
 
 from __future__ import annotations
 
-import json
 import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from node_harness import command as command
+from node_harness import fly_for as fly_for
+from node_harness import wait_state as wait_state
 
-from gcs.bus.messages import decode_reply
 from gcs.controller.node import ControllerNode, NodeConfig
 from gcs.logs import FlightRecorder
-
-
-def command(n: ControllerNode, name: str, /, **payload: Any) -> dict[str, Any]:
-    reply = decode_reply(n.submit(name, json.dumps(payload).encode()))
-    return {"ok": reply.ok, "error": reply.error, **reply.data}
-
-
-def fly_for(n: ControllerNode, seconds: float) -> None:
-    """Waits (bounded) for the sim-clock node to fly ``seconds`` of controller time."""
-    t_end = n.t + seconds
-    for _ in range(200_000):
-        if n.t >= t_end:
-            return
-        threading.Event().wait(0.001)
-    raise AssertionError("the loop did not advance")
-
-
-def wait_state(n: ControllerNode, state: str, seconds: float = 60.0) -> None:
-    t_end = n.t + seconds
-    for _ in range(200_000):
-        if n.flight.state.value == state:
-            return
-        if n.t > t_end:
-            break
-        threading.Event().wait(0.001)
-    raise AssertionError(f"{state} not reached (now {n.flight.state.value})")
 
 
 class Running:

@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import node_harness
 import numpy as np
 import pytest
 
@@ -170,16 +171,10 @@ def flaky_node() -> Iterator[tuple[ControllerNode, GuardedController]]:
 
 
 def _cmd(n: ControllerNode, command: str, /, **payload: object) -> bool:
-    return decode_reply(n.submit(command, json.dumps(payload).encode())).ok
+    return bool(node_harness.command(n, command, **payload)["ok"])
 
 
-def _wait_for(n: ControllerNode, seconds: float) -> None:
-    t_end = n.t + seconds
-    for _ in range(200_000):
-        if n.t >= t_end:
-            return
-        threading.Event().wait(0.001)
-    raise AssertionError("the loop did not advance")
+_wait_for = node_harness.fly_for
 
 
 @pytest.mark.parametrize("how", ["nan", "endless"])
