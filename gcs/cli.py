@@ -221,7 +221,9 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui"))
+    p.add_argument(
+        "what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak")
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -253,9 +255,17 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         default="px4",
         help="mavlink: which autopilot the emulator plays",
     )
+    p.add_argument(
+        "--minutes",
+        type=finite_float,
+        default=None,
+        help="soak: minutes of gain fuzzing after a minute of normal flight (default 10)",
+    )
     args = p.parse_args(argv)
     if args.seconds is not None:
         flag_range("--seconds", args.seconds, 1.0, 86400.0, "s")
+    if args.minutes is not None:
+        flag_range("--minutes", args.minutes, 0.1, 1440.0, "min")
     figures: dict[str, Any]
     if args.what == "core":
         from gcs.bench.core import bench_core, format_core
@@ -286,6 +296,12 @@ def _cmd_bench(argv: Sequence[str]) -> int:
             seconds=seconds, rounds=1 if args.quick else 3, rt_priority=args.rt_priority
         )
         text = format_logs(figures)
+    elif args.what == "soak":
+        from gcs.bench.soak import bench_soak, format_soak
+
+        minutes = args.minutes or (1.0 if args.quick else 10.0)
+        figures = bench_soak(minutes=minutes, normal_s=20.0 if args.quick else 60.0)
+        text = format_soak(figures)
     elif args.what == "mavlink":
         from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
@@ -388,9 +404,10 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
   plugins [--plugins DIR]  the trajectory, controller and plant plugins found
   secure init DIR          roles on the bus: certificates, passwords, one --zenoh file
                            per role (docs/security.md)
-  bench core|loop|bus|fuzz|logs|mavlink|ui
+  bench core|loop|bus|fuzz|logs|mavlink|ui|soak
                            speed: kernels, the 120 Hz loop, the bus, hostile payloads,
-                           recording, the MAVLink setpoint on the wire, the UI"""
+                           recording, the MAVLink setpoint on the wire, the UI, a
+                           gain-fuzzed circle (soak)"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

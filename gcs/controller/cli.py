@@ -69,6 +69,14 @@ def _parser() -> Parser:
     )
     p.add_argument("--gain-ramp", type=finite_float, default=0.5, help="s")
     p.add_argument(
+        "--gain-envelope",
+        choices=("on", "off"),
+        default="on",
+        help="refuse in-flight gain changes that leave an axis unable to hold its reference "
+        "(docs/protocol.md); off lets a sim vehicle fly bad gains for teaching, a MAVLink "
+        "vehicle keeps it on",
+    )
+    p.add_argument(
         "--operator-timeout",
         type=finite_float,
         default=None,
@@ -94,6 +102,11 @@ def _parser() -> Parser:
         "$XDG_DATA_HOME/smc-gcs/logs, i.e. ~/.local/share/smc-gcs/logs)",
     )
     p.add_argument("--no-log", action="store_true", help="do not record flight logs")
+    p.add_argument(
+        "--allow-no-log",
+        action="store_true",
+        help="arm even when the flight log cannot be written (refused by default)",
+    )
     p.add_argument("--json", action="store_true", help="scenario summary as one JSON object")
     p.add_argument("--force", action="store_true", help="fly an infeasible --scenario")
     return p
@@ -258,6 +271,7 @@ def _refuse_duplicate(session: Any, vehicle: str, *, wait: bool) -> None:
 
 def _node_config(args: Any) -> Any:
     from gcs.controller.node import NodeConfig
+    from gcs.core.envelope import GainEnvelope
     from gcs.vehicles.failsafe import FailsafeConfig
 
     mavlink = _mavlink_config(args)
@@ -294,6 +308,8 @@ def _node_config(args: Any) -> Any:
         mavlink=mavlink,
         mocap_source="zenoh" if args.mocap == "zenoh" else "mavlink",
         failsafe=failsafe,
+        envelope=GainEnvelope() if args.gain_envelope == "on" else None,
+        allow_no_log=args.allow_no_log or args.no_log,  # --no-log: no log asked for
     )
 
 

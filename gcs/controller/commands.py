@@ -44,6 +44,7 @@ from gcs.bus.messages import (
 from gcs.controller.flight import AIRBORNE, FlightState, Refused
 from gcs.controller.gains import apply_gain_request
 from gcs.core.controller import CONTROLLER_KINDS, Controller
+from gcs.core.envelope import check_envelope
 from gcs.core.trajectories import Trajectory, WaypointSpline
 
 if TYPE_CHECKING:
@@ -126,6 +127,10 @@ class CommandQueue:
             error = str(exc).splitlines()[0]
             node.event("command", name, ok=False, detail=error)
             return encode_reply(ok=False, error=error)
+        refused = node.safety.duplicate_refusal(name)
+        if refused is not None:
+            node.event("command", name, ok=False, detail=refused, requester=request.requester)
+            return encode_reply(ok=False, error=refused)
         prepared: Any = None
         if command.prepare is not None:
             started = time.monotonic()
@@ -223,6 +228,11 @@ def _flight_command(
 
 
 def _arm(node: ControllerNode, hw: HardwarePlant | None) -> None:
+    if "log_failed" in node.faults and not node.config.allow_no_log:
+        raise Refused(
+            "arm: the flight log cannot be written (log_failed); fix it and restart, or "
+            "start the controller with --allow-no-log"
+        )
     if hw is not None:
         node.check_hardware_arm(hw)
     node.flight.arm(node.t, node.estimate)
@@ -283,7 +293,12 @@ def _apply_gains(node: ControllerNode, request: GainsRequest, prepared: None) ->
     changes = request.gains
     old = node.settings
     new = apply_gain_request(old, changes)
-    ramp = node.config.gain_ramp_s if node.flight.state in AIRBORNE else 0.0
+    airborne = node.flight.state in AIRBORNE
+    envelope = node.gain_envelope()
+    if airborne and envelope is not None:  # the built-in law flies (or is a plugin's fallback)
+        rate = node.config.rate_hz
+        check_envelope(old, new, controller=node.controller.name, rate_hz=rate, envelope=envelope)
+    ramp = node.config.gain_ramp_s if airborne else 0.0
     node.settings = new
     node.ramps[0].retarget(new.gains.to_array(), node.t, ramp)
     node.ramps[1].retarget(new.pid_gains.to_array(), node.t, ramp)

@@ -44,6 +44,7 @@ from gcs.controller.loop import FixedRateLoop
 from gcs.controller.port import BusPort, StatusThrottle
 from gcs.controller.safety import FaultSet, SafetyMonitor
 from gcs.core.controller import CONTROLLER_KINDS, Controller, ControllerName, KernelController
+from gcs.core.envelope import GainEnvelope
 from gcs.core.estimator import (
     ESTIMATOR_SIZE,
     MocapNoise,
@@ -101,6 +102,10 @@ class NodeConfig:
         mocap_source: Where the ``mavlink`` plant's poses come from: ``mavlink`` (the
             vehicle's own) or ``zenoh`` (a bridge on ``gcs/ID/mocap``).
         failsafe: Failsafe thresholds (:mod:`gcs.vehicles.failsafe`).
+        envelope: What an in-flight gain change must keep (:mod:`gcs.core.envelope`);
+            None lifts it for the sim plant (lessons show what bad gains do). A MAVLink
+            vehicle always keeps the default one.
+        allow_no_log: Arm even while the flight log cannot be written (``log_failed``).
     """
 
     vehicle_id: str = "v1"
@@ -123,6 +128,8 @@ class NodeConfig:
     mavlink: MavlinkConfig | None = None
     mocap_source: Literal["zenoh", "mavlink"] = "mavlink"
     failsafe: FailsafeConfig = dataclasses.field(default_factory=FailsafeConfig)
+    envelope: GainEnvelope | None = dataclasses.field(default_factory=GainEnvelope)
+    allow_no_log: bool = False
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)
@@ -363,6 +370,12 @@ class ControllerNode:
         """What the ``controller`` command can choose: the built-ins, then the plugins."""
         return (*CONTROLLER_KINDS, *(str(e["name"]) for e in self.law_catalog))
 
+    def gain_envelope(self) -> GainEnvelope | None:
+        """The envelope in-flight gain changes must keep (None: none, on the sim plant)."""
+        if self.config.envelope is None and self.hardware is not None:
+            return GainEnvelope()
+        return self.config.envelope
+
     def mocap_age(self) -> float | None:
         """Seconds since the last valid pose (None: none yet)."""
         if self.hardware is not None:
@@ -450,6 +463,7 @@ class ControllerNode:
     def _tick(self, k: int, t: float) -> None:
         self.k, self.t = k, t
         self.stamp_ns = time.time_ns()
+        self.safety.tick_started(k, time.monotonic_ns())
         self.commands.apply_pending()
         hw = self.hardware
         if hw is None:

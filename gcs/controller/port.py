@@ -17,6 +17,8 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
+import zenoh
+
 from gcs.bus import keys
 from gcs.bus.history import declare_event_publisher
 from gcs.bus.messages import Event, Payload, encode, encode_reply, encode_telemetry
@@ -88,6 +90,15 @@ class BusPort:
             )
         )
         self._entities.append(session.liveliness().declare_token(keys.alive(v)))
+        # One token per process under gcs/ID/alive/ZID: a second controller with this id,
+        # met at any time, shows up here as a token with another zenoh id.
+        self._zid = str(session.info.zid())
+        self._entities.append(
+            session.liveliness().declare_subscriber(
+                f"{keys.alive(v)}/*", self._on_controller_token, history=True
+            )
+        )
+        self._entities.append(session.liveliness().declare_token(f"{keys.alive(v)}/{self._zid}"))
 
     def close(self) -> None:
         """Undeclares everything (the session itself belongs to the caller)."""
@@ -131,6 +142,12 @@ class BusPort:
             node.throttle.dirty = False
 
     # ---- Zenoh's side --------------------------------------------------------------------
+    def _on_controller_token(self, sample: Any) -> None:
+        zid = str(sample.key_expr).rsplit("/", 1)[-1]
+        if zid != self._zid:
+            alive = sample.kind == zenoh.SampleKind.PUT
+            self._node.safety.on_peer_token(zid, alive=alive)
+
     def _on_config(self, query: Any) -> None:
         query.reply(query.key_expr, self._node.config_bytes)
 

@@ -45,7 +45,9 @@ class VehicleSpec:
         """The ``gcs controller`` options that make this vehicle (``controller``: the
         user's choice, which replaces the lesson's default SMC)."""
         chosen = controller if controller and self.controller == "smc" else self.controller
-        args = ["--controller", chosen, "--plant-model", self.plant_model]
+        # A lesson shows what bad gains do (ε = 1e-3 chatters), which the in-flight gain
+        # envelope would refuse: on these sim vehicles it is off.
+        args = ["--controller", chosen, "--plant-model", self.plant_model, "--gain-envelope", "off"]
         if any(self.wind):
             args += ["--wind", ",".join(f"{w:g}" for w in self.wind)]
         return args

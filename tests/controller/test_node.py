@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-import threading
 from collections.abc import Iterator
 
+import node_harness
 import numpy as np
 import pytest
 
@@ -18,30 +18,12 @@ from gcs.core.trajectories import Hover
 
 @pytest.fixture
 def running() -> Iterator[ControllerNode]:
-    n = ControllerNode(NodeConfig(clock="sim"))
-    stop = threading.Event()
-    thread = threading.Thread(target=n.run, kwargs={"stop": stop}, daemon=True)
-    thread.start()
-    try:
+    with node_harness.running() as n:
         yield n
-    finally:
-        stop.set()
-        thread.join(5)
 
 
-def _cmd(n: ControllerNode, command: str, /, **payload: object) -> dict[str, object]:
-    reply = decode_reply(n.submit(command, json.dumps(payload).encode()))
-    return {"ok": reply.ok, "error": reply.error, **reply.data}
-
-
-def _wait(n: ControllerNode, seconds: float) -> None:
-    """Waits for the (sim-clock) node to fly ``seconds`` of controller time."""
-    t_end = n.t + seconds
-    for _ in range(100_000):
-        if n.t >= t_end:
-            return
-        threading.Event().wait(0.001)
-    raise AssertionError("the loop did not advance")
+_cmd = node_harness.command
+_wait = node_harness.fly_for
 
 
 def _hover(n: ControllerNode) -> None:
@@ -189,6 +171,7 @@ def _tracking_on_the_real_clock(action: str, *, timeout_s: float = 0.3) -> Contr
     return n
 
 
+@pytest.mark.slow  # wall-clock timeouts: 1.3 s of real-clock flight
 @pytest.mark.parametrize(("action", "state"), [("hold", "HOVER"), ("land", "LANDING")])
 def test_operator_loss_acts_once_after_the_timeout(action: str, state: str) -> None:
     # The timeout is on the wall clock: 1 s leaves a loaded machine 0.8 s of stalls.
@@ -201,6 +184,7 @@ def test_operator_loss_acts_once_after_the_timeout(action: str, state: str) -> N
     assert len(faults) == 1
 
 
+@pytest.mark.slow  # real clock
 def test_operator_loss_with_action_none_raises_one_fault_and_clears_it() -> None:
     n = _tracking_on_the_real_clock("none")
     n.run(ticks=72)  # 0.6 s without a heartbeat
@@ -213,6 +197,7 @@ def test_operator_loss_with_action_none_raises_one_fault_and_clears_it() -> None
     assert any(e.name == "operator_back" for e in n._outbox)
 
 
+@pytest.mark.slow  # real clock
 def test_heartbeats_keep_tracking_and_the_sim_clock_has_no_operator() -> None:
     n = _tracking_on_the_real_clock("hold")
     beat = b'{"operator": "t", "stamp_ns": 1}'
@@ -273,3 +258,29 @@ def test_smc_i_forgets_its_integral_on_a_new_trajectory(running: ControllerNode)
     assert cleared == []  # flying alone does not clear it
     assert _cmd(n, "trajectory", name="circle", params={"laps": 1})["ok"]
     assert len(cleared) == 1
+
+
+def test_in_flight_a_gain_change_outside_the_envelope_is_refused(running: ControllerNode) -> None:
+    n = running
+    _hover(n)
+    before = n.controller.live_gains()[0].copy()
+    for gains, needle in (
+        ({"sigma_x": 0.0}, "sigma_x=0 removes control of x in flight"),
+        ({"sigma_y": 1e-320}, "sigma_y=9.99989e-321 removes control of y in flight"),
+        ({"lambda_x": 0.5}, "lambda_x=0.5, sigma_x=1.5, epsilon=0.5 let x settle 0.25 m off"),
+        ({"epsilon": 0.001}, "the command would chatter"),
+    ):
+        reply = _cmd(n, "gains", gains=gains)
+        assert reply["ok"] is False and needle in str(reply["error"]), reply
+        assert str(reply["error"]).endswith("refused while airborne")
+    np.testing.assert_array_equal(n.controller.live_gains()[0], before)
+    assert n.gains_rev == 0
+    assert _cmd(n, "gains", gains={"sigma_x": 3.0, "lambda_x": 1.0})["ok"]  # inside: flies
+
+
+def test_on_the_ground_or_with_the_envelope_off_any_range_value_goes() -> None:
+    with node_harness.running() as n:
+        assert _cmd(n, "gains", gains={"sigma_x": 0.0})["ok"]  # DISARMED: the ranges only
+    with node_harness.running(NodeConfig(clock="sim", envelope=None)) as n:
+        _hover(n)
+        assert _cmd(n, "gains", gains={"epsilon": 0.001})["ok"]

@@ -59,7 +59,12 @@ class PluginStack(UiStack):
         self.plugins.mkdir()
         (self.plugins / "zigzag.py").write_text(textwrap.dedent(ZIGZAG), encoding="utf-8")
         (self.plugins / "broken.py").write_text("import not_here\n", encoding="utf-8")
-        super().__init__(tmp, vehicle="pl1", plugin_dirs=(str(self.plugins),))
+        super().__init__(
+            tmp,
+            vehicle="pl1",
+            plugin_dirs=(str(self.plugins),),
+            controller_args=("--gain-envelope", "off"),  # as gcs lesson: ε = 1e-3 in flight
+        )
 
 
 @pytest.fixture(scope="module")
