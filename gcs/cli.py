@@ -221,9 +221,7 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument(
-        "what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak")
-    )
+    p.add_argument("what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak"))
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(

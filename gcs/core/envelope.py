@@ -16,7 +16,11 @@ switch sat(s) = s/(|s| + ε), the model gives ṡ = −σ sat(s) + d for a distu
    loop rate the 120 Hz loop no longer resolves it, and the command chatters as in Fig 6 of
    the paper. Hence ε ≥ 4 σ / rate.
 
-For a PID axis (``pid``: x, y, z, ψ; ``smc-pid``: z and ψ), the proportional gain must be
+These four hold for ``smc`` and ``smc-i`` (whose integral only adds to the surface's pull).
+The super-twisting (``stsmc``) and adaptive (``smc-adaptive``) laws are checked for control
+only (k1, k2 or sigma_max zero or subnormal): the boundary-layer bound does not describe them.
+
+For a PID axis (``pid``: x, y, z, ψ; a ``*-pid`` law: z and ψ), the proportional gain must be
 neither zero nor subnormal. A constant D must leave an error of at most ``max_error``
 (kp ≥ D / max_error), and the loop must not ring (ζ = kd / (2 √kp) ≥ ``min_damping``).
 
@@ -39,9 +43,17 @@ __all__ = ["GainEnvelope", "check_envelope", "envelope_violations"]
 
 _TINY: Final = sys.float_info.min  # below it a float is subnormal (or zero)
 _AXES: Final = ("x", "y", "z", "psi")
-# Which axes each built-in law flies with its sliding surfaces, and which with PID.
-_SMC_AXES: Final = {"smc": _AXES, "smc-pid": ("x", "y"), "pid": ()}
-_PID_AXES: Final = {"smc": (), "smc-pid": ("z", "psi"), "pid": _AXES}
+
+
+def _law_axes(controller: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+    """(sliding-mode family, its axes, the PID axes) of a built-in law: ``pid`` flies all
+    four axes with PID, a ``*-pid`` law x and y with its sliding surfaces and z and ψ with
+    PID (the paper's hardware arrangement), any other all four with its surfaces."""
+    if controller == "pid":
+        return "", (), _AXES
+    if controller.endswith("-pid"):
+        return controller.removesuffix("-pid"), ("x", "y"), ("z", "psi")
+    return controller, _AXES, ()
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -99,7 +111,25 @@ def envelope_violations(
     gains, pid = settings.gains, settings.pid_gains
     d, emax = envelope.disturbance, envelope.max_error
     eps = gains.epsilon
-    for axis in _SMC_AXES.get(controller, _AXES):
+    smc_axes: tuple[str, ...]
+    family, smc_axes, pid_axes = _law_axes(controller)
+    if family == "stsmc":  # super-twisting: k1 and k2 act in place of sigma
+        twisting, smc_axes = smc_axes, ()
+        for axis in twisting:
+            for k in (f"k1_{axis}", f"k2_{axis}"):
+                if getattr(gains, k) < _TINY:
+                    out[k] = (
+                        math.inf,
+                        f"{k}={getattr(gains, k):g} removes control of {axis} in flight",
+                    )
+    elif family == "smc-adaptive":  # sigma adapts up to sigma_max
+        if gains.sigma_max < _TINY:
+            out["sigma_max"] = (
+                math.inf,
+                f"sigma_max={gains.sigma_max:g} removes control in flight",
+            )
+        smc_axes = ()
+    for axis in smc_axes:
         lam = getattr(gains, f"lambda_{axis}")
         sigma = getattr(gains, f"sigma_{axis}")
         err_unit, acc_unit = _unit(axis)
@@ -132,7 +162,7 @@ def envelope_violations(
                 f"1/s (flight envelope: sigma/epsilon <= {most:g} 1/s, a quarter of the "
                 f"{rate_hz:g} Hz loop): the command would chatter",
             )
-    for axis in _PID_AXES.get(controller, ()):
+    for axis in pid_axes:
         key = "xy" if axis in ("x", "y") else axis
         if f"kp_{key}" in out:
             continue  # x and y share their gains: say it once

@@ -88,3 +88,11 @@ def test_whatever_it_refuses_it_names_in_one_line(name: str, value: float) -> No
 def test_envelope_settings_are_checked() -> None:
     with pytest.raises(ValueError, match="envelope disturbance"):
         GainEnvelope(disturbance=0.0)
+
+
+def test_the_other_laws_are_checked_for_control_on_their_own_axes() -> None:
+    assert _broken("stsmc") == _broken("smc-adaptive") == _broken("smc-i-pid") == {}
+    assert set(_broken("stsmc", k1_z=0.0)) == {"k1_z"}
+    assert set(_broken("stsmc-pid", k1_z=0.0, sigma_x=0.0)) == set()  # z is PID; no sigma
+    assert "removes control" in _broken("smc-adaptive", sigma_max=0.0)["sigma_max"][1]
+    assert set(_broken("smc-i", sigma_psi=0.0)) == {"sigma_psi"}
