@@ -259,6 +259,12 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         default=None,
         help="soak: minutes of gain fuzzing after a minute of normal flight (default 10)",
     )
+    p.add_argument(
+        "--controller",
+        default="smc",
+        metavar="NAME",
+        help="mavlink: the built-in law flown on both plants (smc, smc-i, stsmc, …)",
+    )
     args = p.parse_args(argv)
     if args.seconds is not None:
         flag_range("--seconds", args.seconds, 1.0, 86400.0, "s")
@@ -303,7 +309,9 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     elif args.what == "mavlink":
         from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
-        figures = bench_mavlink(laps=1 if args.quick else 3, autopilot=args.autopilot)
+        figures = bench_mavlink(
+            laps=1 if args.quick else 3, autopilot=args.autopilot, controller=args.controller
+        )
         text = format_mavlink(figures)
     elif args.what == "fuzz":
         from gcs.bench.fuzz import bench_fuzz, format_fuzz

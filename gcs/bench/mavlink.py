@@ -22,11 +22,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gcs.vehicles._mav import AutopilotKind
+
+if TYPE_CHECKING:
+    from gcs.core.controller import ControllerName
 
 __all__ = ["bench_mavlink", "format_mavlink"]
 
@@ -156,7 +159,11 @@ def _fly_circle(node: Any, laps: int, *, hardware: bool) -> dict[str, Any]:
 
 
 def bench_mavlink(
-    *, laps: int = 3, autopilot: AutopilotKind = "px4", mocap_hold_s: float = 0.05
+    *,
+    laps: int = 3,
+    autopilot: AutopilotKind = "px4",
+    mocap_hold_s: float = 0.05,
+    controller: ControllerName = "smc",
 ) -> dict[str, Any]:
     """Runs the benchmark; returns its figures.
 
@@ -165,6 +172,7 @@ def bench_mavlink(
         autopilot: Which autopilot the emulator plays.
         mocap_hold_s: The mocap-stale failsafe's threshold (a test on a loaded machine may
             widen it: a 50 ms stall of any of the three processes trips it).
+        controller: The built-in law flown on both plants.
     """
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.vehicles.failsafe import FailsafeConfig
@@ -209,6 +217,7 @@ def bench_mavlink(
             _wait(lambda p=port: _port_taken(p), 20.0, f"UDP port {port} bound")
         config = NodeConfig(
             vehicle_id="bench",
+            controller=controller,
             plant="mavlink",
             mavlink=MavlinkConfig(url=f"udpout:127.0.0.1:{relay_port}", autopilot=autopilot),
             operator_timeout_s=0.0,
@@ -237,7 +246,9 @@ def bench_mavlink(
     stamps_path.unlink()
     n = min(len(stamps), len(tick_ns))
     lat_ms = (np.array(stamps[:n]) - np.array(tick_ns[:n])) / 1e6
-    sim_node = ControllerNode(NodeConfig(vehicle_id="bench", operator_timeout_s=0.0))
+    sim_node = ControllerNode(
+        NodeConfig(vehicle_id="bench", controller=controller, operator_timeout_s=0.0)
+    )
     try:
         on_sim = _fly_circle(sim_node, laps, hardware=False)
     finally:
@@ -245,6 +256,7 @@ def bench_mavlink(
     ratio = over_mavlink["rmse_xy_mm"] / on_sim["rmse_xy_mm"]
     return {
         "autopilot": autopilot,
+        "controller": controller,
         "laps": laps,
         "ticks_matched": int(n),
         "latency_ms": {
