@@ -47,7 +47,7 @@ def _controller_figures(calls: int) -> dict[str, dict[str, float]]:
     ref[0:3] = (0.5, 0.0, 1.0)
     ref[4] = 0.314
     out = {}
-    for name in ("smc", "smc-pid", "pid"):
+    for name in ("smc", "smc-pid", "pid", "smc-i", "stsmc", "smc-adaptive"):
         c = KernelController(name)
         c.step(est, ref)
         out[name] = _per_call_us(lambda c=c: c.step(est, ref), calls)
@@ -141,13 +141,13 @@ def format_core(f: dict[str, Any]) -> str:
     """The benchmark as a readable table."""
     lines = ["controller step (Python call into the compiled kernel), µs: median / p99"]
     for name, v in f["controller_step"].items():
-        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (target ≤ 3)")
+        lines.append(f"  {name:<12} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (target ≤ 3)")
     lines.append("pd plugin step (plugins/pd.py, Python), µs: median / p99")
     for name, v in f["plugin_step"].items():
-        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (tick 8333)")
+        lines.append(f"  {name:<12} {v['median_us']:7.2f} / {v['p99_us']:7.2f}   (tick 8333)")
     lines.append("plant tick (RK4, 10 sub-steps, Python call), µs: median / p99")
     for name, v in f["plant_tick"].items():
-        lines.append(f"  {name:<10} {v['median_us']:7.2f} / {v['p99_us']:7.2f}")
+        lines.append(f"  {name:<12} {v['median_us']:7.2f} / {v['p99_us']:7.2f}")
     lines.append("default circle (smc, autopilot plant, 30 s), simulated s per wall s:")
     for name, v in f["sim_circle"].items():
         target = "   (target ≥ 1000x)" if name == "compiled_loop" else ""
