@@ -129,6 +129,13 @@ def _add_mavlink_arguments(p: Parser) -> None:
         "mavlink (the vehicle's own); default sim for --plant sim, mavlink for mavlink",
     )
     p.add_argument(
+        "--mocap-bridge",
+        metavar="ID",
+        default=None,
+        help="with --mocap zenoh: the bridge id (a pose's source) to trust; poses from any "
+        "other are refused with the fault mocap_source (default: the first one accepted)",
+    )
+    p.add_argument(
         "--hover-throttle",
         type=finite_float,
         default=0.5,
@@ -307,6 +314,7 @@ def _node_config(args: Any) -> Any:
         plant=args.plant,
         mavlink=mavlink,
         mocap_source="zenoh" if args.mocap == "zenoh" else "mavlink",
+        mocap_bridge=args.mocap_bridge,
         failsafe=failsafe,
         envelope=GainEnvelope() if args.gain_envelope == "on" else None,
         allow_no_log=args.allow_no_log or args.no_log,  # --no-log: no log asked for

@@ -101,6 +101,8 @@ class NodeConfig:
         mavlink: The MAVLink vehicle the ``mavlink`` plant talks to (None: sim only).
         mocap_source: Where the ``mavlink`` plant's poses come from: ``mavlink`` (the
             vehicle's own) or ``zenoh`` (a bridge on ``gcs/ID/mocap``).
+        mocap_bridge: With ``zenoh``: the bridge id (``Pose.source``) the gate trusts; None:
+            the first one it accepts.
         failsafe: Failsafe thresholds (:mod:`gcs.vehicles.failsafe`).
         envelope: What an in-flight gain change must keep (:mod:`gcs.core.envelope`);
             None lifts it for the sim plant (lessons show what bad gains do). A MAVLink
@@ -127,6 +129,7 @@ class NodeConfig:
     plant: Literal["sim", "mavlink"] = "sim"
     mavlink: MavlinkConfig | None = None
     mocap_source: Literal["zenoh", "mavlink"] = "mavlink"
+    mocap_bridge: str | None = None
     failsafe: FailsafeConfig = dataclasses.field(default_factory=FailsafeConfig)
     envelope: GainEnvelope | None = dataclasses.field(default_factory=GainEnvelope)
     allow_no_log: bool = False
@@ -415,6 +418,7 @@ class ControllerNode:
         return {"plant": plant}
 
     def _open_hardware(self) -> None:
+        from gcs.mocap.gating import GateConfig
         from gcs.vehicles.hardware import HardwarePlant
 
         assert self.config.mavlink is not None
@@ -425,6 +429,7 @@ class ControllerNode:
             vehicle_id=self.vehicle,
             weight=self.controller.vehicle.hover_thrust,
             tilt_max=math.radians(self.config.limits.tilt_max_deg),
+            gate=GateConfig(source=self.config.mocap_bridge),
         )
         # The same list object: a recorder attached later is seen by the receiver too.
         self.hardware.link.message_observers = self.on_vehicle_message

@@ -270,7 +270,7 @@ def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
         cwd=REPO, env=child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     args = ["--plant", "mavlink", "--mavlink", f"udpout:127.0.0.1:{port}", "--mocap", "zenoh",
-            "--operator-timeout", "0", "--no-log"]  # fmt: skip
+            "--mocap-bridge", "vicon-1", "--operator-timeout", "0", "--no-log"]  # fmt: skip
     gen = start_vehicle("hijack", args, tmp_path)
     v = next(gen)
     key = keys.mocap("hijack")
@@ -292,9 +292,19 @@ def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
     bridge = zenoh.open(default_config(connect=[v.proc.endpoint]))
     intruder = zenoh.open(default_config(connect=[v.proc.endpoint]))
     thread = threading.Thread(target=honest, args=(bridge,), daemon=True)
-    thread.start()
     try:
         bus = v.bus
+        # Before the live bridge: another id, even first, is not the configured bridge.
+        for _ in range(400):  # until the peers have met, then 20 more (bounded: 4 s)
+            pose = Pose(stamp_ns=time.time_ns(), pos=(1.0, 0.0, 0.0), quat=(1, 0, 0, 0),
+                        source="intruder")  # fmt: skip
+            intruder.put(key, encode(pose))
+            time.sleep(0.01)
+            if "mocap_source" in bus.latest_status().faults:
+                break
+        assert "mocap_source" in bus.latest_status().faults
+        assert bus.latest_status().mocap_age_s is None, "an unconfigured bridge was acquired"
+        thread.start()
 
         def fresh() -> bool:
             st = bus.latest_status()
@@ -314,8 +324,9 @@ def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
                         source="intruder")  # fmt: skip
             intruder.put(key, encode(pose))
             time.sleep(0.005)
-        assert bus.wait_for(lambda: "mocap_source" in bus.latest_status().faults, 5.0)
-        assert "mocap_rejects" in bus.latest_status().faults  # 100 future stamps in 0.5 s
+        assert bus.wait_for(
+            lambda: "mocap_rejects" in bus.latest_status().faults, 5.0
+        )  # 100 future stamps in 0.5 s
         assert fresh(), "the live bridge was locked out"
         assert abs(bus.telemetry[-1][1].state.pos[0]) < 0.05, "the estimate moved"
         # A gap, then the live bridge (or anyone) 1 m away: not a fresh fix.
@@ -336,7 +347,8 @@ def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
         assert bus.wait_for(fresh, 5.0), "never reacquired"
     finally:
         stop.set()
-        thread.join(5.0)
+        if thread.is_alive():
+            thread.join(5.0)
         bridge.close()  # type: ignore[no-untyped-call]
         intruder.close()  # type: ignore[no-untyped-call]
         with contextlib.suppress(StopIteration):
