@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import html
 from collections.abc import Callable
-from typing import Any
+
+import viser
 
 from gcs.bus.messages import Status
 from gcs.ui._bus import BusClient, VehicleFeed
 
-__all__ = ["VehiclePanel", "live_status"]
+__all__ = ["Notify", "VehiclePanel", "live_status"]
+
+Notify = Callable[[viser.ClientHandle | None, str, bool], None]
+"""Shows a one-line result (text, ok) to the browser that acted (None: nobody)."""
 
 
 class VehiclePanel:
@@ -19,24 +24,40 @@ class VehiclePanel:
         bus: The UI's bus client.
         vehicle: Returns the selected vehicle id (or None).
         notify: Shows a one-line result to the client that acted (or to everyone).
+
+    Attributes:
+        result: The panel's one-line result box (a subclass adds it), or None.
+        last_result: The text of the last result shown.
     """
+
+    result: viser.GuiMarkdownHandle | None = None
 
     def __init__(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         bus: BusClient,
         *,
         vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
+        notify: Notify,
     ) -> None:
         self.gui = gui
         self.bus = bus
         self.vehicle = vehicle
         self.notify = notify
+        self.last_result = ""
         self._add_widgets(gui)
 
-    def _add_widgets(self, gui: Any) -> None:
+    def _add_widgets(self, gui: viser.GuiApi) -> None:
         """Adds the panel's widgets (a subclass's; called once, by the constructor)."""
+
+    def show(self, client: viser.ClientHandle | None, text: str, ok: bool) -> bool:
+        """Shows one result line in the panel and to the browser that acted; returns ``ok``
+        (the one result helper of every panel)."""
+        self.last_result = text
+        if self.result is not None:
+            self.result.content = ("✔ " if ok else "✖ ") + html.escape(text)
+        self.notify(client, text, ok)
+        return ok
 
 
 def live_status(feed: VehicleFeed | None) -> Status | None:

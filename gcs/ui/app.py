@@ -21,6 +21,8 @@ import viser
 from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui._door import Door, is_loopback, read_only_html
+from gcs.ui._page import add_page_script
 from gcs.ui._rmse import error_units
 from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
@@ -52,6 +54,8 @@ class UiConfig:
         render_hz: Scene and plot refresh rate, Hz (40: above the 30 Hz target with margin).
         plugin_dirs: Plugin folders besides the checkout's ``plugins/`` (``--plugins``).
         lesson: The lesson to open on, first among the tabs (``gcs lesson NAME``).
+        operator_token: The token a browser must give to command (see
+            :mod:`gcs.ui._door`); None leaves the page open, which only loopback allows.
     """
 
     host: str = "127.0.0.1"
@@ -61,8 +65,14 @@ class UiConfig:
     render_hz: float = 40.0
     plugin_dirs: tuple[str, ...] = ()
     lesson: str | None = None
+    operator_token: str | None = None
 
     def __post_init__(self) -> None:
+        if self.operator_token is None and not is_loopback(self.host):
+            raise ValueError(
+                f"--host {self.host} is not loopback: the page needs an operator token "
+                "(--operator-token TOKEN; gcs ui makes one when it is not given)"
+            )
         if not 1 <= self.port <= 65535:
             raise ValueError(f"--port must be in [1, 65535], got {self.port}")
         if not 1.0 <= self.render_hz <= 60.0:
@@ -95,6 +105,8 @@ class GroundStation:
             self.server.stop()
             raise PortBusy(f"--port {config.port}: in use (taken while the UI started)")
         self.url = f"http://{config.host}:{config.port}"
+        self.door = Door(config.operator_token)
+        self.door.install(self.server, on_refused=self._refused)
         self._changed = threading.Event()
         self.bus = BusClient(session, operator=config.operator, on_change=self._changed.set)
         self._parts = load_vehicle_model()
@@ -134,6 +146,8 @@ class GroundStation:
         safety.float(x=-15, y=15, width=260, height=175)
         with safety_tab:
             self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
+            # Here because the Safety panel is always shown: the script runs on every load.
+            add_page_script(gui)
         self.commands = CommandBar(
             gui, self.bus, vehicle=self.selected, notify=self.notify, safety=safety_tab
         )
@@ -177,7 +191,9 @@ class GroundStation:
             self.plots = LivePlots(gui)
         panel.dock_left()
         panel.set_width(420)
+        self._safety_tab = safety_tab
         server.on_client_connect(self._client_connected)
+        server.on_client_disconnect(lambda client: self.door.forget(client.client_id))
 
     def _lessons_tab(self, gui: Any, tabs: Any) -> None:
         from gcs.ui.lessons import LessonPanel
@@ -187,10 +203,54 @@ class GroundStation:
                 gui, self.bus, notify=self.notify, initial=self.config.lesson
             )
 
-    def _client_connected(self, client: Any) -> None:
+    def _client_connected(self, client: viser.ClientHandle) -> None:
+        if not self.door.may_command(client.client_id):
+            self._lock(client)
         feed = self.selected_feed()
         if feed is not None and feed.status is not None:
             self.gains.remember_page_open(client.client_id, dict(feed.status.gains))
+
+    # ---- the door: read-only browsers -------------------------------------------------
+    def _lock(self, client: viser.ClientHandle) -> None:
+        """Shows ``client`` it is read-only, disables its command controls (a style in its
+        page only) and offers the token."""
+        with self._safety_tab:
+            unlock = client.gui.add_button("Unlock with operator token…", color="yellow")
+            # viser gives a button its uuid as DOM id; no public name for it.
+            lock = client.gui.add_html(read_only_html(exempt=unlock._impl.uuid))
+        unlock.on_click(lambda e: self._ask_token(client, unlock, lock))
+        self._ask_token(client, unlock, lock)
+
+    def _ask_token(
+        self,
+        client: viser.ClientHandle,
+        unlock: viser.GuiButtonHandle,
+        lock: viser.GuiHtmlHandle,
+    ) -> None:
+        with client.gui.add_modal("This page is read-only") as modal:
+            client.gui.add_markdown(
+                "Served beyond this machine, the page commands only with the operator "
+                "token that `gcs ui` printed. Without it you can watch."
+            )
+            field = client.gui.add_text("Operator token", initial_value="")
+            go = client.gui.add_button("Unlock", color="green")
+            watch = client.gui.add_button("Watch read-only")
+
+        def try_token(event: viser.GuiEvent[viser.GuiButtonHandle]) -> None:
+            if self.door.unlock(client.client_id, str(field.value)):
+                modal.close()
+                unlock.remove()
+                lock.remove()
+                self.notify(client, "operator: this page may command", True)
+            else:
+                self.notify(client, "operator token: wrong token; the page stays read-only", False)
+
+        go.on_click(try_token)
+        watch.on_click(lambda e: modal.close())
+
+    def _refused(self, client_id: int) -> None:
+        client = self.server.get_clients().get(client_id)
+        self.notify(client, "read-only page: unlock with the operator token to command", False)
 
     def notify(self, client: Any, text: str, ok: bool) -> None:
         """One line to the browser that acted (every browser sees the panels change)."""

@@ -65,7 +65,6 @@ class _Chooser(VehiclePanel):
         self.inputs: dict[str, dict[str, Any]] = {}
         self.folders: dict[str, Any] = {}
         self._key = ""
-        self.results: list[tuple[bool, str]] = []
 
     def _buttons(self) -> None:
         raise NotImplementedError
@@ -130,9 +129,7 @@ class _Chooser(VehiclePanel):
             reply = self.bus.command(vehicle, command, body)
             ok = reply.ok
             text = f"{done} ({vehicle})" if ok else str(reply.error)
-        self.results.append((ok, text))
-        self.result.content = ("✔ " if ok else "✖ ") + html.escape(text)
-        self.notify(client, text, ok)
+        self.show(client, text, ok)
 
     def _sync_catalog(self, feed: VehicleFeed | None) -> bool:
         """Rebuilds for a new catalog; whether there is one."""

@@ -22,7 +22,15 @@ CONTROLLER_START_S = 90.0  # a first start compiles the kernels (about 20 s here
 
 
 def _ui_arguments(p: Parser) -> None:
-    p.add_argument("--host", default="127.0.0.1", help="interface to serve on (default loopback)")
+    p.add_argument(
+        "--host", default="127.0.0.1",
+        help="interface to serve on (default loopback); any other needs the operator token",
+    )  # fmt: skip
+    p.add_argument(
+        "--operator-token", metavar="TOKEN",
+        help="the token a browser gives to command when --host is not loopback "
+        "(default: a new one, printed once at start)",
+    )  # fmt: skip
     p.add_argument("--port", type=whole(1, 65535), default=8080, help="HTTP port (default 8080)")
     p.add_argument("--presets", metavar="DIR", help="folder of gain presets")
     p.add_argument(
@@ -86,12 +94,38 @@ def _open_session(
         raise UsageError(str(exc)) from None
 
 
+def operator_token(host: str, given: str | None, *, banner: str) -> str | None:
+    """The page's operator token: none on loopback (unless given), else the given one or a
+    new one, printed once; binding every interface prints a warning."""
+    from gcs.ui._door import is_loopback, new_token
+
+    if host in ("0.0.0.0", "::"):
+        print(
+            f"{banner}: WARNING: --host {host} serves the page on every interface; "
+            "anyone who reaches this machine can watch, and command with the token",
+            file=sys.stderr,
+            flush=True,
+        )
+    if given is not None or is_loopback(host):
+        return given
+    token = new_token()
+    print(
+        f"{banner}: operator token {token} (browsers without it are read-only)",
+        file=sys.stderr,
+        flush=True,
+    )
+    return token
+
+
 def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> int:
     from gcs.ui.app import GroundStation, PortBusy, UiConfig
     from gcs.ui.gains import default_preset_dir
 
     try:
         config = UiConfig(
+            operator_token=operator_token(
+                args.host, getattr(args, "operator_token", None), banner=banner
+            ),
             host=args.host,
             port=args.port,
             preset_dir=Path(args.presets) if args.presets else default_preset_dir(),
@@ -374,6 +408,8 @@ def main_lesson(argv: Sequence[str]) -> int:
     rest = ["--host", args.host, "--port", str(args.port), "--lesson", lesson.name]
     if args.presets:
         rest += ["--presets", args.presets]
+    if args.operator_token:
+        rest += ["--operator-token", args.operator_token]
     for folder in args.plugins:
         rest += ["--plugins", folder]
     return main_demo(rest)

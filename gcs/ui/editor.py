@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import viser
 
 from gcs.core.trajectories import (
     GENERATORS,
@@ -30,6 +31,7 @@ from gcs.ui._bus import BusClient
 from gcs.ui._editor_model import EditRefused, Fence, History, WaypointPlan
 from gcs.ui._geometry import ray_at_height
 from gcs.ui._inputs import add_param_input
+from gcs.ui._page import add_committed
 
 __all__ = ["PRESET_NAMES", "TrajectoryEditor", "preset_fields", "sample_curve"]
 
@@ -41,6 +43,18 @@ REDRAW_INTERVAL_S = 1.0 / 30.0
 MAX_UPLOAD_BYTES = 1_000_000
 OK_COLOUR = (30, 120, 255)
 BAD_COLOUR = (235, 30, 30)
+
+
+_DEGREE_FIELDS = frozenset({"yaw"})
+_FIELD_UNITS = {
+    "duration": " (s)",
+    "period": " (s)",
+    "radius": " (m)",
+    "height": " (m)",
+    "size": " (m)",
+    "climb_per_lap": " (m)",
+    "scale": " (×)",
+}
 
 
 def preset_fields(name: str) -> list[dataclasses.Field[Any]]:
@@ -107,7 +121,6 @@ class TrajectoryEditor:
         self._drag_pushed = False
         self.violations: list[Any] = []
         self.last_result = ""
-        self.uploads: list[tuple[str, bool, str]] = []
 
         self.plugins = plugins
         self.plugin_names = tuple(plugins.of("trajectory")) if plugins is not None else ()
@@ -143,20 +156,31 @@ class TrajectoryEditor:
         # Waypoint editing.
         self.wp_folder = gui.add_folder("Waypoints")
         with self.wp_folder:
-            self.selected = gui.add_number("Selected #", initial_value=0, min=0, max=499, step=1)
-            self.selected.on_update(lambda e: self._show_selected())
-            self.position = gui.add_vector3(
-                "Position (m)", initial_value=(0.0, 0.0, 1.0), step=0.01
+            # Each field commits on Enter or blur, never per keystroke (gcs.ui._page).
+            self.selected = add_committed(
+                gui,
+                lambda: gui.add_number("Selected #", initial_value=0, min=0, max=499, step=1),
+                lambda h, c: self._show_selected(),
             )
-            self.position.on_update(self._edit_position)
-            self.yaw = gui.add_number(
-                "Yaw (deg)", initial_value=0.0, min=-360.0, max=360.0, step=1.0
+            self.position = add_committed(
+                gui,
+                lambda: gui.add_vector3("Position (m)", initial_value=(0.0, 0.0, 1.0), step=0.01),
+                self._edit_position,
             )
-            self.yaw.on_update(self._edit_yaw)
-            self.segment = gui.add_number(
-                "Time to next (s)", initial_value=3.0, min=0.2, max=600.0, step=0.1
+            self.yaw = add_committed(
+                gui,
+                lambda: gui.add_number(
+                    "Yaw (°)", initial_value=0.0, min=-360.0, max=360.0, step=1.0
+                ),
+                self._edit_yaw,
             )
-            self.segment.on_update(self._edit_segment)
+            self.segment = add_committed(
+                gui,
+                lambda: gui.add_number(
+                    "Time to next (s)", initial_value=3.0, min=0.2, max=600.0, step=0.1
+                ),
+                self._edit_segment,
+            )
             self.edit_buttons = gui.add_button_group(
                 "Edit", ("Add", "Insert after", "Delete", "Up", "Down")
             )
@@ -205,6 +229,12 @@ class TrajectoryEditor:
 
     # ---- inputs --------------------------------------------------------------------------
     def _field_input(self, preset: str, f: dataclasses.Field[Any]) -> Any:
+        # Committed on Enter or blur, and the feasibility line follows each commit.
+        return add_committed(
+            self.server.gui, lambda: self._new_field(f), lambda h, c: self._redraw(force=True)
+        )
+
+    def _new_field(self, f: dataclasses.Field[Any]) -> Any:
         gui = self.server.gui
         default: Any = f.default
         label = f.name
@@ -212,19 +242,30 @@ class TrajectoryEditor:
             return gui.add_vector3(f"{label} (m)", initial_value=default, step=0.01)
         if f.type == "int" or (isinstance(default, bool | int) and not isinstance(default, float)):
             return gui.add_number(label, initial_value=int(default), min=1, max=1000, step=1)
-        unit = {"yaw": " (rad)", "duration": " (s)", "period": " (s)"}.get(f.name, "")
+        if f.name in _DEGREE_FIELDS:  # every angle on the page is in degrees
+            return gui.add_number(
+                f"{label} (°)", initial_value=math.degrees(float(default)), step=1.0
+            )
+        unit = _FIELD_UNITS.get(f.name, "")
         return gui.add_number(label + unit, initial_value=float(default), step=0.01)
 
     def _param_input(self, param: Any) -> Any:
-        return add_param_input(
-            self.server.gui, name=param.name, kind=param.kind, default=param.default
+        gui = self.server.gui
+        return add_committed(
+            gui,
+            lambda: add_param_input(gui, name=param.name, kind=param.kind, default=param.default),
+            lambda h, c: self._redraw(force=True),
         )
 
     def preset_params(self, name: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for key, handle in self.preset_inputs[name].items():
             value = handle.value
-            out[key] = tuple(float(v) for v in value) if isinstance(value, tuple) else value
+            if isinstance(value, tuple):
+                value = tuple(float(v) for v in value)
+            elif key in _DEGREE_FIELDS and name in PRESET_NAMES:
+                value = math.radians(float(value))  # shown in degrees, flown in radians
+            out[key] = value
         return out
 
     def preset_trajectory(self, name: str) -> Trajectory:
@@ -286,25 +327,19 @@ class TrajectoryEditor:
     def _index(self) -> int:
         return int(self.selected.value)
 
-    def _edit_position(self, event: Any) -> None:
-        if event.client is None:
-            return
-        i = self._index()
-        self._apply(lambda p: p.move(i, self.position.value, self.fence), event.client)
+    def _edit_position(self, field: viser.GuiVector3Handle, client: viser.ClientHandle) -> None:
+        i, value = self._index(), field.value
+        self._apply(lambda p: p.move(i, value, self.fence), client)
 
-    def _edit_yaw(self, event: Any) -> None:
-        if event.client is None:
-            return
-        i = self._index()
-        self._apply(lambda p: p.set_yaw(i, float(self.yaw.value)), event.client, rebuild=False)
+    def _edit_yaw(self, field: viser.GuiNumberHandle[float], client: viser.ClientHandle) -> None:
+        i, value = self._index(), float(field.value)
+        self._apply(lambda p: p.set_yaw(i, value), client, rebuild=False)
 
-    def _edit_segment(self, event: Any) -> None:
-        if event.client is None:
-            return
-        i = self._index()
-        self._apply(
-            lambda p: p.set_segment_time(i, float(self.segment.value)), event.client, rebuild=False
-        )
+    def _edit_segment(
+        self, field: viser.GuiNumberHandle[float], client: viser.ClientHandle
+    ) -> None:
+        i, value = self._index(), float(field.value)
+        self._apply(lambda p: p.set_segment_time(i, value), client, rebuild=False)
 
     def _edit_action(self, event: Any) -> None:
         action, i = event.target.value, self._index()
@@ -524,7 +559,6 @@ class TrajectoryEditor:
             self.on_uploaded(vehicle, traj)
         else:
             text = f"{vehicle} refused: {reply.error}"
-        self.uploads.append((vehicle, reply.ok, text))
         self._say(client, text, reply.ok)
         return reply.ok
 

@@ -10,21 +10,23 @@ from __future__ import annotations
 
 import math
 import re
-import threading
-import time
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import viser
+
 from gcs.core.settings import GAIN_LIMITS
 from gcs.core.smc import ALL_GAIN_NAMES, GAIN_NAMES, LAW_GAIN_SYMBOLS, SlidingModeGains
 from gcs.ui._bus import BusClient
-from gcs.ui._panel import VehiclePanel
+from gcs.ui._page import EditTracker, add_committed, set_value
+from gcs.ui._panel import Notify, VehiclePanel
 
 __all__ = [
     "DEFAULT_LIMITS",
     "GAIN_SYMBOLS",
+    "GAIN_UNITS",
     "GainPanel",
     "default_preset_dir",
     "format_preset",
@@ -48,7 +50,14 @@ _SYMBOLS = {**GAIN_SYMBOLS, **LAW_GAIN_SYMBOLS}  # typed and preset: smc-i, stsm
 
 DEFAULT_LIMITS: dict[str, tuple[float, float]] = {n: GAIN_LIMITS[n] for n in ALL_GAIN_NAMES}
 """The sliders' ranges until the controller's ``gain_limits`` arrive (the core's table)."""
-LIVE_MIN_INTERVAL_S = 0.05  # at most 20 gain commands a second while dragging
+GAIN_UNITS: dict[str, str] = {
+    **{f"lambda_{a}": "1/s" for a in ("x", "y", "z", "psi")},
+    **{f"sigma_{a}": "m/s²" for a in ("x", "y", "z")},
+    "sigma_psi": "rad/s²",
+    "epsilon": "m/s",
+}
+"""Units of each gain, shown beside its symbol (λ sets the surface's slope; σ the
+switching gain's size, an acceleration; ε the boundary layer's width on s, a speed)."""
 _PRESET_NAME = re.compile(r"[A-Za-z0-9_-]{1,40}")
 
 
@@ -141,58 +150,48 @@ def parse_typed_gains(text: str, limits: dict[str, tuple[float, float]]) -> dict
 class GainPanel(VehiclePanel):
     """The gains folder of the GUI, bound to whichever vehicle is selected.
 
+    A slider, or the number box beside it, commits when it is released, on Enter or on
+    blur (:func:`~gcs.ui._page.add_committed`): one drag or one typed value is one gains
+    command and one revision in the flight log, never one per keystroke or step.
+
     Args:
         gui: Where to build (``server.gui``).
         bus: The UI's bus client.
         vehicle: Returns the selected vehicle id (or None).
         notify: Shows a one-line result to the client that acted (or to everyone).
         preset_dir: Folder of the named presets (``NAME.toml``).
-        on_applied: Called with (vehicle, changes, telemetry time) after an accepted change
-            (the plots mark it).
     """
+
+    result: viser.GuiMarkdownHandle
 
     def __init__(
         self,
-        gui: Any,
+        gui: viser.GuiApi,
         bus: BusClient,
         *,
         vehicle: Callable[[], str | None],
-        notify: Callable[[Any, str, bool], None],
+        notify: Notify,
         preset_dir: Path,
     ) -> None:
         super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self.preset_dir = preset_dir
-        self.sliders: dict[str, Any] = {}
+        self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
         self._syncing = False
         self._staged: dict[str, float] = {}
-        self._pending: dict[str, float] = {}
-        self._pending_client: Any = None
-        self._send_lock = threading.Lock()
-        self._last_send = 0.0
-        self._timer: threading.Timer | None = None
+        self._edits = EditTracker()
         self._page_open: dict[int, dict[str, float]] = {}
-        self.applied: list[tuple[str, dict[str, float], bool, str]] = []
-        self.last_result = ""
 
         self.mode = gui.add_dropdown(
             "Mode",
             ("live", "apply"),
             initial_value="live",
-            hint="live: sent as you drag (throttled); apply: staged, then sent together",
+            hint="live: sent when you release the slider or press Enter; "
+            "apply: staged, then sent together",
         )
         for name in GAIN_NAMES:
-            lo, hi = DEFAULT_LIMITS[name]
-            step = 1e-4 if name == "epsilon" else 0.01
-            slider = gui.add_slider(
-                GAIN_SYMBOLS[name],
-                min=lo,
-                max=hi,
-                step=step,
-                initial_value=getattr(SlidingModeGains(), name),
-                hint=f"{name}, allowed [{lo:g}, {hi:g}]",
+            self.sliders[name] = add_committed(
+                gui, self._slider_maker(gui, name), self._commit(name)
             )
-            slider.on_update(self._changed(name))
-            self.sliders[name] = slider
         self.typed = gui.add_text(
             "Type gains",
             initial_value="",
@@ -215,28 +214,52 @@ class GainPanel(VehiclePanel):
             load = gui.add_button("Load preset")
             load.on_click(lambda e: self._load_preset(e.client))
 
+    def _slider_maker(
+        self, gui: viser.GuiApi, name: str
+    ) -> Callable[[], viser.GuiSliderHandle[float]]:
+        def make() -> viser.GuiSliderHandle[float]:
+            lo, hi = DEFAULT_LIMITS[name]
+            step = 1e-4 if name == "epsilon" else 0.01
+            slider = gui.add_slider(
+                f"{GAIN_SYMBOLS[name]} ({GAIN_UNITS[name]})",
+                min=lo,
+                max=hi,
+                step=step,
+                initial_value=float(getattr(SlidingModeGains(), name)),
+                hint=f"{name} in {GAIN_UNITS[name]}, allowed [{lo:g}, {hi:g}]; "
+                "sent on release, Enter or leaving the box",
+            )
+
+            def edited(event: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:
+                if event.client is not None and not self._syncing:
+                    self._edits.edited(name)
+
+            slider.on_update(edited)
+            return slider
+
+        return make
+
     # ---- limits and sync from the controller ----------------------------------------
     def set_limits(self, limits: dict[str, Any]) -> None:
         """Slider ranges from the controller's ``gain_limits``."""
         for name, slider in self.sliders.items():
             lo_hi = limits.get(name)
-            if isinstance(lo_hi, list) and len(lo_hi) == 2:
+            if isinstance(lo_hi, list | tuple) and len(lo_hi) == 2:
                 slider.min, slider.max = float(lo_hi[0]), float(lo_hi[1])
 
     def limits(self) -> dict[str, tuple[float, float]]:
         return {n: (float(s.min), float(s.max)) for n, s in self.sliders.items()}
 
     def sync(self, gains: dict[str, float]) -> None:
-        """Moves the sliders to the flying gains (not those staged or being sent)."""
-        busy = set(self._staged) | set(self._pending)
+        """Moves the sliders to the flying gains (not those staged or being edited)."""
         self._syncing = True
         try:
             for name, slider in self.sliders.items():
                 value = gains.get(name)
-                if value is None or name in busy:
+                if value is None or name in self._staged or self._edits.editing(name):
                     continue
                 if abs(float(slider.value) - value) > 1e-12:
-                    slider.value = value
+                    set_value(slider, value)
         finally:
             self._syncing = False
 
@@ -244,70 +267,59 @@ class GainPanel(VehiclePanel):
         self._page_open.setdefault(client_id, {k: gains[k] for k in GAIN_NAMES if k in gains})
 
     # ---- edits -------------------------------------------------------------------------
-    def _changed(self, name: str) -> Callable[[Any], None]:
-        def on_update(event: Any) -> None:
-            if self._syncing or event.client is None:
-                return  # our own sync, not a person's edit
-            value = float(self.sliders[name].value)
+    def _commit(
+        self, name: str
+    ) -> Callable[[viser.GuiSliderHandle[float], viser.ClientHandle], None]:
+        def on_commit(slider: viser.GuiSliderHandle[float], client: viser.ClientHandle) -> None:
+            value = float(slider.value)
+            self._edits.committed(name)
+            vehicle = self.vehicle()
+            try:  # a typed value past the slider's end (the page keeps it from clamping)
+                _in_range("gains", f"{GAIN_SYMBOLS[name]} ({name})", name, value, self.limits())
+            except ValueError as exc:
+                if vehicle is None:
+                    self.show(client, str(exc), False)
+                else:
+                    self._refused(vehicle, client, str(exc))
+                return
             if self.mode.value == "apply":
                 self._staged[name] = value
                 self.apply_button.disabled = self.discard_button.disabled = False
                 self.result.content = f"staged: {self._describe(self._staged)}"
                 return
-            with self._send_lock:
-                self._pending[name] = value
-                self._pending_client = event.client
-            self._schedule()
+            flying = self._status_gains(vehicle) if vehicle else None
+            if flying is not None and flying.get(name) == value:
+                return  # a second commit of the same value (Enter, then blur)
+            self.send({name: value}, client)
 
-        return on_update
+        return on_commit
 
-    def _schedule(self) -> None:
-        # Throttle: send now if the last send is old enough, else once the interval ends
-        # (the newest value wins; the release value is never lost).
-        wait = self._last_send + LIVE_MIN_INTERVAL_S - time.monotonic()
-        if wait <= 0:
-            self._flush()
-            return
-        with self._send_lock:
-            if self._timer is None:
-                self._timer = threading.Timer(wait, self._flush)
-                self._timer.daemon = True
-                self._timer.start()
-
-    def _flush(self) -> None:
-        with self._send_lock:
-            self._timer = None
-            changes, client = self._pending, self._pending_client
-            self._pending = {}
-            self._last_send = time.monotonic()
-        if changes:
-            self.send(changes, client)
-
-    def send(self, changes: dict[str, float], client: Any) -> bool:
-        """Sends one gains command; shows the ack or the refusal."""
+    def send(self, changes: dict[str, float], client: viser.ClientHandle | None) -> bool:
+        """Sends one gains command; shows the ack or the refusal, and the sliders go back to
+        what is flying when it is refused."""
         vehicle = self.vehicle()
         if vehicle is None:
-            self._show(client, "gains: no vehicle selected", False)
-            return False
+            return self.show(client, "gains: no vehicle selected", False)
         reply = self.bus.command(vehicle, "gains", {"gains": changes})
-        if reply.ok:
-            ramp = reply.data.get("ramp_s", 0.0)
-            rev = reply.data.get("gains_rev")
-            text = f"applied {self._describe(changes)} (rev {rev}, ramp {ramp:g} s)"
-        else:
-            text = f"refused: {reply.error}"
-            status = self._status_gains(vehicle)
-            if status:
-                self.sync(status)  # back to what is flying
-        self.applied.append((vehicle, dict(changes), reply.ok, text))
-        self._show(client, text, reply.ok)
-        return reply.ok
+        if not reply.ok:
+            return self._refused(vehicle, client, f"gains refused: {reply.error}")
+        ramp = reply.data.get("ramp_s", 0.0)
+        rev = reply.data.get("gains_rev")
+        return self.show(
+            client, f"applied {self._describe(changes)} (rev {rev}, ramp {ramp:g} s)", True
+        )
+
+    def _refused(self, vehicle: str, client: viser.ClientHandle | None, text: str) -> bool:
+        status = self._status_gains(vehicle)
+        if status:
+            self.sync(status)  # back to what is flying
+        return self.show(client, text, False)
 
     def _status_gains(self, vehicle: str) -> dict[str, float] | None:
         feed = self.bus.vehicles.get(vehicle)
         return dict(feed.status.gains) if feed and feed.status else None
 
-    def _apply_staged(self, client: Any) -> None:
+    def _apply_staged(self, client: viser.ClientHandle | None) -> None:
         staged, self._staged = self._staged, {}
         self.apply_button.disabled = self.discard_button.disabled = True
         if staged:
@@ -322,7 +334,7 @@ class GainPanel(VehiclePanel):
             self.sync(gains)
         self.result.content = "staged changes discarded"
 
-    def _reset(self, event: Any) -> None:
+    def _reset(self, event: viser.GuiEvent[viser.GuiButtonGroupHandle]) -> None:
         which = event.target.value
         if which == "Table I":
             table = SlidingModeGains()
@@ -331,24 +343,24 @@ class GainPanel(VehiclePanel):
             cid = event.client.client_id if event.client is not None else -1
             target = self._page_open.get(cid, {})
             if not target:
-                self._show(event.client, "reset: no gains recorded at page open", False)
+                self.show(event.client, "reset: no gains recorded at page open", False)
                 return
         self._stage_or_send(target, event.client)
 
-    def _send_typed(self, client: Any) -> None:
+    def _send_typed(self, client: viser.ClientHandle | None) -> None:
         try:
             gains = parse_typed_gains(str(self.typed.value), self.limits())
         except ValueError as exc:
-            self._show(client, str(exc), False)
+            self.show(client, str(exc), False)
             return
         self._stage_or_send(gains, client)
 
-    def _stage_or_send(self, gains: dict[str, float], client: Any) -> None:
+    def _stage_or_send(self, gains: dict[str, float], client: viser.ClientHandle | None) -> None:
         if self.mode.value == "apply":
             self._syncing = True
             try:
                 for name, value in gains.items():
-                    self.sliders[name].value = value
+                    set_value(self.sliders[name], value)
             finally:
                 self._syncing = False
             self._staged.update(gains)
@@ -364,32 +376,32 @@ class GainPanel(VehiclePanel):
         except OSError:
             return ()
 
-    def _save_preset(self, client: Any) -> None:
+    def _save_preset(self, client: viser.ClientHandle | None) -> None:
         name = str(self.preset_name.value).strip()
         if not _PRESET_NAME.fullmatch(name):
-            self._show(client, "preset name: 1-40 characters from A-Z a-z 0-9 _ -", False)
+            self.show(client, "preset name: 1-40 characters from A-Z a-z 0-9 _ -", False)
             return
         gains = {n: float(s.value) for n, s in self.sliders.items()}
         try:
             self.preset_dir.mkdir(parents=True, exist_ok=True)
             (self.preset_dir / f"{name}.toml").write_text(format_preset(gains))
         except OSError as exc:
-            self._show(client, f"preset: cannot write {self.preset_dir}: {exc.strerror}", False)
+            self.show(client, f"preset: cannot write {self.preset_dir}: {exc.strerror}", False)
             return
         self.preset_list.options = self._preset_names()
-        self.preset_list.value = name
-        self._show(client, f"preset {name!r} saved", True)
+        set_value(self.preset_list, name)
+        self.show(client, f"preset {name!r} saved", True)
 
-    def _load_preset(self, client: Any) -> None:
+    def _load_preset(self, client: viser.ClientHandle | None) -> None:
         name = str(self.preset_list.value)
         path = self.preset_dir / f"{name}.toml"
         try:
             gains = parse_preset(path.read_text(), self.limits())
         except OSError:
-            self._show(client, f"preset {name!r}: not found in {self.preset_dir}", False)
+            self.show(client, f"preset {name!r}: not found in {self.preset_dir}", False)
             return
         except ValueError as exc:
-            self._show(client, f"{name}.toml: {exc}", False)
+            self.show(client, f"{name}.toml: {exc}", False)
             return
         self._stage_or_send(gains, client)
 
@@ -397,8 +409,3 @@ class GainPanel(VehiclePanel):
     @staticmethod
     def _describe(changes: dict[str, float]) -> str:
         return ", ".join(f"{GAIN_SYMBOLS.get(k, k)} = {v:.4g}" for k, v in changes.items())
-
-    def _show(self, client: Any, text: str, ok: bool) -> None:
-        self.last_result = text
-        self.result.content = ("✔ " if ok else "✖ ") + text
-        self.notify(client, text, ok)

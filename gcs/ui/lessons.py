@@ -186,7 +186,6 @@ class LessonPanel:
         text, pictures = lesson_page(get_lesson(first))
         self.page = gui.add_markdown(text)
         self.picture = gui.add_markdown(pictures, image_root=lesson_assets())
-        self.results: list[tuple[bool, str]] = []
         self._busy = threading.Lock()
         self.select.on_update(lambda e: self._show())
         self.setup.on_click(lambda e: self.start_setup(e.client))
@@ -239,7 +238,6 @@ class LessonPanel:
                 if len(vehicles) < len(lesson.vehicles):
                     want = len(lesson.vehicles)
                     text += f" (this lesson wants {want} vehicles: gcs lesson {lesson.name})"
-                self.results.append((ok, text))
                 self.notify(client, text, ok)
             except Exception:  # a bus hiccup must not kill the UI's worker
                 _log.exception("lesson set-up failed")

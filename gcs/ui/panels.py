@@ -6,7 +6,9 @@ import html
 import math
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import viser
 
 from gcs.bus.messages import Status
 from gcs.ui._bus import BusClient, VehicleFeed
@@ -14,7 +16,23 @@ from gcs.ui._commands import allowed
 from gcs.ui._panel import VehiclePanel, live_status
 from gcs.ui._rmse import PAPER_FIGURES_MM, RmseTracker
 
-__all__ = ["CommandBar", "ReplayControls", "RmsePanel", "StatusPanel"]
+if TYPE_CHECKING:
+    from viser._messages import HotkeyKey, KeyModifier
+
+__all__ = ["SHORTCUTS", "CommandBar", "ReplayControls", "RmsePanel", "StatusPanel"]
+
+_SHORTCUT_KEYS: dict[str, tuple[str, HotkeyKey, KeyModifier | None]] = {
+    "estop": ("E-STOP", "E", "shift"),
+    "hold": ("Hold", "H", None),
+    "land": ("Land", "L", None),
+}
+LOOP_DEGRADED = "loop_degraded"
+"""The controller's fault for a loop below its rate, overrunning or jittering."""
+SHORTCUTS: dict[str, str] = {
+    name: f"{mod.capitalize()}+{key}" if mod else key
+    for name, (_, key, mod) in _SHORTCUT_KEYS.items()
+}
+"""The keyboard shortcut of each command that has one, as shown in tooltips and docs."""
 
 
 def _age(value: float | None) -> str:
@@ -53,6 +71,15 @@ class StatusPanel:
         if s.trajectory is not None:
             info = s.trajectory
             traj = f"{html.escape(info.name)} {info.duration:.1f} s, {100 * info.progress:.0f} %"
+        loop = (
+            f"{s.loop.rate_hz:.1f} Hz, jitter p99 {s.loop.jitter_p99_ms:.2f} ms, "
+            f"{s.loop.overruns} overruns"
+        )
+        if LOOP_DEGRADED in s.faults:
+            loop = (
+                f"<b style='color:#d00' data-testid='loop-degraded'>⚠ degraded</b>: {loop} "
+                "(tracking and RMSE suffer: free the CPU)"
+            )
         rows = [
             ("Vehicle", f"<b>{html.escape(s.vehicle)}</b> ({alive})"),
             ("Plant", f"<b>{html.escape(s.plant.upper())}</b>"),
@@ -62,11 +89,7 @@ class StatusPanel:
                 f"<b style='color:{state_colour}' data-testid='flight-state'>{s.flight_state}</b>",
             ),
             ("Controller", html.escape(s.controller)),
-            (
-                "Loop",
-                f"{s.loop.rate_hz:.1f} Hz, jitter p99 {s.loop.jitter_p99_ms:.2f} ms, "
-                f"{s.loop.overruns} overruns",
-            ),
+            ("Loop", loop),
             (
                 "Link / mocap / operator age",
                 f"{_age(s.link_age_s)} / {_age(s.mocap_age_s)} / {_age(s.operator_age_s)}",
@@ -94,13 +117,14 @@ class CommandBar(VehiclePanel):
         safety: Any,
     ) -> None:
         super().__init__(gui, bus, vehicle=vehicle, notify=notify)
-        self.results: list[tuple[str, bool, str]] = []
         # E-STOP lives in its own panel that never scrolls away (see the app's layout).
         with safety:
-            self.estop = gui.add_button("E-STOP", color="red", icon=None)
+            self.estop = gui.add_button(
+                "E-STOP", color="red", icon=None, hint=f"stop the motors now ({SHORTCUTS['estop']})"
+            )
             self.estop.on_click(lambda e: self._send("estop", {}, e.client))
             self.banner = gui.add_html("")
-        self.buttons: dict[str, Any] = {}
+        self.buttons: dict[str, viser.GuiButtonHandle] = {}
         for name, label in (
             ("arm", "Arm…"),
             ("takeoff", "Takeoff"),
@@ -110,8 +134,18 @@ class CommandBar(VehiclePanel):
             ("disarm", "Disarm"),
             ("reset", "Reset sim vehicle"),
         ):
-            button = gui.add_button(label, disabled=True)
+            key = SHORTCUTS.get(name)
+            button = gui.add_button(label, disabled=True, hint=f"key: {key}" if key else None)
             self.buttons[name] = button
+        # Keyboard shortcuts (viser's command palette): they fire from anywhere on the page
+        # but inside a text field; E-STOP asks for no confirmation.
+        self.shortcuts: dict[str, viser.CommandHandle] = {}
+        for name, (label, key, modifier) in _SHORTCUT_KEYS.items():
+            command = gui.add_command(
+                label, description=f"{SHORTCUTS[name]}", hotkey=key, modifier=modifier
+            )
+            command.on_trigger(self._shortcut(name))
+            self.shortcuts[name] = command
         self.buttons["arm"].on_click(lambda e: self._confirm_arm(e.client))
         self.height = gui.add_number(
             "Takeoff height (m)", initial_value=1.0, min=0.2, max=3.0, step=0.1
@@ -128,9 +162,19 @@ class CommandBar(VehiclePanel):
         )
         self.result = gui.add_markdown("")
         self._state: str | None = "?"
+        self._degraded = False
 
-    def _sender(self, name: str) -> Callable[[Any], None]:
+    def _sender(self, name: str) -> Callable[[viser.GuiEvent[viser.GuiButtonHandle]], None]:
         return lambda e: self._send(name, {}, e.client)
+
+    def _shortcut(self, name: str) -> Callable[[viser.CommandEvent], None]:
+        def triggered(event: viser.CommandEvent) -> None:
+            if name != "estop" and not allowed(name, self._state):
+                self.show(event.client, f"{name} ({SHORTCUTS[name]}): not in {self._state}", False)
+                return
+            self._send(name, {}, event.client)
+
+        return triggered
 
     def _confirm_arm(self, client: Any) -> None:
         if client is None:
@@ -153,7 +197,7 @@ class CommandBar(VehiclePanel):
     def _send(self, name: str, body: dict[str, Any], client: Any) -> None:
         vehicle = self.vehicle()
         if vehicle is None:
-            self._show(client, f"{name}: no vehicle selected", False)
+            self.show(client, f"{name}: no vehicle selected", False)
             return
         if name == "estop":
             # E-STOP goes at once and to nothing else first; its answer comes after.
@@ -170,24 +214,26 @@ class CommandBar(VehiclePanel):
             text = f"{name}: accepted" + (f" → {state}" if state else "")
         else:
             text = f"{name}: {reply.error}"
-        self.results.append((name, reply.ok, text))
-        self._show(client, text, reply.ok)
-
-    def _show(self, client: Any, text: str, ok: bool) -> None:
-        self.result.content = ("✔ " if ok else "✖ ") + text
-        self.notify(client, text, ok)
+        self.show(client, text, reply.ok)
 
     def update(self, feed: VehicleFeed | None) -> None:
         """Enables what fits the vehicle's state; the plant switch shows only while DISARMED."""
         alive = live_status(feed)
         state = alive.flight_state if alive is not None else None
-        if state == self._state:
+        degraded = alive is not None and LOOP_DEGRADED in alive.faults
+        if (state, degraded) == (self._state, self._degraded):
             return
-        self._state = state
+        self._state, self._degraded = state, degraded
         who = feed.vehicle if feed is not None else "no vehicle"
+        warning = (
+            "<div style='color:#d00;font-weight:bold' data-testid='safety-loop-degraded'>"
+            "⚠ control loop degraded</div>"
+            if degraded
+            else ""
+        )
         self.banner.content = (
             f"<div style='text-align:center;font-size:0.85em' data-testid='banner'>"
-            f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}</div>"
+            f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}{warning}</div>"
         )
         for name, button in self.buttons.items():
             button.disabled = not allowed(name, state)

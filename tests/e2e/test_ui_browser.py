@@ -420,3 +420,116 @@ def test_shift_click_in_the_scene_adds_a_waypoint(page: Any, stack: UiStack) -> 
     assert plan.points[-1] == pytest.approx(tuple(target), abs=0.1)
     page.get_by_role("button", name="Undo").click()
     wait_until(lambda: editor.history.plan == before, 5.0, "undo of the click")
+
+
+@pytest.fixture
+def calm(stack: UiStack) -> Iterator[None]:
+    """The 3D view paused: these tests are about fields, and software WebGL on a loaded
+    2-core machine can hold a keystroke for seconds."""
+    stack.station.scene_rate.value = "paused"
+    try:
+        yield
+    finally:
+        stack.station.scene_rate.value = "live"
+
+
+def _gain_commands(stack: UiStack) -> list[Any]:
+    return [e for e in stack.probe.snapshot_events() if e.kind == "command" and e.name == "gains"]
+
+
+def _settle_new(stack: UiStack, before: int, what: str) -> list[Any]:
+    """The gains commands after the first ``before``, once one came and 0.6 s passed with
+    no other (so a second, wrong one would be seen)."""
+    wait_until(lambda: len(_gain_commands(stack)) > before, 5.0, what)
+    time.sleep(0.6)
+    return _gain_commands(stack)[before:]
+
+
+def test_a_value_typed_key_by_key_is_sent_once_and_exactly(
+    calm: None, page: Any, stack: UiStack
+) -> None:
+    _tab(page, "Gains")
+    for label, name, typed in (("λx", "lambda_x", "15"), ("ε", "epsilon", "0.002")):
+        before = len(_gain_commands(stack))
+        box = slider_number_box(page, label)
+        box.click()
+        box.press("Control+a")
+        box.press_sequentially(typed, delay=90)  # a person's pace, one key at a time
+        time.sleep(0.4)
+        assert len(_gain_commands(stack)) == before, "a keystroke was sent before Enter"
+        box.press("Enter")
+        new = _settle_new(stack, before, f"the {label} command")
+        assert [(e.ok, e.data["new"]) for e in new] == [(True, {name: float(typed)})]
+        st = wait_until(
+            lambda n=name, v=float(typed): (
+                (s := stack.probe.latest_status()) and s.gains[n] == v and s
+            ),
+            5.0,
+            f"{label} = {typed} in the status",
+        )
+        assert st.gains[name] == float(typed)
+        # Blur after Enter commits nothing more: the value is already the flying one.
+        page.get_by_role("tab", name="Gains").first.click()
+        time.sleep(0.5)
+        assert len(_gain_commands(stack)) == before + 1
+        # The box shows what the controller acknowledged.
+        assert float(box.input_value()) == float(typed)
+    # Out of range, left by clicking elsewhere (blur): refused with the range, not clamped.
+    before = len(_gain_commands(stack))
+    box = slider_number_box(page, "λx")
+    box.click()
+    box.press("Control+a")
+    box.press_sequentially("25", delay=90)
+    page.get_by_text("Type gains").first.click()
+    wait_until(
+        lambda: (
+            page.get_by_text(re.compile(r"λx \(lambda_x\) must be in \[0\.1, 20\], got 25")).count()
+            > 0
+        ),
+        5.0,
+        "the one-line refusal",
+    )
+    time.sleep(0.5)
+    assert len(_gain_commands(stack)) == before, "an out-of-range value reached the controller"
+    wait_until(lambda: float(box.input_value()) == 15.0, 5.0, "the box back at the flying 15")
+    save(page, "11-typed-gain-exact")
+    stack.probe.ok("gains", {"gains": {"lambda_x": 2.0, "epsilon": 0.5}})
+
+
+def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiStack) -> None:
+    _tab(page, "Gains")
+    before = len(_gain_commands(stack))
+    rev = stack.probe.latest_status().gains_rev  # type: ignore[union-attr]
+    box = slider_root(page, "λy").bounding_box()
+    assert box is not None
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + 0.10 * box["width"], y)
+    page.mouse.down()
+    for k in range(12):  # a slow drag: 12 steps over about a second
+        page.mouse.move(box["x"] + (0.12 + 0.02 * k) * box["width"], y, steps=2)
+        time.sleep(0.08)
+    page.mouse.up()
+    new = _settle_new(stack, before, "the drag's one command")
+    assert len(new) == 1, [e.data for e in new]
+    st = stack.probe.latest_status()
+    assert st is not None and st.gains_rev == rev + 1
+    stack.probe.ok("gains", {"gains": {"lambda_y": 2.0}})
+
+
+def test_a_typed_waypoint_coordinate_is_applied_once(calm: None, page: Any, stack: UiStack) -> None:
+    _tab(page, "Trajectory")
+    editor = stack.station.editor
+    depth = len(editor.history._undo)
+    pos = page.get_by_text("Position (m)").first.locator("xpath=ancestor::div[2]").locator("input")
+    z_box = pos.nth(2)
+    z_box.click()
+    z_box.press("Control+a")
+    z_box.press_sequentially("1.75", delay=90)
+    time.sleep(0.4)
+    assert editor.history.plan.points[0][2] != pytest.approx(1.75), "applied per keystroke"
+    z_box.press("Enter")
+    wait_until(
+        lambda: editor.history.plan.points[0][2] == pytest.approx(1.75), 5.0, "z = 1.75 applied"
+    )
+    time.sleep(0.5)
+    assert len(editor.history._undo) == depth + 1, "one edit, one undo step"

@@ -59,6 +59,7 @@ class UiStack:
         vehicle: str = "ui1",
         controller_args: tuple[str, ...] = (),
         plugin_dirs: tuple[str, ...] = (),
+        operator_token: str | None = None,
     ) -> None:
         self.vehicle = vehicle
         plugins = [arg for d in plugin_dirs for arg in ("--plugins", d)]
@@ -75,6 +76,7 @@ class UiStack:
                 preset_dir=tmp / "presets",
                 operator="ui-test",
                 plugin_dirs=plugin_dirs,
+                operator_token=operator_token,
             ),
         )
         self.station.start()
@@ -120,24 +122,37 @@ def browser() -> Iterator[Any]:
             b.close()
 
 
-def open_page(b: Any, url: str, *, width: int = 1600, height: int = 1000) -> Any:
-    """Opens the UI and waits until it is connected and drawn."""
+def open_page(
+    b: Any, url: str, *, width: int = 1600, height: int = 1000, uncovered: bool = True
+) -> Any:
+    """Opens the UI and waits until it is connected and drawn (and, with ``uncovered``,
+    until nothing covers E-STOP)."""
     page = b.new_page(viewport={"width": width, "height": height})
     page.set_default_timeout(15_000)
     page.goto(url)
-    page.get_by_text("Connected").first.wait_for(timeout=20_000)
-    page.get_by_role("button", name="E-STOP").wait_for(timeout=20_000)
-    dismiss_webgl_alert(page)
+    # 60 s: chromium's first paint on this shared 2-core machine took over 20 s under load.
+    page.get_by_text("Connected").first.wait_for(timeout=60_000)
+    page.get_by_role("button", name="E-STOP").wait_for(timeout=60_000)
+    if uncovered:
+        dismiss_webgl_alert(page)
     return page
 
 
 def dismiss_webgl_alert(page: Any) -> None:
-    """SwiftShader makes viser warn about software WebGL; close that notice if shown."""
-    with contextlib.suppress(Exception):
-        page.get_by_text("Software WebGL rendering detected").wait_for(timeout=3000)
-        page.locator("#webgl-software-rendering button").first.click(timeout=2000)
-    # Hidden, not removed, if the close button did not take (React owns the node).
-    page.add_style_tag(content="#webgl-software-rendering { display: none !important; }")
+    """Waits until nothing covers E-STOP: the page's own script closes viser's "Software
+    WebGL rendering detected" notice (SwiftShader here) within about half a second."""
+    button = page.get_by_role("button", name="E-STOP")
+
+    def on_top() -> bool:
+        return bool(
+            button.evaluate(
+                "b => { const r = b.getBoundingClientRect();"
+                " const e = document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2);"
+                " return !!e && (e === b || b.contains(e)); }"
+            )
+        )
+
+    wait_until(on_top, 20.0, "E-STOP uncovered (the WebGL notice closed)", step=0.25)
 
 
 def slider_root(page: Any, label: str) -> Any:
