@@ -354,3 +354,31 @@ def test_mocap_cannot_be_hijacked(tmp_path: Path) -> None:
         with contextlib.suppress(StopIteration):
             next(gen)
         stop_process(emu)
+
+
+@pytest.mark.slow
+def test_an_operator_for_named_vehicles_commands_only_those(tmp_path: Path) -> None:
+    """``gcs secure init --vehicle qd9``: the operator reaches qd9's commands, not sec1's."""
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    init_lab(tmp_path, listen=endpoint, vehicles=["qd9"])
+    listener = zenoh.open(load_config(tmp_path / "controller.json5"))
+    got: list[str] = []
+    lock = threading.Lock()
+
+    def on_query(query: Any) -> None:
+        with lock:
+            got.append(str(query.key_expr))
+        query.reply(query.key_expr, b'{"ok": true}')
+
+    queryables = [listener.declare_queryable(keys.cmd_all(v), on_query) for v in ("qd9", VID)]
+    operator = zenoh.open(load_config(tmp_path / "operator.json5"))
+    try:
+        assert _wait(lambda: bool(list(operator.get(keys.cmd("qd9", "arm"), timeout=0.5))), 10.0)
+        assert not list(operator.get(keys.cmd(VID, "arm"), timeout=1.0))
+        with lock:
+            assert set(got) == {"gcs/qd9/cmd/arm"}
+    finally:
+        operator.close()  # type: ignore[no-untyped-call]
+        for q in queryables:
+            q.undeclare()
+        listener.close()  # type: ignore[no-untyped-call]
