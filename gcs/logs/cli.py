@@ -94,6 +94,21 @@ def logs_main(argv: Sequence[str]) -> int:
     return 0
 
 
+DEFAULT_PORT = 7447
+DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+
+
+def _port_free(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
 def replay_main(argv: Sequence[str]) -> int:
     """Runs ``gcs replay``; returns the exit status."""
     p = Parser(
@@ -111,8 +126,8 @@ def replay_main(argv: Sequence[str]) -> int:
         action="append",
         default=[],
         metavar="ENDPOINT",
-        help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where gcs "
-        "controller and gcs ui listen)",
+        help="Zenoh endpoint to connect to (default: listen on tcp/127.0.0.1:7447, where "
+        "gcs ui connects, or connect there if a controller already listens on it)",
     )
     p.add_argument("--zenoh", metavar="FILE.json5", help="a full Zenoh configuration")
     p.add_argument(
@@ -140,7 +155,14 @@ def replay_main(argv: Sequence[str]) -> int:
         check_endpoint(e, role="connect endpoint")
     if args.zenoh and (args.listen or args.connect):
         raise UsageError("--zenoh takes the whole configuration; drop --listen/--connect")
-    connect = args.connect or ([] if args.listen else ["tcp/127.0.0.1:7447"])
+    listen, connect = list(args.listen), list(args.connect)
+    if not (listen or connect or args.zenoh):
+        # Meet gcs ui with no flags: it connects to 7447. Listen there like a controller,
+        # or, when a controller (or router) already does, join it there.
+        if _port_free(DEFAULT_PORT):
+            listen = [DEFAULT_ENDPOINT]
+        else:
+            connect = [DEFAULT_ENDPOINT]
     try:
         replay = Replay(log, vehicle=vehicle, speed=args.speed, paused=args.paused)
     except ReplayError as exc:
@@ -149,15 +171,17 @@ def replay_main(argv: Sequence[str]) -> int:
         config = (
             load_config(args.zenoh)
             if args.zenoh
-            else default_config(listen=args.listen, connect=connect)
+            else default_config(listen=listen, connect=connect)
         )
         session = open_session(config, insecure=args.insecure)
     except BusError as exc:
         raise UsageError(f"zenoh: cannot open a session ({exc})") from None
     try:
+        where = f"listening on {listen[0]}" if listen else f"connected to {connect[0]}"
         print(
             f"gcs replay: {log.path.name} as vehicle {vehicle}, "
-            f"{replay.t_end - replay.t_start:.1f} s at {args.speed:g}x",
+            f"{replay.t_end - replay.t_start:.1f} s at {args.speed:g}x"
+            + ("" if args.zenoh else f", {where}"),
             file=sys.stderr,
         )
         run_replay(replay, session, once=args.once)

@@ -65,7 +65,7 @@ class StatusPanel:
             "DISARMED": "#666", "ARMED": "#c80", "TAKEOFF": "#08c", "HOVER": "#080",
             "TRACKING": "#060", "LANDING": "#08c", "ESTOP": "#d00",
         }.get(s.flight_state, "#000")  # fmt: skip
-        alive = "LOST" if not feed.alive else "live"
+        alive = "LOST" if not feed.alive else ("replay" if s.plant == "replay" else "live")
         faults = ", ".join(html.escape(f) for f in s.faults) or "none"
         traj = "none"
         if s.trajectory is not None:
@@ -163,6 +163,7 @@ class CommandBar(VehiclePanel):
         self.result = gui.add_markdown("")
         self._state: str | None = "?"
         self._degraded = False
+        self._plant: str | None = None
 
     def _sender(self, name: str) -> Callable[[viser.GuiEvent[viser.GuiButtonHandle]], None]:
         return lambda e: self._send(name, {}, e.client)
@@ -221,9 +222,10 @@ class CommandBar(VehiclePanel):
         alive = live_status(feed)
         state = alive.flight_state if alive is not None else None
         degraded = alive is not None and LOOP_DEGRADED in alive.faults
-        if (state, degraded) == (self._state, self._degraded):
+        plant = alive.plant if alive is not None else None
+        if (state, degraded, plant) == (self._state, self._degraded, self._plant):
             return
-        self._state, self._degraded = state, degraded
+        self._state, self._degraded, self._plant = state, degraded, plant
         who = feed.vehicle if feed is not None else "no vehicle"
         warning = (
             "<div style='color:#d00;font-weight:bold' data-testid='safety-loop-degraded'>"
@@ -235,8 +237,9 @@ class CommandBar(VehiclePanel):
             f"<div style='text-align:center;font-size:0.85em' data-testid='banner'>"
             f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}{warning}</div>"
         )
+        replay = alive is not None and alive.plant == "replay"  # a replay refuses them all
         for name, button in self.buttons.items():
-            button.disabled = not allowed(name, state)
+            button.disabled = replay or not allowed(name, state)
         show_plant = state == "DISARMED"
         self.plant.visible = self.plant_button.visible = show_plant
         if feed is not None and feed.status is not None:
@@ -324,7 +327,10 @@ class ReplayControls(VehiclePanel):
             self.buttons.on_click(
                 lambda e: self._send({"action": e.target.value.lower()}, e.client)
             )
-            self.seek = gui.add_slider("Seek (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0)
+            self.seek = gui.add_slider(
+                "Flight time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0,
+                hint="seconds since the start of the file; drag to seek",
+            )  # fmt: skip
             self.seek.on_update(self._seek)
             self.speed = gui.add_dropdown("Speed", self.SPEEDS, initial_value="1")
             self.speed.on_update(self._speed)
@@ -332,6 +338,7 @@ class ReplayControls(VehiclePanel):
         self._syncing = False
         self._shown_for: str | None = None
         self.last: dict[str, Any] = {}
+        self._t0 = 0.0  # the file's first controller time: the seek slider counts from it
 
     def _send(self, body: dict[str, Any], client: Any) -> None:
         v = self.vehicle()
@@ -345,7 +352,7 @@ class ReplayControls(VehiclePanel):
 
     def _seek(self, event: Any) -> None:
         if event.client is not None and not self._syncing:
-            self._send({"action": "seek", "t": float(self.seek.value)}, event.client)
+            self._send({"action": "seek", "t": self._t0 + float(self.seek.value)}, event.client)
 
     def _speed(self, event: Any) -> None:
         if event.client is not None and not self._syncing:
@@ -354,12 +361,19 @@ class ReplayControls(VehiclePanel):
     def _show(self, state: dict[str, Any]) -> None:
         self.last = state
         lo, hi, t = state.get("t_start"), state.get("t_end"), state.get("t")
+        speed = state.get("speed")
         self._syncing = True
         try:
             if isinstance(lo, int | float) and isinstance(hi, int | float) and hi > lo:
-                self.seek.min, self.seek.max = float(lo), float(hi)
+                self._t0 = float(lo)
+                self.seek.min, self.seek.max = 0.0, float(hi) - float(lo)
                 if isinstance(t, int | float):
-                    self.seek.value = min(max(float(t), float(lo)), float(hi))
+                    self.seek.value = min(max(float(t) - self._t0, 0.0), self.seek.max)
+            if isinstance(speed, int | float):
+                shown = f"{float(speed):g}"
+                if shown not in self.speed.options:
+                    self.speed.options = (*self.speed.options, shown)
+                self.speed.value = shown  # the speed it plays at, not the dropdown's default
         finally:
             self._syncing = False
         paused = "paused" if state.get("paused") else "playing"
@@ -381,7 +395,7 @@ class ReplayControls(VehiclePanel):
         elif feed is not None and feed.last_telemetry is not None and not self.last.get("paused"):
             self._syncing = True  # the slider follows the playback
             try:
-                t = feed.last_telemetry.t
+                t = feed.last_telemetry.t - self._t0
                 if self.seek.min <= t <= self.seek.max:
                     self.seek.value = t
             finally:

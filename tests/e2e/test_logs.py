@@ -363,6 +363,15 @@ def test_replay_shows_in_the_ui_with_pause_and_seek(flown: Flown, tmp_path: Path
         wait_until(lambda: station.replay.folder.visible, 5.0, "the replay controls")
         wait_until(lambda: station.replay.last.get("paused"), 5.0, "the playback state")
         t_end = station.replay.last["t_end"]
+        span = t_end - station.replay.last["t_start"]
+        # Flight time, not the controller's clock; no flight command a replay would refuse.
+        assert (station.replay.seek.min, station.replay.seek.max) == (0.0, pytest.approx(span))
+        wait_until(
+            lambda: all(b.disabled for b in station.commands.buttons.values()),
+            5.0,
+            "the command buttons disabled for a replay",
+        )
+        wait_until(lambda: "(replay)" in station.status.text, 5.0, "the vehicle labelled replay")
         station.replay._send({"action": "seek", "t": t_end - 4.0}, None)
         station.replay._send({"action": "resume"}, None)
         wait_until(lambda: len(feed.ring.snapshot()) > 120, 10.0, "replayed telemetry in the UI")
