@@ -9,7 +9,7 @@ from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
 @pytest.mark.slow
 def test_bench_mavlink_one_lap() -> None:
-    f = bench_mavlink(laps=1, mocap_hold_s=0.25)  # slack for a loaded machine
+    f = bench_mavlink(laps=1, mocap_hold_s=0.25, flood_s=4.0)  # slack for a loaded machine
     assert f["ticks_matched"] > 1000
     lat = f["latency_ms"]
     assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"]
@@ -18,5 +18,14 @@ def test_bench_mavlink_one_lap() -> None:
     assert lat["p50"] < 5.0 and lat["p99"] < 50.0
     assert f["mavlink"]["samples"] > 500 and f["sim"]["samples"] > 500
     assert 0.7 < f["rmse_ratio"] < 1.5
+    flood, base = f["flood"]["flood"], f["flood"]["baseline"]
+    assert flood["pps_sent"] > 5000 and base["pps_sent"] == 0
+    # The pin drops the garbage unread (the flooder sends from its own port); every
+    # datagram that reached the socket is counted, and the vehicle still hovers.
+    assert flood["dropped_foreign_address"] > 0.8 * flood["pps_sent"] * 4.0
+    if flood["state_before"] == "HOVER" and not base["faults"]:  # a quiet enough machine
+        assert flood["state_after"] == "HOVER", flood
+    assert flood["setpoints_per_s"]["median"] > 60  # 120 on a quiet machine; here, alive
     text = format_mavlink(f)
     assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
+    assert "garbage datagrams/s" in text and "load" in text
