@@ -43,6 +43,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, IndexType, Writer
 
 from gcs.bus.messages import Event, Status, encode, encode_telemetry
+from gcs.core import layout
+from gcs.logs import _foxglove
 from gcs.logs._schemas import (
     CHANNELS,
     COMMANDS,
@@ -123,6 +125,16 @@ class _LogFile:
         self.channels: dict[str, int] = {}
         for topic, cls in CHANNELS.items():
             self.channels[topic] = self._channel(topic, cls)
+        foxglove = {
+            name: self.writer.register_schema(
+                name=name, encoding=SchemaEncoding.JSONSchema, data=_json(body)
+            )
+            for name, body in _foxglove.SCHEMAS.items()
+        }
+        for topic, name in _foxglove.CHANNEL_SCHEMAS.items():
+            self.channels[topic] = self.writer.register_channel(
+                topic=topic, message_encoding=MessageEncoding.JSON, schema_id=foxglove[name]
+            )
         self.writer.add_metadata("gcs", meta)
         self.messages = 0
         self.first_ns: int | None = None
@@ -455,6 +467,8 @@ class FlightRecorder:
             )
             f.write(MOCAP, stamp, _json(mocap), k)
             self.written += 2
+            if k % _foxglove.EVERY == 0:
+                self._write_foxglove(f, k, stamp, est, ref)
         elif kind == "status":
             status: Status = item[1]
             f.write(STATUS, status.stamp_ns, encode(status))
@@ -471,6 +485,27 @@ class FlightRecorder:
             record = VehicleRecord(name=name, stamp_ns=stamp, fields=fields)
             f.write(VEHICLE_PREFIX + name, stamp, _json(record))
             self.written += 1
+
+    def _write_foxglove(self, f: _LogFile, k: int, stamp: int, est: Any, ref: Any) -> None:
+        """The pose, reference and transform for Foxglove's 3D panel (see _foxglove)."""
+        e, r = est.tolist(), ref.tolist()
+        position = (e[layout.X], e[layout.Y], e[layout.Z])
+        euler = (e[layout.PHI], e[layout.THETA], e[layout.PSI])
+        f.write(_foxglove.VEHICLE, stamp, _foxglove.pose_in_frame(stamp, position, euler), k)
+        target = (r[0], r[1], r[2])
+        f.write(
+            _foxglove.REFERENCE,
+            stamp,
+            _foxglove.pose_in_frame(stamp, target, (0.0, 0.0, r[layout.REF_PSI])),
+            k,
+        )
+        f.write(
+            _foxglove.TF,
+            stamp,
+            _foxglove.frame_transform(stamp, self._vehicle, position, euler),
+            k,
+        )
+        self.written += 3
 
     def _open(self, kind: str, config: str) -> None:
         if kind == "flight":

@@ -221,3 +221,38 @@ def test_vehicle_messages_get_a_channel_each(tmp_path: Path) -> None:
     att = [m for m in log.messages if m.topic == "/vehicle/ATTITUDE"]
     assert json.loads(att[0].data)["fields"] == {"roll": 0.1, "time_boot_ms": 5}
     assert log.schemas["/vehicle/ATTITUDE"]["title"] == "VehicleRecord"
+
+
+def test_foxglove_pose_and_transform_channels_use_its_well_known_schemas(
+    recorded: tuple[Running, list[Path]],
+) -> None:
+    from gcs.logs import _foxglove
+
+    flight = next(f for f in recorded[1] if f.name.endswith("-flight.mcap"))
+    seen: dict[str, list[dict[str, Any]]] = {}
+    telemetry = 0
+    with flight.open("rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+            if channel.topic == "/telemetry":
+                telemetry += 1
+            if channel.topic.startswith("/foxglove/"):
+                assert schema is not None
+                seen.setdefault(f"{channel.topic} {schema.name}", []).append(
+                    json.loads(message.data)
+                )
+    assert set(seen) == {
+        "/foxglove/vehicle foxglove.PoseInFrame",
+        "/foxglove/reference foxglove.PoseInFrame",
+        "/foxglove/tf foxglove.FrameTransform",
+    }
+    poses = seen["/foxglove/vehicle foxglove.PoseInFrame"]
+    # One in four ticks (30 Hz of 120 Hz), all in the world frame with unit quaternions.
+    assert abs(len(poses) - telemetry / _foxglove.EVERY) <= 1
+    for p in poses:
+        q = p["pose"]["orientation"]
+        assert p["frame_id"] == "world"
+        assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1.0) < 1e-9
+    tf = seen["/foxglove/tf foxglove.FrameTransform"][-1]
+    assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("world", recorded[0].node.vehicle)
+    # The flight went up: the last pose's height is the transform's.
+    assert tf["translation"]["z"] == poses[-1]["pose"]["position"]["z"]
