@@ -165,6 +165,8 @@ def _cmd_sim(argv: Sequence[str]) -> int:
             write_plot(result, Path(args.plot))
         except OSError as exc:
             raise UsageError(f"--plot {args.plot!r}: cannot write ({exc.strerror})") from None
+        # stderr: stdout may be --json's one document.
+        print(f"plot written to {Path(args.plot).resolve()}", file=sys.stderr)
     if args.json:
         print(json.dumps(summary, allow_nan=False))
     else:

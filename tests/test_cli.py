@@ -424,6 +424,7 @@ def test_plot_writes_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     status, _, err = run_main(["sim", "hover", "--duration", "1", "--plot", str(path)], capsys)
     assert status == 0, err
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"plot written to {path.resolve()}" in err
 
 
 @pytest.mark.skipif(HAS_MATPLOTLIB, reason="matplotlib is installed")

@@ -8,6 +8,8 @@ workers run the browser callbacks, which send commands and wait for their acks.
 from __future__ import annotations
 
 import dataclasses
+import datetime
+import html
 import logging
 import os
 import socket
@@ -18,6 +20,7 @@ from typing import Any
 
 import viser
 
+from gcs.bus.messages import Event
 from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
@@ -158,7 +161,7 @@ class GroundStation:
             self._lessons_tab(gui, tabs)  # gcs lesson NAME: the lesson is the first tab
         with tabs.add_tab("RMSE"):
             self.rmse = RmsePanel(gui)
-            self.events = gui.add_markdown("")
+            self.events = gui.add_html("")
         with tabs.add_tab("Gains"):
             self.gains = GainPanel(
                 gui, self.bus, vehicle=self.selected, notify=self.notify,
@@ -454,14 +457,39 @@ class GroundStation:
             self.rmse.add(float(r[COL["t"]]), _row_error(r), lap)
 
     def _show_events(self, feed: VehicleFeed) -> None:
-        lines = []
-        for ev in list(feed.events)[-8:][::-1]:
-            mark = "✔" if ev.ok else "✖"
-            detail = f": {ev.detail}" if ev.detail and ev.detail != "accepted" else ""
-            lines.append(f"{mark} t={ev.t:.1f} s {ev.kind} **{ev.name}**{detail}")
-        text = "**Events**  \n" + "  \n".join(lines) if lines else ""
+        text = events_html(list(feed.events))
         if self.events.content != text:
             self.events.content = text
+
+
+def events_html(events: list[Event], *, shown: int = 8) -> str:
+    """The last ``shown`` events, newest first, stamped in seconds since the last arming
+    before each (``T+12.3 s``; before any arming, the controller's clock), with the wall
+    clock time in a tooltip."""
+    lines = []
+    armed_at: float | None = None
+    stamped: list[tuple[Event, float | None]] = []
+    for ev in events:  # oldest first: the arming that precedes each event
+        if ev.kind == "state" and ev.name == "ARMED":
+            armed_at = ev.t
+        stamped.append((ev, armed_at))
+    for ev, since in stamped[-shown:][::-1]:
+        mark = "✔" if ev.ok else "✖"
+        detail = f": {html.escape(ev.detail)}" if ev.detail and ev.detail != "accepted" else ""
+        clock = datetime.datetime.fromtimestamp(ev.stamp_ns / 1e9).strftime("%H:%M:%S")
+        when = f"T+{ev.t - since:.1f} s" if since is not None else f"t={ev.t:.1f} s"
+        lines.append(
+            f"<div>{mark} <span title='{clock}' style='color:#555'>{when}</span> "
+            f"{html.escape(ev.kind)} <b>{html.escape(ev.name)}</b>{detail}</div>"
+        )
+    if not lines:
+        return ""
+    return (
+        "<div style='font-size:0.8em;padding:0 0.75em' data-testid='events'>"
+        "<b>Events</b> <span style='color:#666'>(T+: since arming; hover for the clock)</span>"
+        + "".join(lines)
+        + "</div>"
+    )
 
 
 def _row_error(r: Any) -> Any:
