@@ -3,9 +3,10 @@
 A controller (child process, real clock, flight log on) flies the default circle
 (r = 0.5 m, 10 s a lap) on the sim plant; ``gcs ui`` runs as a second child process on the
 same bus. The circle is flown first for a minute untouched: its 10 s RMSE is the *normal*
-one. Then a fuzzer sends one of the nine SMC gains, uniform in its configured range, 20
-times a second for ``minutes``; the flight envelope (:mod:`gcs.core.envelope`) refuses the ones
-that would leave an axis unable to hold the circle. Reported: the window RMSE during the
+one. Then a fuzzer sends one of the nine SMC gains, at an end of its configured range or
+uniform inside it, 20 times a second for ``minutes``; the flight envelope
+(:mod:`gcs.core.envelope`) refuses the ones that would leave an axis unable to hold the
+circle. Reported: the window RMSE during the
 fuzz against normal (target: at most 2x), the commands accepted and refused, the loop's
 overruns and jitter, and the resident memory of the controller and the UI at the start
 and the end of the fuzz (target: at most 10 % growth).
@@ -107,7 +108,8 @@ def _random_gain(rng: random.Random) -> dict[str, float]:
 
     name = rng.choice(GAIN_NAMES)
     lo, hi = GAIN_LIMITS[name]
-    return {name: rng.uniform(lo, hi)}
+    # The ends of the ranges too (sigma = 0, epsilon = 5), as a hostile fuzzer picks them.
+    return {name: rng.choice((lo, lo, hi, rng.uniform(lo, hi), rng.uniform(lo, hi)))}
 
 
 def bench_soak(
