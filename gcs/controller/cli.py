@@ -143,6 +143,13 @@ def _add_mavlink_arguments(p: Parser) -> None:
         help="normalised thrust that holds m*g, (0.05, 0.95)",
     )
     p.add_argument(
+        "--hover-thrust",
+        choices=("learn", "fixed"),
+        default="learn",
+        help="learn: refine --hover-throttle in flight (PX4's hover thrust estimator); "
+        "fixed: keep it (a flight for `gcs logs calibrate`)",
+    )
+    p.add_argument(
         "--thrust-exponent",
         type=finite_float,
         default=1.0,
@@ -318,6 +325,7 @@ def _node_config(args: Any) -> Any:
         failsafe=failsafe,
         envelope=GainEnvelope() if args.gain_envelope == "on" else None,
         allow_no_log=args.allow_no_log or args.no_log,  # --no-log: no log asked for
+        hover_thrust=args.hover_thrust,
     )
 
 

@@ -233,9 +233,19 @@ def _arm(node: ControllerNode, hw: HardwarePlant | None) -> None:
             "arm: the flight log cannot be written (log_failed); fix it and restart, or "
             "start the controller with --allow-no-log"
         )
+    on_ground = None
     if hw is not None:
         node.check_hardware_arm(hw)
-    node.flight.arm(node.t, node.estimate)
+        follower = node.follower
+        if follower is not None:
+            if not follower.takeover.done:
+                raise Refused(
+                    "arm: the vehicle is armed and not ours to arm (another mode flies it, or "
+                    "there is no fresh pose to take it over with)"
+                )
+            report = follower.report()
+            on_ground = None if report is None else report.landed
+    node.flight.arm(node.t, node.estimate, on_ground=on_ground)
     node.law.reset()  # no integrator carries over from the last flight
     if hw is not None:
         hw.link.request_arm()
@@ -274,7 +284,9 @@ def _apply_takeoff(node: ControllerNode, request: TakeoffRequest, prepared: None
             f"yet (arming: {hw.link.phase})"
         )
     before = node.flight.state
-    node.flight.takeoff(node.t, node.estimate, height=request.height)
+    node.flight.takeoff(
+        node.t, node.estimate, height=request.height, wait_for_liftoff=hw is not None
+    )
     if node.flight.state != before:
         node.state_event(before)
     return {"flight_state": node.flight.state.value}

@@ -13,9 +13,9 @@ A real vehicle is not the sim plant, and three rules make the machine follow it
   (ArduPilot: its 2 s arming delay, then ``MOT_SPOOL_TIME``), so a climb reference that
   started at the command would run away from a vehicle still on the ground. With
   ``wait_for_liftoff`` the reference first asks for ``LIFTOFF_PULL_M`` above the ground,
-  and the climb leg starts, from the vehicle's own height and climb rate, once the vehicle
-  says it is in the air (its landed state), or has risen ``LIFTOFF_RISE_M``, or after
-  ``LIFTOFF_TIMEOUT_S``.
+  rising slowly from there, and the climb leg starts, from the vehicle's own height and
+  climb rate, once the vehicle says it is in the air (its landed state), or has risen
+  ``LIFTOFF_RISE_M``, or after ``LIFTOFF_TIMEOUT_S``.
 * **Armed means the vehicle is armed.** After touchdown the motors go to zero thrust (which
   ArduPilot's landing detector and PX4's auto-disarm both need), and LANDING ends in
   DISARMED only when the vehicle's heartbeat says disarmed.
@@ -40,6 +40,7 @@ __all__ = ["Flight", "FlightLimits", "FlightState", "Refused", "VehicleReport"]
 
 FloatArray = npt.NDArray[np.float64]
 LIFTOFF_PULL_M = 0.05  # what the reference asks above the ground while the vehicle spools
+LIFTOFF_PULL_SPEED = 0.1  # and how fast that rises (mean, m/s) until it has left the ground
 LIFTOFF_RISE_M = 0.02  # a rise that counts as having left the ground, m
 LIFTOFF_CLIMB_MS = 0.1  # or a climb rate, m/s
 LIFTOFF_TIMEOUT_S = 4.0  # the climb starts anyway (ArduPilot spools in ~2.5 s from arming)
@@ -292,7 +293,12 @@ class Flight:
             return
         pull = _rest(estimate[0:3], estimate[layout.PSI])
         pull[2] = max(estimate[layout.Z], self.ground_z) + LIFTOFF_PULL_M
-        self._set_legs(_Leg(t, Transition(pull, pull, self.limits.min_leg_s), "leg"))
+        # A slow rise, not a fixed target: its speed asks for λz·v of extra thrust, which
+        # lifts a vehicle whose given hover throttle is low (σz alone cannot: 10 % is
+        # about 1 m/s^2). The climb leg restarts from the vehicle once it is up.
+        top = pull.copy()
+        top[2] = min(pull[2] + LIFTOFF_PULL_SPEED * LIFTOFF_TIMEOUT_S, height)
+        self._set_legs(_Leg(t, Transition(pull, top, LIFTOFF_TIMEOUT_S), "leg"))
         self._liftoff = (height, t)
         self.state = FlightState.TAKEOFF
 

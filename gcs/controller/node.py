@@ -39,6 +39,7 @@ from gcs.controller import views
 from gcs.controller._memory import release_compiler_pages
 from gcs.controller.commands import CommandQueue
 from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused
+from gcs.controller.follower import VehicleFollower
 from gcs.controller.gains import GainRamp
 from gcs.controller.loop import FixedRateLoop
 from gcs.controller.port import BusPort, StatusThrottle
@@ -108,6 +109,9 @@ class NodeConfig:
             None lifts it for the sim plant (lessons show what bad gains do). A MAVLink
             vehicle always keeps the default one.
         allow_no_log: Arm even while the flight log cannot be written (``log_failed``).
+        hover_thrust: The MAVLink vehicle's hover throttle: ``learn`` (online, from the
+            given one; :mod:`gcs.core.hover_thrust`) or ``fixed`` (as given, for a flight
+            that ``gcs logs calibrate`` will read).
     """
 
     vehicle_id: str = "v1"
@@ -133,6 +137,7 @@ class NodeConfig:
     failsafe: FailsafeConfig = dataclasses.field(default_factory=FailsafeConfig)
     envelope: GainEnvelope | None = dataclasses.field(default_factory=GainEnvelope)
     allow_no_log: bool = False
+    hover_thrust: Literal["learn", "fixed"] = "learn"
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)
@@ -148,6 +153,8 @@ class NodeConfig:
             raise ValueError(
                 f"operator timeout must be in [0, 3600] s, got {self.operator_timeout_s:g}"
             )
+        if self.hover_thrust not in ("learn", "fixed"):
+            raise ValueError(f"hover thrust must be learn or fixed, got {self.hover_thrust!r}")
         if self.operator_action not in ("hold", "land", "none"):
             raise ValueError(
                 f"operator action must be hold, land or none, got {self.operator_action!r}"
@@ -267,6 +274,7 @@ class ControllerNode:
         self.last_pose_valid = False
         self.failsafes = Failsafes(config.failsafe, weight=self.controller.vehicle.hover_thrust)
         self.hardware: HardwarePlant | None = None  # the live MAVLink plant, or None: sim
+        self.follower: VehicleFollower | None = None  # keeps the flight in step with it
         self._hw_init = True  # restart the estimator at the next pose (a fresh fix)
         self._warm_up()
         self.port = None if session is None else BusPort(self, session, self.outbox)
@@ -408,6 +416,7 @@ class ControllerNode:
             assert self.hardware is not None
             self.hardware.close()
             self.hardware = None
+            self.follower = None
             self.failsafes = Failsafes(self.config.failsafe, weight=self.failsafes.weight)
             self._new_mocap(self.plant.state.copy())
         else:
@@ -433,6 +442,7 @@ class ControllerNode:
         )
         # The same list object: a recorder attached later is seen by the receiver too.
         self.hardware.link.message_observers = self.on_vehicle_message
+        self.follower = VehicleFollower(self, self.hardware)
         self._hw_init = True
         self._mocap_tick = None
 
@@ -471,10 +481,13 @@ class ControllerNode:
         self.safety.tick_started(k, time.monotonic_ns())
         self.commands.apply_pending()
         hw = self.hardware
+        follower = self.follower
         if hw is None:
             pose, valid = self._mocap.sample(self.plant.state)
         else:
             pose, valid = hw.sample()
+            if follower is not None:
+                follower.pose(valid)
             if valid and self._hw_init:  # a fresh fix: start the estimator there
                 state = np.zeros(STATE_SIZE)
                 state[list(POSE_COLUMNS)] = pose
@@ -485,11 +498,12 @@ class ControllerNode:
         if valid:
             self._mocap_tick = k
         before = self.flight.state
-        changed = self.flight.update(t, self.estimate)
+        report = None if follower is None else follower.report()
+        changed = self.flight.update(t, self.estimate, vehicle=report)
         if changed is not None:
             self._state_event_to(changed, before)
-            if changed == FlightState.DISARMED and hw is not None:
-                hw.link.request_disarm()  # landed
+        if follower is not None:
+            follower.tick(t, report)
         self.safety.check(t)
         self.reference = self.flight.reference(t)
         self.ramps[0].at(t)
@@ -510,13 +524,21 @@ class ControllerNode:
             hw.send(
                 self.command, motors_on=self.flight.motors_on, psi=self.estimate[PSI], dt=self.dt
             )
+            if follower is not None:
+                follower.sent(self.flight.motors_on)
         for observer in self.on_tick:
             observer(self)
         if hw is None:
             self.plant.step(self.command, self.dt)
         else:
             for ev in hw.events():
-                if ev.kind == "fault":
+                if (
+                    ev.kind == "fault"
+                    and follower is not None
+                    and (follower.link_event_is_expected(ev.name))
+                ):
+                    self.event("info", ev.name, detail=ev.detail, data=ev.data)
+                elif ev.kind == "fault":
                     self.safety.link_fault(ev.name, ev.detail, ev.data)
                 elif ev.kind == "clear":  # the link says the cause is gone
                     self.faults.clear(ev.name, event=f"{ev.name}_cleared", detail=ev.detail)

@@ -272,6 +272,9 @@ class SafetyMonitor:
         before = state = node.flight.state
         if name in ("arm_failed", "mode_failed") and state == FlightState.ARMED:
             node.flight.disarm(node.t)
+        elif name == "vehicle_disarmed" and state == FlightState.LANDING:
+            node.flight.touched_down = True  # it landed and disarmed itself (PX4)
+            node.flight.disarm(node.t)
         elif name == "vehicle_disarmed" and state != FlightState.DISARMED:
             node.flight.estop(node.t)  # the motors are off whatever we ask: say so
         elif name == "vehicle_mode" and state in (FlightState.HOVER, FlightState.TRACKING):

@@ -38,7 +38,7 @@ def status(node: ControllerNode) -> Status:
         vehicle=node.vehicle,
         stamp_ns=time.time_ns(),
         t=node.t,
-        armed=node.flight.state not in (FlightState.DISARMED, FlightState.ESTOP),
+        armed=_armed(node),
         flight_state=node.flight.state.value,
         plant=node.plant_kind,
         controller=node.law.name,
@@ -57,6 +57,15 @@ def status(node: ControllerNode) -> Status:
         rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
         plant_options=[o.plugin for _, o in node.plant_options if not o.fault],
     )
+
+
+def _armed(node: ControllerNode) -> bool:
+    """A MAVLink vehicle is armed when its heartbeat says so; the sim when we fly it."""
+    if node.follower is not None:
+        vehicle = node.follower.vehicle_armed()
+        if vehicle is not None:
+            return vehicle
+    return node.flight.state not in (FlightState.DISARMED, FlightState.ESTOP)
 
 
 def config_snapshot(node: ControllerNode) -> dict[str, Any]:
@@ -97,5 +106,6 @@ def _plant_snapshot(node: ControllerNode) -> dict[str, Any]:
         out["weight_n"] = node.controller.vehicle.hover_thrust
         out["gravity"] = node.controller.vehicle.gravity
         out["mocap_source"] = c.mocap_source
+        out["hover_thrust"] = c.hover_thrust
     out["failsafe"] = dataclasses.asdict(c.failsafe)
     return out

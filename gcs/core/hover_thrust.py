@@ -208,7 +208,7 @@ class HoverThrustEstimator:
             self.rejected += 1
             if abs(self._ratio_lpf) > 0.2:
                 # One-sided for a second: the truth moved, so trust the data again.
-                self.variance = min(self.variance + 1000.0 * c.process_std**2 * dt, 1.0)
+                self.variance = min(self.variance + 100.0 * c.process_std**2 * dt, 1.0)
             self._learn_noise(innov, h, dt)
             return False
         k = self.variance * h / s

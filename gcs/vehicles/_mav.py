@@ -185,6 +185,15 @@ ARDUPILOT = AutopilotProfile(
             bits=8,
             why="bit 3: the thrust field is thrust, not a climb-rate demand",
         ),
+        ParamRequirement(
+            "GUID_TIMEOUT",
+            "float",
+            value=0.5,
+            lo=0.1,
+            hi=1.0,
+            why="setpoint-loss timeout, s: a silent controller (a restart) hands over to "
+            "ArduPilot's own altitude hold in 0.5 s, not 3 s of the last thrust",
+        ),
     ),
     stream_before_mode_s=0.0,
     bytewise_params=False,

@@ -216,7 +216,7 @@ def test_a_takeoff_waits_for_a_vehicle_that_spools_up() -> None:
     assert knows.flight.waiting_for_liftoff
     knows.run(1.0)
     assert knows.flight.waiting_for_liftoff  # still spooling: the climb has not started
-    assert knows.flight.reference(knows.t)[2] == pytest.approx(0.05)
+    assert 0.05 < knows.flight.reference(knows.t)[2] < 0.15  # a slow pull, not the climb
     on_time = knows.time_to(0.95, 1.0)
     assert on_time <= 5.0
     assert late > on_time + 1.0  # the climb ran away from it, then crept after it

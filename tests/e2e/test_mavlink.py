@@ -278,7 +278,14 @@ def test_hover_throttle_calibrated_from_a_logged_hover(log_dir: Path, tmp_path: 
         log_dir,
         "px4",
         emulator=("--hover-throttle", "0.45"),
-        controller=("--controller", "smc-pid", "--log-dir", str(flight_logs)),
+        controller=(
+            "--controller",
+            "smc-pid",
+            "--hover-thrust",
+            "fixed",
+            "--log-dir",
+            str(flight_logs),
+        ),
     ) as (v, _):
         _hover(v.bus)
         time.sleep(6.0)
@@ -389,6 +396,8 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
         parser.robust_parsing = True
         me = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
 
+        beat = [0.0]
+
         def collect(seconds: float) -> tuple[list[Any], Any]:
             got: list[Any] = []
             addr = None
@@ -401,8 +410,12 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
                 except TimeoutError:
                     continue
                 got += [(time.monotonic(), m) for m in _parse_all(parser, data)]
+                if time.monotonic() >= beat[0]:  # a disarmed vehicle: the controller streams
+                    beat[0] = time.monotonic() + 0.5
+                    vehicle.sendto(me.heartbeat_encode(2, 3, 1, 0, 3).pack(me), addr)
             return got, addr
 
+        collect(2.0)  # the stream starts once it has heard the vehicle (heartbeats below)
         got, controller = collect(2.0)
         targets = [m for _, m in got if m.get_type() == "SET_ATTITUDE_TARGET"]
         # Counted on the controller's own send clock: the socket also holds what queued up
@@ -419,7 +432,7 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
         assert 1 <= len(beats) <= 4 and beats[0].type == mavlink.MAV_TYPE_GCS
         assert beats[0].get_srcSystem() == 255
         reads = {m.param_id for _, m in got if m.get_type() == "PARAM_REQUEST_READ"}
-        assert reads == {"GUID_OPTIONS"}
+        assert reads == {"GUID_OPTIONS", "GUID_TIMEOUT"}
         assert controller is not None
 
         # The vehicle's first heartbeat pins its address; bad bytes within 2 s of it are
