@@ -324,8 +324,13 @@ def bench_mavlink(
         inner = node.loop._tick
 
         def stamped(k: int, t: float) -> None:
-            tick_ns.append(time.time_ns())
+            # Only the ticks that sent a setpoint: none goes out until the vehicle was heard.
+            start = time.time_ns()
+            hw = node.hardware
+            before = -1 if hw is None else hw.link.sent
             inner(k, t)
+            if hw is not None and hw.link.sent != before:
+                tick_ns.append(start)
 
         node.loop._tick = stamped
         try:

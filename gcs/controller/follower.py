@@ -149,7 +149,7 @@ class VehicleFollower:
             node.flight.adopt(t, node.estimate)
             node.law.reset()
             link.yaw_sp = float(node.estimate[PSI])
-            link.phase = "armed"  # it is armed in its attitude mode: watch it as our own
+            link.sequence.phase = "armed"  # armed in its attitude mode: watch it as our own
             link.setpoints_enabled = True
             node.faults.clear("adopt_failed")
             node.event(
