@@ -210,6 +210,11 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
         faults: Active faults, e.g. ``["mocap_timeout"]``.
         rmse_mm: Tracking RMSE per axis, mm.
         plant_options: The plant plugins pushing the sim vehicle, by name.
+        link_counts: The MAVLink link's counters (empty for the sim plant): messages
+            ``received``, ``unread`` and ``unread_TYPE`` (types it does not read),
+            ``foreign_system`` and ``foreign_sysid_N``, ``foreign_address``, ``bad_data``,
+            ``bad_signature``, ``rx_dropped``, ``send_errors``, ``link_errors``,
+            ``sent_attitude_targets``.
     """
 
     schema: int = SCHEMA
@@ -230,6 +235,7 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     faults: list[str] = []
     rmse_mm: RmseMsg
     plant_options: list[str] = []
+    link_counts: dict[str, int] = {}
 
 
 class Event(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):

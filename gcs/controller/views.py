@@ -56,6 +56,7 @@ def status(node: ControllerNode) -> Status:
         faults=node.faults.active(),
         rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
         plant_options=[o.plugin for _, o in node.plant_options if not o.fault],
+        link_counts={} if hw is None else hw.link.snapshot_counts(),
     )
 
 
