@@ -250,7 +250,10 @@ class VehicleEmulator:
         if kind == "HEARTBEAT":
             if self.gcs_system is None:
                 self.gcs_system = msg.get_srcSystem()
-            elif msg.get_srcSystem() not in (self.gcs_system, self.config.system_id):
+            elif not self.px4 and msg.get_srcSystem() not in (
+                self.gcs_system,
+                self.config.system_id,
+            ):
                 # ArduPilot routes MAVLink between its links: another ground station's
                 # heartbeat reaches ours.
                 self.conn.write(msg.get_msgbuf())

@@ -213,3 +213,52 @@ def test_targets_for_another_system_and_garbage_are_counted(
     c.pump(0.3)
     assert emu.foreign_rx == 1 and emu.setpoints == 0
     assert emu.bad_rx >= 1
+
+
+def test_spool_up_disarm_rules_and_landing_as_the_firmware(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
+    emu, c = pair
+    if not emu.px4:
+        emu.params["GUID_OPTIONS"] = (8.0, _mav.MAV_PARAM_TYPE_INT32)
+    _arm(emu, c)
+    c.stream(1.0, thrust=0.7)
+    if not emu.px4:  # ArduPilot spools up for 2.5 s after arming: nothing lifts yet
+        assert emu.plant.state[2] < 0.01
+    c.stream(2.5, thrust=0.6)
+    assert emu.plant.state[2] > 0.2 and not emu.land_complete
+    disarm = _mav.MAV_CMD_COMPONENT_ARM_DISARM
+    assert c.command(disarm, 0) == _mav.MAV_RESULT_DENIED  # in the air: refused
+    c.stream(3.0, thrust=0.3)  # down, then low throttle on the ground for a while
+    c.stream(1.5, thrust=0.0)
+    assert emu.land_complete
+    if emu.px4:
+        c.pump(1.0)  # COM_DISARM_LAND: PX4 disarms by itself 2 s after landing
+        assert not emu.armed and "Disarmed by landing" in c.texts()
+    else:
+        assert emu.armed and c.command(disarm, 0) == _mav.MAV_RESULT_ACCEPTED
+
+
+def test_forced_disarm_always_and_a_second_gcs_heartbeat_forwarded(
+    pair: tuple[VehicleEmulator, Client],
+) -> None:
+    emu, c = pair
+    if not emu.px4:
+        emu.params["GUID_OPTIONS"] = (8.0, _mav.MAV_PARAM_TYPE_INT32)
+    _arm(emu, c)
+    c.stream(3.5, thrust=0.6)
+    assert emu.plant.state[2] > 0.1
+    disarm = _mav.MAV_CMD_COMPONENT_ARM_DISARM
+    assert c.command(disarm, 0, _mav.FORCE_DISARM) == _mav.MAV_RESULT_ACCEPTED
+    assert not emu.armed
+    other = _mav.mavutil().mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as second:
+        target = ("127.0.0.1", emu.conn.port.getsockname()[1])
+        second.sendto(other.heartbeat_encode(6, 8, 0, 0, 4).pack(other), target)
+        c.got.clear()
+        c.pump(0.5)
+    forwarded = [m for m in c.got if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 254]
+    if emu.px4:
+        assert emu.forwarded == 0  # PX4 forwards only with MAV_x_FORWARD set
+    else:  # ArduPilot routes MAVLink between its links
+        assert emu.forwarded == 1 and len(forwarded) == 1
