@@ -375,6 +375,12 @@ def _cmd_secure(argv: Sequence[str]) -> int:
     return secure_main(argv)
 
 
+def _cmd_mocap(argv: Sequence[str]) -> int:
+    from gcs.mocap.cli import main as mocap_main
+
+    return mocap_main(argv)
+
+
 def _cmd_replay(argv: Sequence[str]) -> int:
     from gcs.logs.cli import replay_main
 
@@ -393,9 +399,10 @@ COMMANDS = {
     "plugins": _cmd_plugins,
     "lesson": _cmd_lesson,
     "secure": _cmd_secure,
+    "mocap": _cmd_mocap,
 }
 USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,bench,logs,replay,
-           secure} ...
+           secure,mocap} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   lesson NAME              the demo, set up for a lesson (gcs lesson --help lists them)
@@ -412,6 +419,9 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
   plugins [--plugins DIR]  the trajectory, controller and plant plugins found
   secure init DIR          roles on the bus: certificates, passwords, one --zenoh file
                            per role (docs/security.md)
+  mocap --system S --body NAME=ID
+                           motion-capture bridge: Vicon, OptiTrack, Qualisys, VRPN,
+                           mock, sim-mock to gcs/ID/mocap (docs/hardware.md)
   bench core|loop|bus|fuzz|logs|mavlink|ui|soak
                            speed: kernels, the 120 Hz loop, the bus, hostile payloads,
                            recording, the MAVLink setpoint on the wire, the UI, a

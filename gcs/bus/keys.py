@@ -12,6 +12,7 @@ layout lives in one place (``docs/protocol.md`` describes it for users)::
     gcs/ID/operator/heartbeat  operators put a heartbeat here
     gcs/ID/mocap               external motion-capture pose of the vehicle
     gcs/ID/replay              queryable of ``gcs replay``: pause, resume, seek, speed
+    gcs/mocap/BRIDGE/status    health of the mocap bridge BRIDGE (``gcs mocap``)
 
 A vehicle id is 1 to 32 characters from ``A-Z a-z 0-9 _ -``: no ``/`` and none of
 Zenoh's wildcard characters, so an id is always exactly one chunk of a key.
@@ -39,6 +40,7 @@ __all__ = [
     "events",
     "heartbeat",
     "mocap",
+    "mocap_status",
     "replay",
     "status",
     "telemetry",
@@ -152,6 +154,12 @@ def heartbeat(vehicle: str) -> str:
 def mocap(vehicle: str) -> str:
     """``gcs/ID/mocap``: external motion-capture pose (:class:`~gcs.bus.messages.Pose`)."""
     return _key(vehicle, "mocap")
+
+
+def mocap_status(bridge: str) -> str:
+    """``gcs/mocap/BRIDGE/status``: the health of mocap bridge ``bridge`` (an id like a
+    vehicle's; four chunks, so ``gcs/*/status`` never matches it)."""
+    return "/".join((PREFIX, "mocap", check_vehicle_id(bridge), "status"))
 
 
 def replay(vehicle: str) -> str:
