@@ -145,9 +145,9 @@ def _add_mavlink_arguments(p: Parser) -> None:
     p.add_argument(
         "--hover-thrust",
         choices=("learn", "fixed"),
-        default="learn",
-        help="learn: refine --hover-throttle in flight (PX4's hover thrust estimator); "
-        "fixed: keep it (a flight for `gcs logs calibrate`)",
+        default="fixed",
+        help="fixed: keep --hover-throttle (a flight for `gcs logs calibrate`); learn: refine "
+        "it in flight (PX4's hover thrust estimator; experimental, docs/hardware.md)",
     )
     p.add_argument(
         "--thrust-exponent",

@@ -109,9 +109,9 @@ class NodeConfig:
             None lifts it for the sim plant (lessons show what bad gains do). A MAVLink
             vehicle always keeps the default one.
         allow_no_log: Arm even while the flight log cannot be written (``log_failed``).
-        hover_thrust: The MAVLink vehicle's hover throttle: ``learn`` (online, from the
-            given one; :mod:`gcs.core.hover_thrust`) or ``fixed`` (as given, for a flight
-            that ``gcs logs calibrate`` will read).
+        hover_thrust: The MAVLink vehicle's hover throttle: ``fixed`` (as given; a flight
+            that ``gcs logs calibrate`` can read) or ``learn`` (online, from the given one;
+            :mod:`gcs.core.hover_thrust`; opt-in while it overshoots on a spooling vehicle).
     """
 
     vehicle_id: str = "v1"
@@ -137,7 +137,7 @@ class NodeConfig:
     failsafe: FailsafeConfig = dataclasses.field(default_factory=FailsafeConfig)
     envelope: GainEnvelope | None = dataclasses.field(default_factory=GainEnvelope)
     allow_no_log: bool = False
-    hover_thrust: Literal["learn", "fixed"] = "learn"
+    hover_thrust: Literal["learn", "fixed"] = "fixed"
 
     def __post_init__(self) -> None:
         keys.check_vehicle_id(self.vehicle_id)

@@ -236,7 +236,8 @@ class HoverThrustLearner:
             throttle: Normalised throttle sent, 0…1.
             flying: Whether the motors are ours and the vehicle should be flying.
             height_m: Height above the ground, m.
-            vehicle_in_air: The vehicle's own landed state, inverted (None: unknown).
+            vehicle_in_air: The vehicle's own landed state, inverted (None: unknown); kept
+                for the log, not fused: on the ground it cannot be trusted (see below).
 
         Returns:
             A one-line note worth logging (converged, or moved by ``LOG_STEP``), or None.
@@ -248,10 +249,10 @@ class HoverThrustLearner:
         pair = self.accel.update(float(estimate[layout.VZ]), throttle)
         self.filter.predict(self.dt)
         if height_m < 0.02:
-            # Touching the ground: only a vehicle that says it flies tells us anything (the
-            # throttle it gets does not lift it); one still spooling passes no thrust on.
-            if vehicle_in_air:
-                self.filter.fuse_on_ground(throttle, tilt)
+            # Touching the ground says nothing we can trust: a vehicle still spooling up
+            # passes no thrust on, whatever its landed state says, and fusing the bound
+            # there ran the estimate up to its limit on the emulator (the throttle sent
+            # grows while the vehicle waits, and the estimate chased it).
             self.accel.reset()
         elif pair is not None and height_m > 0.05 and abs(estimate[layout.VZ]) < STILL_VZ:
             # Near still only: in a climb the thrust-to-acceleration lag and the rotors'

@@ -39,7 +39,7 @@ pytestmark = [
         "'ArduPilot SITL'); this test flies a real ArduPilot and skips without it",
     ),
 ]
-HOVER_THROTTLE = "0.36"  # told; the vehicle's is ~0.369 and the controller learns it
+HOVER_THROTTLE = "0.369"  # its default quad, from `gcs logs calibrate` (issue 11)
 
 
 def _defaults() -> str:
