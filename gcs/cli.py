@@ -223,7 +223,10 @@ def _cmd_compare(argv: Sequence[str]) -> int:
 
 def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
-    p.add_argument("what", choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak"))
+    p.add_argument(
+        "what",
+        choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak", "mocap"),
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
     p.add_argument(
@@ -315,6 +318,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
             laps=1 if args.quick else 3, autopilot=args.autopilot, controller=args.controller
         )
         text = format_mavlink(figures)
+    elif args.what == "mocap":
+        from gcs.bench.mocap import bench_mocap, format_mocap
+
+        figures = bench_mocap(seconds=args.seconds or (3.0 if args.quick else 10.0))
+        text = format_mocap(figures)
     elif args.what == "fuzz":
         from gcs.bench.fuzz import bench_fuzz, format_fuzz
 
@@ -422,10 +430,10 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
   mocap --system S --body NAME=ID
                            motion-capture bridge: Vicon, OptiTrack, Qualisys, VRPN,
                            mock, sim-mock to gcs/ID/mocap (docs/hardware.md)
-  bench core|loop|bus|fuzz|logs|mavlink|ui|soak
+  bench core|loop|bus|fuzz|logs|mavlink|ui|soak|mocap
                            speed: kernels, the 120 Hz loop, the bus, hostile payloads,
                            recording, the MAVLink setpoint on the wire, the UI, a
-                           gain-fuzzed circle (soak)"""
+                           gain-fuzzed circle (soak), the mocap bridge"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

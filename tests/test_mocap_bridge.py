@@ -220,3 +220,14 @@ def test_real_bridge_process_over_loopback(system: str) -> None:
         proc.kill()
         proc.wait(5)
         session.close()
+
+
+def test_bench_mocap_quick_measures_both_figures(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    assert gcs_main(["bench", "mocap", "--quick", "--seconds", "1", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    for run in figures["runs"]:
+        assert run["frames"] > 100 and run["delivered"] > 50
+        assert 0 < run["put_p50_ms"] <= run["put_p99_ms"]
+        assert run["put_p50_ms"] <= run["delivered_p50_ms"]
