@@ -231,3 +231,26 @@ def test_bench_mocap_quick_measures_both_figures(capsys: pytest.CaptureFixture[s
         assert run["frames"] > 100 and run["delivered"] > 50
         assert 0 < run["put_p50_ms"] <= run["put_p99_ms"]
         assert run["put_p50_ms"] <= run["delivered_p50_ms"]
+
+
+@pytest.mark.parametrize("rate", [100.0, 120.0, 240.0])
+def test_sim_mock_keeps_its_frame_rate(rate: float) -> None:
+    """Absolute deadlines: N frames take N / rate s (a late frame is caught up, not lost)."""
+    import itertools
+
+    from gcs.mocap.bridge import sim_frames
+
+    config = _config(
+        system="sim-mock", bodies={"cf": "qd1"}, convention=ZUP_M, rate_hz=rate, radius=0.5
+    )
+    out: list[tuple[str, bytes]] = []
+    bridge = Bridge(config, lambda k, v: out.append((k, v)))
+    n = int(rate // 2)
+    t0 = time.monotonic()
+    for frame in itertools.islice(sim_frames(config), n):
+        bridge.handle(frame)
+    elapsed = time.monotonic() - t0
+    assert len(out) == n
+    assert n / rate <= elapsed + 1e-3 and elapsed < n / rate + 0.25
+    stamps = [decode_pose(p).stamp_ns for _, p in out]
+    assert stamps == sorted(stamps) and len(set(stamps)) == n
