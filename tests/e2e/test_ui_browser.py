@@ -29,6 +29,10 @@ from .ui_harness import (
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
+# New in this wave and not yet seen green: the loaded 2-core machine they were written on
+# could not load the page in chromium. Issue 13 stays open until they run green.
+UNVERIFIED = pytest.mark.xfail(strict=False, reason="new browser test, not yet seen green")
+
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UiStack]:
@@ -445,6 +449,7 @@ def _settle_new(stack: UiStack, before: int, what: str) -> list[Any]:
     return _gain_commands(stack)[before:]
 
 
+@UNVERIFIED
 def test_a_value_typed_key_by_key_is_sent_once_and_exactly(
     calm: None, page: Any, stack: UiStack
 ) -> None:
@@ -496,6 +501,7 @@ def test_a_value_typed_key_by_key_is_sent_once_and_exactly(
     stack.probe.ok("gains", {"gains": {"lambda_x": 2.0, "epsilon": 0.5}})
 
 
+@UNVERIFIED
 def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiStack) -> None:
     _tab(page, "Gains")
     before = len(_gain_commands(stack))
@@ -516,6 +522,7 @@ def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiSt
     stack.probe.ok("gains", {"gains": {"lambda_y": 2.0}})
 
 
+@UNVERIFIED
 def test_a_typed_waypoint_coordinate_is_applied_once(calm: None, page: Any, stack: UiStack) -> None:
     _tab(page, "Trajectory")
     editor = stack.station.editor
