@@ -147,6 +147,7 @@ def _flood_phase(node: Any, pps: int, seconds: float) -> dict[str, Any]:
             faults.append(event.name)
 
     node.on_event.append(watch)
+    state_before = node.flight.state.value
     port = node.hardware.link.conn.port.getsockname()[1]
     before = node.hardware.link.snapshot_counts()
     load_before = os.getloadavg()
@@ -168,6 +169,7 @@ def _flood_phase(node: Any, pps: int, seconds: float) -> dict[str, Any]:
         "pps_sent": report["sent"] / report["seconds"],
         "window_ns": (t0, t1),
         "faults": faults,
+        "state_before": state_before,
         "state_after": node.flight.state.value,
         "dropped_foreign_address": after.get("foreign_address", 0)
         - before.get("foreign_address", 0),

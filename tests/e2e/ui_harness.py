@@ -128,14 +128,42 @@ def open_page(
     """Opens the UI and waits until it is connected and drawn (and, with ``uncovered``,
     until nothing covers E-STOP)."""
     page = b.new_page(viewport={"width": width, "height": height})
-    page.set_default_timeout(15_000)
+    # 30 s a step: with software WebGL a frame of this page takes 0.1-0.4 s on an idle
+    # 2-core machine (measured: 3-8 frames/s), and a click waits for two stable frames.
+    page.set_default_timeout(30_000)
     page.goto(url)
-    # 60 s: chromium's first paint on this shared 2-core machine took over 20 s under load.
-    page.get_by_text("Connected").first.wait_for(timeout=60_000)
-    page.get_by_role("button", name="E-STOP").wait_for(timeout=60_000)
+    # 90 s: chromium's first paint on this shared 2-core machine took over 20 s under load.
+    page.get_by_text("Connected").first.wait_for(timeout=90_000)
+    page.get_by_role("button", name="E-STOP").wait_for(timeout=90_000)
     if uncovered:
         dismiss_webgl_alert(page)
+    wait_settled(page)
     return page
+
+
+# Resolves once `calm` frames in a row each came within `frameMs` of the one before, or
+# after `limitMs` (returns false then): the first frames compile every shader in software.
+_SETTLED_JS = """([calm, frameMs, limitMs]) => new Promise(resolve => {
+  const t0 = performance.now(); let last = t0, run = 0;
+  function frame(t) {
+    run = (t - last) < frameMs ? run + 1 : 0; last = t;
+    if (run >= calm) resolve(true);
+    else if (t - t0 > limitMs) resolve(false);
+    else requestAnimationFrame(frame);
+  }
+  requestAnimationFrame(frame);
+  setTimeout(() => resolve(false), limitMs + 1000);  // a page behind another draws nothing
+})"""
+
+
+def wait_settled(
+    page: Any, *, calm: int = 3, frame_ms: float = 600.0, limit_s: float = 60.0
+) -> bool:
+    """Waits (bounded) until the page draws steadily again, so that the next click is not
+    queued behind seconds of shader compiling; True when it did settle."""
+    with contextlib.suppress(Exception):
+        return bool(page.evaluate(_SETTLED_JS, [calm, frame_ms, limit_s * 1000.0]))
+    return False
 
 
 def dismiss_webgl_alert(page: Any) -> None:
