@@ -24,6 +24,7 @@ __all__ = [
     "add_trajectory_arguments",
     "check_feasible",
     "mocap_from_args",
+    "plant_from_args",
     "settings_from_args",
     "trajectory_args",
 ]
@@ -115,6 +116,23 @@ def mocap_from_args(args: Any) -> MocapNoise:
         latency_ticks=args.latency_ticks,
         dropout=args.dropout,
     )
+
+
+def plant_from_args(args: Any) -> tuple[Any, Any]:
+    """(plant model name, vehicle model or None) from ``--plant`` and ``--model FILE``:
+    a model file flies the identified plant, so it goes with no other ``--plant``."""
+    plant = args.plant
+    if not getattr(args, "model", None):
+        return plant or "autopilot", None
+    from gcs.core.vehicle_model import VehicleModel
+
+    if plant not in (None, "identified"):
+        raise UsageError(f"--model flies the identified plant; drop --plant {plant}")
+    try:
+        model = VehicleModel.from_toml(read_text(args.model, "--model"))
+    except ValueError as exc:
+        raise UsageError(f"--model {args.model!r}: {exc}") from None
+    return "identified", model
 
 
 def trajectory_args(args: Any) -> TrajectoryArgs:

@@ -23,6 +23,7 @@ from gcs._simargs import (
     add_trajectory_arguments,
     check_feasible,
     mocap_from_args,
+    plant_from_args,
     settings_from_args,
     trajectory_args,
 )
@@ -39,7 +40,12 @@ def _sim_parser() -> Parser:
     add_trajectory_arguments(p)
     add_plugin_arguments(p)
     p.add_argument("--waypoints", help="waypoint file (.toml, .json or .csv)")
-    p.add_argument("--plant", choices=("autopilot", "identified", "full"), default="autopilot")
+    p.add_argument("--plant", choices=("autopilot", "identified", "full"), default=None)
+    p.add_argument(
+        "--model",
+        metavar="FILE.toml",
+        help="vehicle model from `gcs identify` (flies the identified plant with it)",
+    )
     add_controller_arguments(p)
     add_sim_arguments(p)
     p.add_argument(
@@ -106,6 +112,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
             raise UsageError("--waypoints only goes with the waypoints scenario")
         trajectory = build_trajectory(args.scenario, knobs)
     mocap = mocap_from_args(args)
+    plant, model = plant_from_args(args)
     check_feasible(trajectory, settings.options.tilt_max_deg, force=args.force)
     if not 0.0 <= args.eval_from < 1.0:
         raise UsageError(f"--eval-from must be in [0, 1), got {args.eval_from:g}")
@@ -126,7 +133,8 @@ def _cmd_sim(argv: Sequence[str]) -> int:
         gains=settings.gains,
         pid_gains=settings.pid_gains,
         options=settings.options,
-        plant=args.plant,
+        plant=plant,
+        model=model,
         mocap=mocap,
         wind=args.wind,
         seed=args.seed,
@@ -341,6 +349,18 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     return 0
 
 
+def _cmd_identify(argv: Sequence[str]) -> int:
+    from gcs.tune.cli import identify_main
+
+    return identify_main(argv)
+
+
+def _cmd_tune(argv: Sequence[str]) -> int:
+    from gcs.tune.cli import tune_main
+
+    return tune_main(argv)
+
+
 def _cmd_controller(argv: Sequence[str]) -> int:
     from gcs.controller.cli import main as controller_main
 
@@ -405,18 +425,23 @@ COMMANDS = {
     "replay": _cmd_replay,
     "vehicle-emulator": _cmd_vehicle_emulator,
     "plugins": _cmd_plugins,
+    "identify": _cmd_identify,
+    "tune": _cmd_tune,
     "lesson": _cmd_lesson,
     "secure": _cmd_secure,
     "mocap": _cmd_mocap,
 }
 USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,bench,logs,replay,
-           secure,mocap} ...
+           secure,mocap,identify,tune} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   lesson NAME              the demo, set up for a lesson (gcs lesson --help lists them)
   ui                       the browser ground station for the vehicles on the bus
   sim SCENARIO [options]   fly a scenario headless (gcs sim --help)
   sim compare              the paper's scenarios under each controller
+  identify FLIGHT.mcap     fit eqs 12-13 to a flight log; --out a model for --model
+                           (docs/tuning.md)
+  tune sweep|auto          gain landscape and autotune on the simulator
   controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
   vehicle-emulator --listen URL [--autopilot px4|ardupilot]
                            a MAVLink vehicle on the wire, the paper's model underneath

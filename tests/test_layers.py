@@ -31,6 +31,7 @@ ALLOWED: dict[str, frozenset[str]] = {
         {"_cliutil", "_simargs", "core", "sim", "bus", "mocap", "vehicles", "logs", "plugins"}
     ),
     "ui": frozenset({"_cliutil", "core", "bus", "lessons", "plugins"}),
+    "tune": frozenset({"_cliutil", "_simargs", "core", "sim", "logs"}),
     "bench": frozenset(
         {"core", "sim", "bus", "mocap", "vehicles", "logs", "controller", "plugins", "ui"}
     ),
@@ -52,6 +53,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "bench",
             "lessons",
             "secure",
+            "tune",
         }
     ),
     "__main__": frozenset({"cli"}),

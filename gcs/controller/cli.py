@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import signal
 import sys
@@ -38,8 +39,13 @@ def _parser() -> Parser:
     p.add_argument(
         "--plant-model",
         choices=("autopilot", "identified", "full"),
-        default="autopilot",
-        help="model of the sim plant",
+        default=None,
+        help="model of the sim plant (default autopilot; identified with --model)",
+    )
+    p.add_argument(
+        "--model",
+        metavar="FILE.toml",
+        help="vehicle model from `gcs identify` for the sim plant (the identified plant)",
     )
     p.add_argument("--rate", type=finite_float, default=120.0, help="loop rate, Hz")
     add_controller_arguments(p)
@@ -197,6 +203,13 @@ def _add_mavlink_arguments(p: Parser) -> None:
     )
 
 
+def _sim_model(args: Any) -> tuple[Any, Any]:
+    """``--plant-model`` and ``--model``, as ``gcs sim``'s ``--plant`` and ``--model``."""
+    from gcs._simargs import plant_from_args
+
+    return plant_from_args(argparse.Namespace(plant=args.plant_model, model=args.model))
+
+
 def _mavlink_config(args: Any) -> Any:
     from gcs.vehicles.mavlink import MavlinkConfig
 
@@ -303,13 +316,15 @@ def _node_config(args: Any) -> Any:
         timeout = 3.0 if args.clock == "real" and not args.scenario else 0.0
     flag_range("--operator-timeout", timeout, 0.0, 3600.0, "s")
     settings = settings_from_args(args)
+    plant_model, vehicle_model = _sim_model(args)
     return NodeConfig(
         vehicle_id=args.vehicle,
         # A plugin flies through the node's ``law``; the built-in smc is its fallback.
         controller=args.controller if args.controller in CONTROLLER_KINDS else "smc",
         rate_hz=args.rate,
         clock=args.clock,
-        plant_model=args.plant_model,
+        plant_model=plant_model,
+        plant_vehicle_model=vehicle_model,
         mocap=mocap,
         seed=args.seed,
         wind=args.wind,

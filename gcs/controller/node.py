@@ -58,6 +58,7 @@ from gcs.core.metrics import RollingRmse
 from gcs.core.settings import ControllerSettings
 from gcs.core.trajectories import Trajectory
 from gcs.core.trajectories import make_trajectory as _core_make_trajectory
+from gcs.core.vehicle_model import VehicleModel
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 from gcs.vehicles.failsafe import FailsafeConfig, Failsafes
@@ -83,6 +84,8 @@ class NodeConfig:
         rate_hz: Loop (and mocap) rate, Hz.
         clock: ``real`` (wall-clock deadlines) or ``sim`` (ticks back to back).
         plant_model: The sim plant's model.
+        plant_vehicle_model: Coefficients of the identified sim plant (``gcs identify``'s
+            file), or None for the paper's.
         mocap: Noise of the sim's motion capture.
         seed: Seed of the sim's noise.
         wind: Constant wind force on the sim vehicle, N.
@@ -119,6 +122,7 @@ class NodeConfig:
     rate_hz: float = 120.0
     clock: Literal["real", "sim"] = "real"
     plant_model: PlantModel = "autopilot"
+    plant_vehicle_model: VehicleModel | None = None
     mocap: MocapNoise = dataclasses.field(default_factory=MocapNoise)
     seed: int = 0
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -228,7 +232,9 @@ class ControllerNode:
         """The blends the kernels read their gains from (sliding-mode, PID)."""
         self.gains_rev = 0
         self.flight = Flight(config.limits)
-        self.plant = SimPlant(config.plant_model, wind=config.wind)
+        self.plant = SimPlant(
+            config.plant_model, vehicle_model=config.plant_vehicle_model, wind=config.wind
+        )
         self._state0 = _spawn_state() if initial_state is None else np.array(initial_state)
         self.plant.reset(self._state0)
         self._alpha = lowpass_alpha(self.dt, config.mocap.cutoff_hz)
@@ -285,7 +291,11 @@ class ControllerNode:
     def _warm_up(self) -> None:
         """Loads (or compiles) every kernel a tick uses before the first tick runs."""
         state = self.plant.state.copy()
-        scratch = SimPlant(self.config.plant_model, wind=self.config.wind)
+        scratch = SimPlant(
+            self.config.plant_model,
+            vehicle_model=self.config.plant_vehicle_model,
+            wind=self.config.wind,
+        )
         scratch.reset(state)
         cmd, _ = KernelController(self.config.controller).step(state, self.reference)
         scratch.step(cmd, self.dt)

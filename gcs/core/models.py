@@ -7,7 +7,9 @@ command (φd, θd, yaw rate, u1, u4):
   the identified autopilot of eq 13 for roll and pitch (input sign per erratum 2), and
   the yaw row of eq 11.
 * ``identified``: the translational model fitted to Vicon data, eq 12, with the same
-  autopilot.
+  autopilot; its coefficients (and a command delay) come packed from a
+  :class:`gcs.core.vehicle_model.VehicleModel` in the place of ``fp``, so an identified
+  vehicle (``gcs identify``) flies in the same kernel.
 * ``full``: the motor-level model of eqs 1–11. An onboard attitude loop stands in for
   the AscTec autopilot: it turns (φd, θd, yaw) into torques, eq 10 is inverted to rotor
   speeds, the speeds saturate, and eq 10 forward gives the u1…u4 that act.
@@ -24,6 +26,22 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.core._jit import kernel
+from gcs.core.vehicle_model import (
+    M_PITCH_2ZWN,
+    M_PITCH_DELAY,
+    M_PITCH_KWN2,
+    M_PITCH_WN2,
+    M_ROLL_2ZWN,
+    M_ROLL_DELAY,
+    M_ROLL_KWN2,
+    M_ROLL_WN2,
+    M_X_BIAS,
+    M_X_DRAG,
+    M_X_GAIN,
+    M_Y_BIAS,
+    M_Y_DRAG,
+    M_Y_GAIN,
+)
 
 __all__ = [
     "MODEL_AUTOPILOT",
@@ -33,6 +51,7 @@ __all__ = [
     "YAW_INPUT_RATE",
     "YAW_INPUT_TORQUE",
     "autopilot_attitude_accel",
+    "delayed_command",
     "derivative",
     "derivative_autopilot",
     "derivative_full",
@@ -247,28 +266,46 @@ def derivative_identified(
     state: FloatArray,
     cmd: FloatArray,
     vp: FloatArray,
+    mp: FloatArray,
     wind: FloatArray,
     yaw_input: int,
     ground: bool,
     out: FloatArray,
 ) -> None:
-    """Eq 12, the Vicon-identified translational model, with the eq 13 autopilot.
+    """Eq 12's translational model with eq 13's autopilot, coefficients from ``mp``.
 
-    ẍ = 10.84·k·(CφSθCψ + SφSψ) − 0.37ẋ + 0.16 and
-    ÿ = 10.49·k·(CφSθSψ − SφCψ) − 0.18ẏ − 0.28, where k = u1/(m g) so the fit (made
-    at hover thrust) scales with thrust. The ÿ row takes the corrected trigonometry of
-    erratum 1 and a + sign: the printed − is the mirrored frame of erratum 2. The fit
-    has no z row, so z follows eq 11.
+    ``mp`` is :meth:`gcs.core.vehicle_model.VehicleModel.to_array` (default: the paper's
+    eq 12 and eq 13). ẍ = G·k·(CφSθCψ + SφSψ) − D·ẋ + B and
+    ÿ = G·k·(CφSθSψ − SφCψ) − D·ẏ + B, where k = u1/(m g) so the fit (made at hover
+    thrust) scales with thrust; φ̈ = −2ζωn φ̇ − ωn² φ + Kωn² φd (θ alike). The ÿ row takes
+    the corrected trigonometry of erratum 1 and a + sign: the printed − is the mirrored
+    frame of erratum 2. The fit has no z row, so z follows eq 11. The command delay of
+    ``mp`` is applied by the caller (it needs past commands).
     """
     m = vp[P_MASS]
     k = cmd[3] / (m * vp[P_G])
     _kinematic_rows(state, out)
     dx, dy, _ = _translation_eq11(state, cmd[3], vp, wind, out)  # z stays eq 11's
-    out[3] = ID_GAIN_X * k * dx - ID_DRAG_X * state[3] + ID_BIAS_X + wind[0] / m
-    out[4] = ID_GAIN_Y * k * dy - ID_DRAG_Y * state[4] + ID_BIAS_Y + wind[1] / m
-    _autopilot_rows(state, cmd, vp, yaw_input, out)
+    out[3] = mp[M_X_GAIN] * k * dx - mp[M_X_DRAG] * state[3] + mp[M_X_BIAS] + wind[0] / m
+    out[4] = mp[M_Y_GAIN] * k * dy - mp[M_Y_DRAG] * state[4] + mp[M_Y_BIAS] + wind[1] / m
+    out[9] = -mp[M_ROLL_2ZWN] * state[9] - mp[M_ROLL_WN2] * state[6] + mp[M_ROLL_KWN2] * cmd[0]
+    out[10] = -mp[M_PITCH_2ZWN] * state[10] - mp[M_PITCH_WN2] * state[7] + mp[M_PITCH_KWN2] * cmd[1]
+    out[11] = _yaw_accel(state, cmd, vp, yaw_input, AUTOPILOT_YAW_RATE_KP)
     if ground:
         _apply_ground(state, out)
+
+
+@kernel
+def delayed_command(model: int, mp: FloatArray, cmd: FloatArray, k: int, out: FloatArray) -> None:
+    """The command that acts at tick ``k``: row k of ``cmd``, with φd and θd taken
+    ``delay_ticks`` rows earlier for the identified model (level before the first row)."""
+    for j in range(out.shape[0]):
+        out[j] = cmd[k, j]
+    if model == MODEL_IDENTIFIED:
+        dr = int(mp[M_ROLL_DELAY])
+        dp = int(mp[M_PITCH_DELAY])
+        out[0] = cmd[k - dr, 0] if k - dr >= 0 else 0.0
+        out[1] = cmd[k - dp, 1] if k - dp >= 0 else 0.0
 
 
 @kernel
@@ -365,10 +402,11 @@ def derivative(
     ground: bool,
     out: FloatArray,
 ) -> None:
-    """Dispatches to the model named by ``model`` (``MODEL_*``)."""
+    """Dispatches to the model named by ``model`` (``MODEL_*``); ``fp`` is the full
+    model's rotor constants, or the identified model's coefficients."""
     if model == MODEL_AUTOPILOT:
         derivative_autopilot(state, cmd, vp, wind, yaw_input, ground, out)
     elif model == MODEL_IDENTIFIED:
-        derivative_identified(state, cmd, vp, wind, yaw_input, ground, out)
+        derivative_identified(state, cmd, vp, fp, wind, yaw_input, ground, out)
     else:
         derivative_full(state, cmd, vp, fp, wind, yaw_input, ground, out)

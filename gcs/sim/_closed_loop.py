@@ -14,6 +14,7 @@ from gcs.core.angles import wrap_angle
 from gcs.core.controller import controller_step
 from gcs.core.estimator import estimator_update
 from gcs.core.layout import POSE_COLUMNS
+from gcs.core.models import delayed_command
 from gcs.sim._integrator import rk4_tick
 
 FloatArray = npt.NDArray[np.float64]
@@ -68,9 +69,10 @@ def run_closed_loop(
     ``state`` (the true state at t_{k_start}) and ``memory`` (the estimator's) are carried
     in place, so a long run can be flown in chunks. At tick k the controller gets the
     mocap sample of t_{k−latency} (t_k with no latency), and its command is held until
-    t_{k+1}.
+    t_{k+1} (the identified plant feels φd and θd its delay later).
     """
     pose = np.empty(6)
+    applied = np.empty(cmd.shape[1])
     for k in range(k_start, k_end):
         truth[k, :] = state
         _pose_at(truth, k - latency, state0, dt, pose)
@@ -91,10 +93,11 @@ def run_closed_loop(
             cmd[k],
             diag[k],
         )
+        delayed_command(plant_model, plant_fp, cmd, k, applied)
         rk4_tick(
             plant_model,
             state,
-            cmd[k],
+            applied,
             plant_vp,
             plant_fp,
             wind,

@@ -24,6 +24,7 @@ from gcs.core.params import FullModelParams, VehicleParams
 from gcs.core.pid import PidGains
 from gcs.core.smc import SlidingModeGains, SmcOptions
 from gcs.core.trajectories import Trajectory
+from gcs.core.vehicle_model import VehicleModel
 from gcs.sim._closed_loop import run_closed_loop
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
@@ -50,6 +51,8 @@ class Scenario:
         plant: Model flown: ``autopilot``, ``identified`` or ``full``.
         vehicle: Parameters of the simulated vehicle (and of the controller's model).
         full: Rotor constants of the full model.
+        model: Coefficients of the identified plant (``gcs identify``'s file), or None
+            for the paper's eqs 12 and 13.
         mocap: Noise, latency and dropouts of the motion capture.
         wind: Constant world-frame force, N.
         seed: Seed of the noise generator.
@@ -68,6 +71,7 @@ class Scenario:
     plant: PlantModel = "autopilot"
     vehicle: VehicleParams = dataclasses.field(default_factory=VehicleParams)
     full: FullModelParams = dataclasses.field(default_factory=FullModelParams)
+    model: VehicleModel | None = None
     mocap: MocapNoise = dataclasses.field(default_factory=MocapNoise)
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     seed: int = 0
@@ -86,6 +90,7 @@ class Scenario:
         return {
             "controller": ctrl,
             "plant": self.plant,
+            **({} if self.model is None else {"model": self.model.as_dict()}),
             "duration_s": self.flight_time,
             "rate_hz": self.rate_hz,
             "substeps": self.substeps,
@@ -201,6 +206,7 @@ def simulate(
         scenario.plant,
         vehicle=scenario.vehicle,
         full=scenario.full,
+        vehicle_model=scenario.model,
         wind=scenario.wind,
         substeps=scenario.substeps,
     )

@@ -11,13 +11,23 @@ from gcs.core.trajectories import (
     Figure8,
     Helix,
     Hover,
+    Identification,
     Step,
     Trajectory,
 )
 
 __all__ = ["SCENARIO_NAMES", "TrajectoryArgs", "build_trajectory"]
 
-SCENARIO_NAMES: Final = ("hover", "step", "circle", "helix", "figure8", "fig7", "waypoints")
+SCENARIO_NAMES: Final = (
+    "hover",
+    "step",
+    "circle",
+    "helix",
+    "figure8",
+    "fig7",
+    "ident",
+    "waypoints",
+)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -63,4 +73,6 @@ def build_trajectory(name: str, args: TrajectoryArgs) -> Trajectory:
         if args.duration is not None:
             kw["duration"] = args.duration
         return Fig7Tour(height=args.height, **kw)
+    if name == "ident":
+        return Identification(position=centre)
     raise ValueError(f"scenario must be one of {', '.join(SCENARIO_NAMES)}, got {name!r}")

@@ -19,6 +19,8 @@ from ._feasibility import Limit as Limit
 from ._feasibility import SegmentedTrajectory as SegmentedTrajectory
 from ._feasibility import Violation as Violation
 from ._feasibility import check_feasibility as check_feasibility
+from ._ident import IDENT_FREQUENCIES_HZ as IDENT_FREQUENCIES_HZ
+from ._ident import Identification as Identification
 from ._registry import GENERATORS as GENERATORS
 from ._registry import make_trajectory as make_trajectory
 from ._spline import MIN_SEGMENT_TIME_S as MIN_SEGMENT_TIME_S

@@ -1,0 +1,352 @@
+"""System identification in the paper's model structure (eqs 12 and 13), from flown data.
+
+Pure math on arrays: a caller (``gcs identify``) reads a flight log and hands over, per
+tick, the measured pose and the command sent.
+
+Attitude (eq 13 form, per axis): an output-error least-squares fit. For each candidate
+delay d (whole ticks) the continuous model φ̈ = −2ζωn φ̇ − ωn² φ + Kωn² φd(t − dT) is
+discretised exactly under the zero-order hold of the command, simulated from the
+measured start over the whole record, and (ωn, ζ, K) minimise the squared difference
+to the measured angle (``scipy.optimize.least_squares``, started from an ARX fit). The
+delay with the least residual wins. Simulating, rather than regressing on measured past
+angles (ARX), keeps mocap noise out of the regressors, where it would bias the damping.
+In closed loop the command depends on past noise only, so the fit stays consistent.
+
+Translation (eq 12 form, per axis): ẍ = G·k·(thrust direction)x − D·ẋ + B with
+k = u1/(m g), by linear least squares on Savitzky–Golay derivatives of the measured
+position (the same filter on both sides keeps the relation linear and unbiased).
+
+Confidence intervals are 95 % (±1.96 σ) from the Jacobian at the optimum with the
+residual variance; for translation the variance is inflated by the filter length, since
+smoothed residuals are correlated. Both assume the model structure is right.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Final
+
+import numpy as np
+import numpy.typing as npt
+from scipy import linalg, optimize, signal
+
+from gcs.core.vehicle_model import (
+    MAX_DELAY_TICKS,
+    AttitudeAxis,
+    TranslationAxis,
+    VehicleModel,
+)
+
+__all__ = [
+    "AxisFit",
+    "FlightData",
+    "Identification",
+    "fit_attitude",
+    "fit_translation",
+    "identify",
+    "predict_attitude",
+    "simulate_attitude",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Z95: Final = 1.959964
+SAVGOL_WINDOW: Final = 31  # ticks: 0.26 s at 120 Hz, short beside the 0.5 Hz sweeps
+MIN_TICKS: Final = 240  # two seconds at 120 Hz: less holds too little of a response
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightData:
+    """What identification reads of a flight, one row per tick.
+
+    Attributes:
+        dt: Tick, s.
+        pose: Measured pose x, y, z (m), φ, θ, ψ (rad), shape (N, 6).
+        valid: Whether each pose was measured (False: a dropout), shape (N,).
+        command: Command sent at each tick: φd, θd (rad), yaw rate, u1 (N), u4, (N, 5).
+        hover_thrust: m g of the vehicle, N (k = u1 / (m g) in eq 12).
+    """
+
+    dt: float
+    pose: FloatArray
+    valid: npt.NDArray[np.bool_]
+    command: FloatArray
+    hover_thrust: float
+
+    def __post_init__(self) -> None:
+        n = self.pose.shape[0]
+        if self.pose.shape != (n, 6) or self.command.shape[0] != n or self.valid.shape != (n,):
+            raise ValueError("flight data: pose (N, 6), valid (N,) and command (N, 5) must agree")
+        if n < MIN_TICKS:
+            raise ValueError(
+                f"flight data: need at least {MIN_TICKS} ticks ({MIN_TICKS * self.dt:.1f} s) "
+                f"of flight, got {n}"
+            )
+        if int(np.count_nonzero(self.valid)) < MIN_TICKS:
+            raise ValueError("flight data: too few valid mocap samples")
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisFit:
+    """One axis' fitted coefficients.
+
+    Attributes:
+        values: Coefficient by name.
+        ci95: Half-width of each coefficient's 95 % confidence interval (same units).
+        r2: Coefficient of determination of the fit on its own data.
+        samples: Samples fitted.
+    """
+
+    values: dict[str, float]
+    ci95: dict[str, float]
+    r2: float
+    samples: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification:
+    """The fitted model and each axis' statistics."""
+
+    model: VehicleModel
+    roll: AxisFit
+    pitch: AxisFit
+    x: AxisFit
+    y: AxisFit
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``attitude.roll`` → wn, zeta, dc_gain, delay_ticks, r2, ci95 …"""
+
+        def axis(fit: AxisFit) -> dict[str, Any]:
+            return {**fit.values, "r2": fit.r2, "ci95": fit.ci95, "samples": fit.samples}
+
+        return {
+            "attitude": {"roll": axis(self.roll), "pitch": axis(self.pitch)},
+            "translation": {"x": axis(self.x), "y": axis(self.y)},
+        }
+
+
+def _discrete(axis: AttitudeAxis, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretisation (Ad 2×2, Bd 2) of one eq 13 axis."""
+    damping, stiffness, gain = axis.eq13
+    m = np.zeros((3, 3))
+    m[0, 1] = 1.0
+    m[1, 0] = -stiffness
+    m[1, 1] = -damping
+    m[1, 2] = gain
+    e = linalg.expm(m * dt)
+    return e[:2, :2], e[:2, 2]
+
+
+def simulate_attitude(
+    axis: AttitudeAxis, command: FloatArray, dt: float, *, start: tuple[float, float]
+) -> FloatArray:
+    """The angle of one eq 13 axis under ``command`` (rad, held per tick), from the state
+    ``start`` = (angle, rate); before the record the delayed command is 0 (level)."""
+    n = command.shape[0]
+    d = axis.delay_ticks
+    u = np.zeros(n)
+    u[d:] = command[: n - d] if d else command
+    ad, bd = _discrete(axis, dt)
+    tr = ad[0, 0] + ad[1, 1]
+    det = ad[0, 0] * ad[1, 1] - ad[0, 1] * ad[1, 0]
+    b = np.array([0.0, bd[0], ad[0, 1] * bd[1] - ad[1, 1] * bd[0]])
+    a = np.array([1.0, -tr, det])
+    forced = signal.lfilter(b, a, u)
+    x0 = np.array(start)
+    y0 = x0[0]
+    y1 = (ad @ x0)[0]
+    free = np.empty(n)
+    free[0] = y0
+    if n > 1:
+        free[1] = y1
+    if n > 2:
+        zi = signal.lfiltic([1.0], a, [y1, y0])
+        free[2:] = signal.lfilter([1.0], a, np.zeros(n - 2), zi=zi)[0]
+    out: FloatArray = forced + free
+    return out
+
+
+def _r2(measured: FloatArray, predicted: FloatArray) -> float:
+    resid = measured - predicted
+    total = float(np.sum((measured - measured.mean()) ** 2))
+    return 1.0 - float(np.sum(resid**2)) / total if total > 0.0 else 0.0
+
+
+def _arx_guess(y: FloatArray, u: FloatArray, dt: float, d: int) -> tuple[float, float, float]:
+    """(ωn, ζ, K) from an ARX(2, 2) regression; the paper's roll values if it fails."""
+    k = np.arange(max(2, d + 2), y.size - 1)
+    x = np.column_stack((y[k], y[k - 1], u[k - d], u[k - 1 - d]))
+    coef, *_ = np.linalg.lstsq(x, y[k + 1], rcond=None)
+    a1, a2, b1, b2 = (float(c) for c in coef)
+    fallback = (20.0, 1.0, 0.7)
+    poles = np.roots([1.0, -a1, -a2]).astype(complex)
+    if np.any(np.abs(poles) >= 1.0) or np.any(np.abs(poles) < 1e-6):
+        return fallback
+    s = np.log(poles) / dt
+    wn2 = float(np.real(s[0] * s[1]))
+    if wn2 <= 0.0:
+        return fallback
+    wn = math.sqrt(wn2)
+    zeta = float(-np.real(s[0] + s[1])) / (2.0 * wn)
+    gain = (b1 + b2) / (1.0 - a1 - a2)
+    if not (0.0 < zeta < 10.0 and 0.0 < gain < 5.0 and wn < 200.0):
+        return fallback
+    return wn, zeta, gain
+
+
+def _start(y: FloatArray, dt: float) -> tuple[float, float]:
+    head = y[:5]
+    rate = float(np.polyfit(np.arange(head.size) * dt, head, 1)[0]) if head.size > 1 else 0.0
+    return float(y[0]), rate
+
+
+def fit_attitude(
+    angle: FloatArray,
+    command: FloatArray,
+    dt: float,
+    *,
+    valid: npt.NDArray[np.bool_] | None = None,
+    max_delay: int = 12,
+) -> tuple[AttitudeAxis, AxisFit]:
+    """Fits one eq 13 axis to a measured angle and its command (rad, one per tick).
+
+    Args:
+        angle: Measured angle, rad.
+        command: Commanded angle sent at each tick, rad.
+        dt: Tick, s.
+        valid: Which angles were measured (dropouts are left out of the residual).
+        max_delay: Largest delay tried, ticks.
+
+    Returns:
+        The axis and its statistics (values wn, zeta, dc_gain, delay_ticks).
+    """
+    y = np.asarray(angle, dtype=np.float64)
+    u = np.asarray(command, dtype=np.float64)
+    mask = np.ones(y.size, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    max_delay = min(max_delay, MAX_DELAY_TICKS)
+    start = _start(y, dt)
+    best: tuple[float, int, Any] | None = None
+    for d in range(max_delay + 1):
+        guess = np.log(np.array(_arx_guess(y, u, dt, d)))
+
+        def resid(p: FloatArray, d: int = d) -> FloatArray:
+            wn, zeta, gain = np.exp(np.clip(p, -20.0, 5.0))
+            try:
+                axis = AttitudeAxis(
+                    wn=float(min(wn, 200.0)),
+                    zeta=float(min(zeta, 10.0)),
+                    dc_gain=float(min(gain, 5.0)),
+                    delay_ticks=d,
+                )
+            except ValueError:
+                return np.full(int(mask.sum()), 1e3)
+            r: FloatArray = (simulate_attitude(axis, u, dt, start=start) - y)[mask]
+            return r
+
+        if best is not None:  # the neighbour delay's optimum may be the better start
+            warm = best[2].x
+            if float(np.sum(resid(warm) ** 2)) < float(np.sum(resid(guess) ** 2)):
+                guess = warm
+        sol = optimize.least_squares(resid, guess, method="lm", x_scale=1.0)
+        cost = float(sol.cost)
+        if best is None or cost < best[0]:
+            best = (cost, d, sol)
+    assert best is not None
+    cost, d, sol = best
+    wn, zeta, gain = (float(v) for v in np.exp(sol.x))
+    axis = AttitudeAxis(wn=wn, zeta=zeta, dc_gain=gain, delay_ticks=d)
+    n = int(mask.sum())
+    sigma2 = 2.0 * cost / max(n - 3, 1)
+    try:
+        cov = sigma2 * np.linalg.inv(sol.jac.T @ sol.jac)
+        half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        half = np.full(3, math.inf)
+    # Log parameters: a small interval in log p is p·(that) in p.
+    ci = {"wn": wn * half[0], "zeta": zeta * half[1], "dc_gain": gain * half[2]}
+    r2 = _r2(y[mask], simulate_attitude(axis, u, dt, start=start)[mask])
+    values = {"wn": wn, "zeta": zeta, "dc_gain": gain, "delay_ticks": d}
+    return axis, AxisFit(values=values, ci95={**ci, "delay_ticks": 0.0}, r2=r2, samples=n)
+
+
+def predict_attitude(
+    axis: AttitudeAxis,
+    angle: FloatArray,
+    command: FloatArray,
+    dt: float,
+    *,
+    valid: npt.NDArray[np.bool_] | None = None,
+) -> float:
+    """R² of ``axis`` simulated under another flight's commands against its angles."""
+    y = np.asarray(angle, dtype=np.float64)
+    mask = np.ones(y.size, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    pred = simulate_attitude(axis, np.asarray(command, dtype=np.float64), dt, start=_start(y, dt))
+    return _r2(y[mask], pred[mask])
+
+
+def _fill_dropouts(values: FloatArray, valid: npt.NDArray[np.bool_]) -> FloatArray:
+    if bool(np.all(valid)):
+        return values
+    idx = np.arange(values.shape[0])
+    out = values.copy()
+    for j in range(values.shape[1]):
+        out[:, j] = np.interp(idx, idx[valid], values[valid, j])
+    return out
+
+
+def fit_translation(data: FlightData) -> tuple[TranslationAxis, TranslationAxis, AxisFit, AxisFit]:
+    """Fits eq 12's x and y rows; returns the two axes and their statistics."""
+    pose = _fill_dropouts(data.pose, data.valid)
+    dt = data.dt
+    window = min(SAVGOL_WINDOW, (pose.shape[0] // 2) * 2 - 1)
+    phi, theta, psi = pose[:, 3], pose[:, 4], pose[:, 5]
+    k = data.command[:, 3] / data.hover_thrust
+    cph, sph, sth = np.cos(phi), np.sin(phi), np.sin(theta)
+    cps, sps = np.cos(psi), np.sin(psi)
+    directions = (cph * sth * cps + sph * sps, cph * sth * sps - sph * cps)
+    axes: list[TranslationAxis] = []
+    fits: list[AxisFit] = []
+    edge = window  # the filter's ends are one-sided: leave them out
+    for j, direction in enumerate(directions):
+        v = signal.savgol_filter(pose[:, j], window, 3, deriv=1, delta=dt)
+        a = signal.savgol_filter(pose[:, j], window, 3, deriv=2, delta=dt)
+        drive = signal.savgol_filter(k * direction, window, 3)
+        x = np.column_stack((drive, -v, np.ones_like(v)))[edge:-edge]
+        target = a[edge:-edge]
+        coef, *_ = np.linalg.lstsq(x, target, rcond=None)
+        resid = target - x @ coef
+        n = target.size
+        sigma2 = float(resid @ resid) / max(n - 3, 1) * window  # correlated residuals
+        try:
+            half = Z95 * np.sqrt(np.clip(np.diag(sigma2 * np.linalg.inv(x.T @ x)), 0.0, None))
+        except np.linalg.LinAlgError:
+            half = np.full(3, math.inf)
+        gain, drag, bias = (float(c) for c in coef)
+        names = ("gain", "drag", "bias")
+        axes.append(
+            TranslationAxis(
+                gain=min(max(gain, 1e-6), 100.0), drag=min(max(drag, 0.0), 50.0), bias=bias
+            )
+        )
+        fits.append(
+            AxisFit(
+                values=dict(zip(names, (gain, drag, bias), strict=True)),
+                ci95=dict(zip(names, (float(h) for h in half), strict=True)),
+                r2=_r2(target, x @ coef),
+                samples=n,
+            )
+        )
+    return axes[0], axes[1], fits[0], fits[1]
+
+
+def identify(data: FlightData, *, max_delay: int = 12) -> Identification:
+    """Fits the whole model (eq 13 roll and pitch, eq 12 x and y) to one flight."""
+    roll, roll_fit = fit_attitude(
+        data.pose[:, 3], data.command[:, 0], data.dt, valid=data.valid, max_delay=max_delay
+    )
+    pitch, pitch_fit = fit_attitude(
+        data.pose[:, 4], data.command[:, 1], data.dt, valid=data.valid, max_delay=max_delay
+    )
+    x, y, x_fit, y_fit = fit_translation(data)
+    model = VehicleModel(roll=roll, pitch=pitch, x=x, y=y)
+    return Identification(model=model, roll=roll_fit, pitch=pitch_fit, x=x_fit, y=y_fit)
