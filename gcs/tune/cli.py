@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from gcs._cliutil import Parser, UsageError, whole
 
@@ -33,8 +36,6 @@ def _identify_parser() -> Parser:
 def identify_main(argv: Sequence[str]) -> int:
     """``gcs identify FLIGHT.mcap [--out vehicle.toml] [--json] [--max-delay N]``."""
     args = _identify_parser().parse_args(argv)
-    import sys
-
     from gcs.core.identify import identify
     from gcs.tune._logdata import flight_data_from_log
     from gcs.tune._report import identification_table
@@ -62,8 +63,104 @@ def identify_main(argv: Sequence[str]) -> int:
     return 0
 
 
+def _sweep_parser() -> Parser:
+    from gcs.tune.sweep import SWEEP_SCENARIOS
+
+    p = Parser(
+        prog="gcs tune sweep",
+        description="Fly a grid of two gains on the simulator; CSV and heatmaps per cell.",
+    )
+    p.add_argument("--x", required=True, metavar="NAME:LO:HI:N", help="e.g. lambda_x:1:6:11")
+    p.add_argument("--y", required=True, metavar="NAME:LO:HI:N", help="second gain")
+    p.add_argument("--scenario", required=True, choices=SWEEP_SCENARIOS)
+    p.add_argument("--model", metavar="FILE.toml", help="vehicle model from `gcs identify`")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0, help="first noise seed")
+    p.add_argument("--seeds", type=whole(1, 100), default=1, help="seeds per cell [1, 100] (mean)")
+    p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed gain")
+    p.add_argument("--gains", metavar="FILE.toml", help="base gains and options from TOML")
+    p.add_argument("--csv", metavar="FILE", help="one row per cell")
+    p.add_argument("--png", metavar="FILE.png", help="heatmaps (needs matplotlib: the plot extra)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def _progress() -> Any:
+    if not sys.stderr.isatty():
+        return None
+
+    def show(fraction: float) -> None:
+        bar = "#" * int(30 * fraction)
+        end = "\n" if fraction >= 1.0 else ""
+        sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %{end}")
+        sys.stderr.flush()
+
+    return show
+
+
+def sweep_main(argv: Sequence[str]) -> int:
+    """``gcs tune sweep --x NAME:LO:HI:N --y NAME:LO:HI:N --scenario NAME ...``."""
+    args = _sweep_parser().parse_args(argv)
+    from gcs._simargs import plant_from_args, settings_from_args
+    from gcs.tune.sweep import format_sweep, parse_axis, run_sweep, write_csv, write_png
+
+    x = parse_axis("--x", args.x)
+    y = parse_axis("--y", args.y)
+    if args.png:  # before flying: a missing extra should not cost the whole sweep
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise UsageError("--png needs matplotlib: pip install 'smc-gcs[plot]'") from None
+    _, model = plant_from_args(argparse.Namespace(plant=None, model=args.model))
+    base = settings_from_args(args)
+    result = run_sweep(
+        x=x,
+        y=y,
+        scenario=args.scenario,
+        model=model,
+        seed=args.seed,
+        seeds=args.seeds,
+        base=base,
+        workers=args.workers,
+        progress=_progress(),
+    )
+    if args.csv:
+        try:
+            write_csv(result, Path(args.csv))
+        except OSError as exc:
+            raise UsageError(f"--csv {args.csv!r}: cannot write ({exc.strerror})") from None
+    if args.png:
+        current = {**base.gains.as_dict(), **base.pid_gains.as_dict()}
+        try:
+            write_png(result, Path(args.png), current=current)
+        except OSError as exc:
+            raise UsageError(f"--png {args.png!r}: cannot write ({exc.strerror})") from None
+        print(f"heatmaps written to {Path(args.png).resolve()}", file=sys.stderr)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "rows": result.rows,
+                    "best": result.best(),
+                    "sim_seconds": result.sim_seconds,
+                    "wall_seconds": result.wall_seconds,
+                    "workers": result.workers,
+                    "vehicle_seconds_per_second": result.vehicle_seconds_per_second,
+                },
+                allow_nan=False,
+            )
+        )
+    else:
+        print(format_sweep(result))
+    return 0
+
+
 def tune_main(argv: Sequence[str]) -> int:
     """``gcs tune sweep|auto ...``."""
-    if not argv or argv[0] not in ("sweep", "auto"):
-        raise UsageError("gcs tune: choose sweep or auto (gcs tune sweep --help)")
-    raise UsageError(f"gcs tune {argv[0]}: not available yet")
+    if argv and argv[0] == "sweep":
+        return sweep_main(argv[1:])
+    if argv and argv[0] == "auto":
+        from gcs.tune.auto import auto_main
+
+        return auto_main(argv[1:])
+    raise UsageError("gcs tune: choose sweep or auto (gcs tune sweep --help)")

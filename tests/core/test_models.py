@@ -24,9 +24,11 @@ from gcs.core.models import (
     thrust_direction,
 )
 from gcs.core.params import FullModelParams, VehicleParams
+from gcs.core.vehicle_model import PAPER_MODEL
 
 VP = VehicleParams().to_array()
 FP = FullModelParams().to_array()
+MP = PAPER_MODEL.to_array()  # eqs 12 and 13, the identified model's coefficients
 NO_WIND = np.zeros(3)
 angles = st.floats(-math.pi, math.pi, allow_nan=False)
 
@@ -135,12 +137,12 @@ def test_identified_model_eq12_at_hover_thrust() -> None:
     out = np.zeros(12)
     s = _hover_state()
     s[3], s[4] = 0.5, -0.5
-    derivative_identified(s, np.array([0, 0, 0, 0.5 * 9.8, 0]), VP, NO_WIND, 0, False, out)
+    derivative_identified(s, np.array([0, 0, 0, 0.5 * 9.8, 0]), VP, MP, NO_WIND, 0, False, out)
     assert out[3] == pytest.approx(-0.37 * 0.5 + 0.16)
     assert out[4] == pytest.approx(0.18 * 0.5 - 0.28)
     s = _hover_state()
     s[6] = 0.1
-    derivative_identified(s, np.array([0, 0, 0, 0.5 * 9.8, 0]), VP, NO_WIND, 0, False, out)
+    derivative_identified(s, np.array([0, 0, 0, 0.5 * 9.8, 0]), VP, MP, NO_WIND, 0, False, out)
     assert out[4] == pytest.approx(10.49 * -math.sin(0.1) - 0.28)
 
 
@@ -190,6 +192,6 @@ def test_identified_thrust_scaling_is_linear(phi: float, theta: float) -> None:
     a, b = np.zeros(12), np.zeros(12)
     s = _hover_state()
     s[6], s[7] = phi, theta
-    derivative_identified(s, np.array([0, 0, 0, 4.9, 0]), VP, NO_WIND, 0, False, a)
-    derivative_identified(s, np.array([0, 0, 0, 9.8, 0]), VP, NO_WIND, 0, False, b)
+    derivative_identified(s, np.array([0, 0, 0, 4.9, 0]), VP, MP, NO_WIND, 0, False, a)
+    derivative_identified(s, np.array([0, 0, 0, 9.8, 0]), VP, MP, NO_WIND, 0, False, b)
     assert b[3] - 0.16 == pytest.approx(2 * (a[3] - 0.16), abs=1e-9)

@@ -1,0 +1,315 @@
+"""``gcs tune auto``: gains that minimise the worst-case tracking RMSE, by SciPy.
+
+The objective of a gain set is the worst, over plants and seeds, of the larger of the x
+and y RMSE (mm). The plants are the nominal model and, for ``--robust r``, the eq 13
+coefficients (damping, stiffness, input of roll and pitch) scaled by 1 ± r in four
+corners: all up, all down, and the two mixed ones (roll up with pitch down, and the
+reverse). Constraints enter as penalties that dominate any RMSE: chatter over
+1 °/tick, a tilt command at the limit, and a thrust command at its limit.
+
+The optimiser is ``scipy.optimize.differential_evolution``: bounded, derivative-free
+(the RMSE of a noisy closed loop is not smooth in the gains), and it evaluates each
+generation through a ``map`` that a process pool provides, so all cores work.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, whole
+from gcs.core.estimator import MocapNoise
+from gcs.core.settings import ControllerSettings
+from gcs.core.vehicle_model import TABLE_I_MODEL, VehicleModel
+from gcs.sim.runner import Scenario, simulate
+from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
+from gcs.tune.sweep import SWEEP_SCENARIOS
+
+__all__ = ["TUNED", "AutoResult", "auto_main", "autotune", "evaluate"]
+
+TUNED: Final[dict[str, tuple[float, float]]] = {
+    "lambda_x": (0.5, 8.0),
+    "lambda_y": (0.5, 8.0),
+    "sigma_x": (0.0, 6.0),
+    "sigma_y": (0.0, 6.0),
+    "epsilon": (0.02, 1.0),
+}
+"""The gains tuned and their search bounds (inside the bus's gain limits)."""
+CHATTER_MAX: Final = 1.0  # deg/tick
+PENALTY: Final = 1e4  # mm: any constraint broken costs more than any RMSE
+
+
+@dataclasses.dataclass(frozen=True)
+class _Task:
+    scenario: str
+    gains: dict[str, float]
+    base: ControllerSettings
+    model: VehicleModel | None  # None: the autopilot plant, as `gcs sim` flies it
+    seed: int
+    mocap: MocapNoise
+
+
+def _scenario(task: _Task) -> Scenario:
+    settings = task.base.apply(task.gains)
+    return Scenario(
+        name=task.scenario,
+        trajectory=build_trajectory(task.scenario, TrajectoryArgs()),
+        gains=settings.gains,
+        pid_gains=settings.pid_gains,
+        options=settings.options,
+        plant="autopilot" if task.model is None else "identified",
+        model=task.model,
+        mocap=task.mocap,
+        seed=task.seed,
+    )
+
+
+def evaluate(task: _Task) -> dict[str, float]:
+    """One run's figures: RMSE per axis (mm), chatter, max tilt, and the share of ticks
+    whose tilt or thrust command sat at its limit."""
+    scenario = _scenario(task)
+    result = simulate(scenario)
+    s = result.summary()
+    opts = scenario.options
+    cmd = result.command[result.window]
+    weight = scenario.vehicle.hover_thrust
+    tilt = np.degrees(np.maximum(np.abs(cmd[:, 0]), np.abs(cmd[:, 1])))
+    at_tilt = float(np.mean(tilt >= opts.tilt_max_deg - 1e-6))
+    u1 = cmd[:, 3]
+    at_thrust = float(
+        np.mean((u1 <= opts.thrust_min * weight + 1e-9) | (u1 >= opts.thrust_max * weight - 1e-9))
+    )
+    return {
+        "rmse_x_mm": s["rmse_mm"]["x"],
+        "rmse_y_mm": s["rmse_mm"]["y"],
+        "rmse_z_mm": s["rmse_mm"]["z"],
+        "chatter_deg_per_tick": s["chatter_deg_per_tick"],
+        "max_tilt_deg": s["max_tilt_cmd_deg"],
+        "at_tilt_limit": at_tilt,
+        "at_thrust_limit": at_thrust,
+    }
+
+
+def _cost(run: dict[str, float]) -> float:
+    worst = max(run["rmse_x_mm"], run["rmse_y_mm"])
+    if not math.isfinite(worst):
+        return PENALTY * 10.0
+    over = max(0.0, run["chatter_deg_per_tick"] - CHATTER_MAX)
+    limits = run["at_tilt_limit"] + run["at_thrust_limit"]
+    return worst + PENALTY * (over + limits) if over or limits else worst
+
+
+def corner_models(nominal: VehicleModel, robust: float) -> list[VehicleModel]:
+    """The nominal model and its four ±``robust`` corners of eq 13 (none when 0)."""
+    if robust == 0.0:
+        return [nominal]
+    out = [nominal]
+    for roll, pitch in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        f: dict[str, float] = {}
+        for axis, sign in (("roll", roll), ("pitch", pitch)):
+            for term in ("damping", "stiffness", "input"):
+                f[f"{axis}_{term}"] = 1.0 + sign * robust
+        out.append(nominal.perturbed(f))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class AutoResult:
+    """The tuned gains and the figures they promise."""
+
+    gains: dict[str, float]
+    nominal: dict[str, float]
+    worst: dict[str, float]
+    evaluations: int
+    wall_seconds: float
+    message: str
+
+
+def autotune(
+    *,
+    scenario: str,
+    model: VehicleModel | None = None,
+    robust: float = 0.2,
+    seeds: int = 2,
+    seed: int = 0,
+    base: ControllerSettings | None = None,
+    mocap: MocapNoise | None = None,
+    maxiter: int = 8,
+    popsize: int = 4,
+    workers: int | None = None,
+    rng_seed: int = 0,
+) -> AutoResult:
+    """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds."""
+    base = base or ControllerSettings()
+    mocap = mocap or MocapNoise()
+    names = list(TUNED)
+    bounds = [TUNED[n] for n in names]
+    plants: list[VehicleModel | None] = [model]  # as `gcs sim` flies it
+    if robust > 0.0:
+        plants += corner_models(model or TABLE_I_MODEL, robust)[1:]
+    seed_list = list(range(seed, seed + seeds))
+    start = time.perf_counter()
+    n_workers = workers or os.cpu_count() or 1
+    evaluations = 0
+
+    def tasks(x: Sequence[float]) -> list[_Task]:
+        g = {n: float(v) for n, v in zip(names, x, strict=True)}
+        return [_Task(scenario, g, base, p, s, mocap) for p in plants for s in seed_list]
+
+    with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
+
+        def vector_cost(population: Any) -> Any:
+            nonlocal evaluations
+            # vectorized=True hands the generation as (gains, members).
+            pop = np.asarray(population).reshape(len(names), -1).T
+            jobs = [tasks(member.tolist()) for member in pop]
+            flat = [t for group in jobs for t in group]
+            runs = list(pool.map(evaluate, flat))
+            evaluations += len(flat)
+            per = len(jobs[0])
+            return np.array(
+                [max(_cost(r) for r in runs[i * per : (i + 1) * per]) for i in range(len(jobs))]
+            )
+
+        from scipy import optimize
+
+        start_gains = base.gains.as_dict()
+        x0 = np.array(
+            [min(max(start_gains[n], lo), hi) for n, (lo, hi) in zip(names, bounds, strict=True)]
+        )
+        sol = optimize.differential_evolution(
+            vector_cost,
+            bounds,
+            x0=x0,
+            maxiter=maxiter,
+            popsize=popsize,
+            seed=rng_seed,
+            polish=False,
+            vectorized=True,
+            updating="deferred",
+            tol=1e-3,
+        )
+        best = {n: float(v) for n, v in zip(names, sol.x, strict=True)}
+        runs = list(pool.map(evaluate, tasks(sol.x.tolist())))
+    nominal = runs[0]  # the plant `gcs sim` flies, the first seed
+    worst = max(runs, key=_cost)
+    return AutoResult(
+        gains=best,
+        nominal=nominal,
+        worst=worst,
+        evaluations=evaluations,
+        wall_seconds=time.perf_counter() - start,
+        message=str(sol.message),
+    )
+
+
+def preset_toml(result: AutoResult, *, command: str, robust: float, seeds: Sequence[int]) -> str:
+    """A gain preset for ``gcs sim --gains FILE`` with the promised figures as comments."""
+
+    def figures(f: dict[str, float]) -> str:
+        return (
+            f"RMSE x {f['rmse_x_mm']:.3f} / y {f['rmse_y_mm']:.3f} / z {f['rmse_z_mm']:.3f} mm, "
+            f"chatter {f['chatter_deg_per_tick']:.3f} deg/tick, "
+            f"max tilt {f['max_tilt_deg']:.2f} deg"
+        )
+
+    lines = [
+        f"# Gains from `{command}`.",
+        f"# Predicted nominal (gcs sim SCENARIO --gains THIS --seed {seeds[0]}): "
+        + figures(result.nominal),
+        f"# Predicted worst case (eq 13 at +-{robust:g}, seeds {seeds[0]}..{seeds[-1]}): "
+        + figures(result.worst),
+        "[gains]",
+    ]
+    lines += [f"{k} = {v!r}" for k, v in result.gains.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _broken(run: dict[str, float]) -> str:
+    out = []
+    if run["chatter_deg_per_tick"] > CHATTER_MAX:
+        out.append(f"chatter {run['chatter_deg_per_tick']:.3f} > {CHATTER_MAX:g} deg/tick")
+    if run["at_tilt_limit"] > 0.0:
+        out.append(f"tilt command at its limit {100 * run['at_tilt_limit']:.1f} % of ticks")
+    if run["at_thrust_limit"] > 0.0:
+        out.append(f"thrust command at its limit {100 * run['at_thrust_limit']:.1f} % of ticks")
+    return "; ".join(out)
+
+
+def _parser() -> Parser:
+    p = Parser(
+        prog="gcs tune auto",
+        description="Tune lambda_x,y, sigma_x,y and epsilon for the least worst-case RMSE.",
+    )
+    p.add_argument("--scenario", required=True, choices=SWEEP_SCENARIOS)
+    p.add_argument("--model", metavar="FILE.toml", help="vehicle model from `gcs identify`")
+    p.add_argument("--robust", type=finite_float, default=0.2, help="eq 13 spread, [0, 0.5]")
+    p.add_argument("--seeds", type=whole(1, 20), default=2, help="noise seeds [1, 20]")
+    p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0, help="first seed")
+    p.add_argument("--maxiter", type=whole(1, 1000), default=8, help="generations [1, 1000]")
+    p.add_argument("--popsize", type=whole(1, 50), default=4, help="population per gain [1, 50]")
+    p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed gain")
+    p.add_argument("--gains", metavar="FILE.toml", help="base gains and options (the start)")
+    p.add_argument("--out", metavar="FILE.toml", help="write the gain preset here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def auto_main(argv: Sequence[str]) -> int:
+    """``gcs tune auto --scenario NAME [--model FILE] [--robust 0.2] [--out FILE.toml]``."""
+    import argparse
+    import json
+
+    from gcs._simargs import plant_from_args, settings_from_args
+
+    args = _parser().parse_args(argv)
+    flag_range("--robust", args.robust, 0.0, 0.5, "")
+    _, model = plant_from_args(argparse.Namespace(plant=None, model=args.model))
+    base = settings_from_args(args)
+    result = autotune(
+        scenario=args.scenario,
+        model=model,
+        robust=args.robust,
+        seeds=args.seeds,
+        seed=args.seed,
+        base=base,
+        maxiter=args.maxiter,
+        popsize=args.popsize,
+        workers=args.workers,
+    )
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    broken = _broken(result.worst)
+    if broken:
+        print(f"gcs: warning: the worst case breaks a constraint: {broken}", file=sys.stderr)
+    if args.out:
+        command = "gcs tune auto " + " ".join(argv)
+        text = preset_toml(result, command=command, robust=args.robust, seeds=seeds)
+        try:
+            Path(args.out).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise UsageError(f"--out {args.out!r}: cannot write ({exc.strerror})") from None
+    out = dataclasses.asdict(result)
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+    else:
+        g = ", ".join(f"{k} {v:.4g}" for k, v in result.gains.items())
+        n, w = result.nominal, result.worst
+        print(
+            f"tuned in {result.evaluations} runs, {result.wall_seconds:.1f} s ({result.message})\n"
+            f"gains: {g}\n"
+            f"nominal: RMSE x/y {n['rmse_x_mm']:.2f} / {n['rmse_y_mm']:.2f} mm, chatter "
+            f"{n['chatter_deg_per_tick']:.3f} deg/tick\n"
+            f"worst (+-{args.robust:g}, {len(seeds)} seeds): RMSE x/y {w['rmse_x_mm']:.2f} / "
+            f"{w['rmse_y_mm']:.2f} mm, chatter {w['chatter_deg_per_tick']:.3f} deg/tick"
+        )
+    return 0
