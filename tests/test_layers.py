@@ -33,7 +33,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "ui": frozenset({"_cliutil", "core", "bus", "lessons", "plugins"}),
     "tune": frozenset({"_cliutil", "_simargs", "core", "sim", "logs"}),
     "bench": frozenset(
-        {"core", "sim", "bus", "mocap", "vehicles", "logs", "controller", "plugins", "ui"}
+        {"core", "sim", "bus", "mocap", "vehicles", "logs", "controller", "plugins", "ui", "tune"}
     ),
     "_cliutil": frozenset(),
     "_simargs": frozenset({"_cliutil", "core", "sim"}),

@@ -132,9 +132,35 @@ def bench_core(*, quick: bool = False, interpreted: bool = True) -> dict[str, An
             "python_loop": _sim_speed("python", 1 if quick else 3),
         },
     }
+    figures["sweep"] = _sweep_speed(quick)
     if interpreted:
         figures["interpreted"] = _interpreted(quick)
     return figures
+
+
+ROTORPY_BATCHED_VS_PER_S = 178.0
+"""rotorpy's batched simulator, vehicle-seconds per wall second, measured on these machines."""
+
+
+def _sweep_speed(quick: bool) -> dict[str, float]:
+    """``gcs tune sweep`` over the default circle: vehicle-seconds per wall second, pool
+    start included (each worker loads the compiled kernels)."""
+    from gcs.tune.sweep import parse_axis, run_sweep
+
+    n = 2 if quick else 4
+    result = run_sweep(
+        x=parse_axis("--x", f"lambda_x:1:6:{n}"),
+        y=parse_axis("--y", f"sigma_x:0.5:4:{n}"),
+        scenario="circle",
+    )
+    return {
+        "cells": float(len(result.rows)),
+        "workers": float(result.workers),
+        "vehicle_seconds": result.sim_seconds,
+        "wall_seconds": result.wall_seconds,
+        "vehicle_seconds_per_second": result.vehicle_seconds_per_second,
+        "rotorpy_batched": ROTORPY_BATCHED_VS_PER_S,
+    }
 
 
 def format_core(f: dict[str, Any]) -> str:
@@ -154,6 +180,13 @@ def format_core(f: dict[str, Any]) -> str:
         lines.append(
             f"  {name:<14} median {v['median_x_real_time']:8.0f}x  min "
             f"{v['min_x_real_time']:8.0f}x  over {v['repeats']} runs{target}"
+        )
+    sw = f.get("sweep")
+    if sw:
+        lines.append(
+            f"gcs tune sweep, circle, {sw['cells']:.0f} cells on {sw['workers']:.0f} processes: "
+            f"{sw['vehicle_seconds_per_second']:.0f} vehicle-s per wall s "
+            f"(rotorpy batched: {sw['rotorpy_batched']:.0f}; the issue's target 20000)"
         )
     interp = f.get("interpreted")
     if interp:

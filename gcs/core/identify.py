@@ -29,7 +29,6 @@ from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg, optimize, signal
 
 from gcs.core.vehicle_model import (
     MAX_DELAY_TICKS,
@@ -127,6 +126,8 @@ class Identification:
 
 def _discrete(axis: AttitudeAxis, dt: float) -> tuple[FloatArray, FloatArray]:
     """Exact zero-order-hold discretisation (Ad 2×2, Bd 2) of one eq 13 axis."""
+    from scipy import linalg  # SciPy loads when a fit runs, not with the core
+
     damping, stiffness, gain = axis.eq13
     m = np.zeros((3, 3))
     m[0, 1] = 1.0
@@ -142,6 +143,8 @@ def simulate_attitude(
 ) -> FloatArray:
     """The angle of one eq 13 axis under ``command`` (rad, held per tick), from the state
     ``start`` = (angle, rate); before the record the delayed command is 0 (level)."""
+    from scipy import signal
+
     n = command.shape[0]
     d = axis.delay_ticks
     u = np.zeros(n)
@@ -220,6 +223,8 @@ def fit_attitude(
     Returns:
         The axis and its statistics (values wn, zeta, dc_gain, delay_ticks).
     """
+    from scipy import optimize
+
     y = np.asarray(angle, dtype=np.float64)
     u = np.asarray(command, dtype=np.float64)
     mask = np.ones(y.size, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
@@ -296,6 +301,8 @@ def _fill_dropouts(values: FloatArray, valid: npt.NDArray[np.bool_]) -> FloatArr
 
 def fit_translation(data: FlightData) -> tuple[TranslationAxis, TranslationAxis, AxisFit, AxisFit]:
     """Fits eq 12's x and y rows; returns the two axes and their statistics."""
+    from scipy import signal
+
     pose = _fill_dropouts(data.pose, data.valid)
     dt = data.dt
     window = min(SAVGOL_WINDOW, (pose.shape[0] // 2) * 2 - 1)
