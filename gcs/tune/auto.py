@@ -37,10 +37,10 @@ from gcs.tune.sweep import SWEEP_SCENARIOS
 __all__ = ["TUNED", "AutoResult", "auto_main", "autotune", "evaluate"]
 
 TUNED: Final[dict[str, tuple[float, float]]] = {
-    "lambda_x": (0.5, 8.0),
-    "lambda_y": (0.5, 8.0),
-    "sigma_x": (0.0, 6.0),
-    "sigma_y": (0.0, 6.0),
+    "lambda_x": (0.5, 15.0),
+    "lambda_y": (0.5, 15.0),
+    "sigma_x": (0.0, 8.0),
+    "sigma_y": (0.0, 8.0),
     "epsilon": (0.02, 1.0),
 }
 """The gains tuned and their search bounds (inside the bus's gain limits)."""
