@@ -84,7 +84,8 @@ def test_recorded_telemetry_equals_what_was_published(flown: Flown) -> None:
         log = read_log(f)
         assert log.complete, log.warning  # SIGTERM closes the file with its summary
         recorded.update({t.seq: t for t in log.telemetry()})
-    assert len(flown.received) > 120 * 15
+    # At least the 12 s the fixture sleeps through (a loaded machine skips late ticks).
+    assert len(flown.received) > 120 * 12
     missing = [t.seq for t in flown.received if t.seq not in recorded]
     assert not missing, f"{len(missing)} published samples not in the log"
     for tel in flown.received:

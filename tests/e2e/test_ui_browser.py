@@ -311,41 +311,38 @@ def _check_rmse_panel(page: Any, stack: UiStack) -> None:
 
 
 def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiStack) -> None:
-    # Two pages of software WebGL on two shared cores can starve the clicks; the 3D view is
+    # Two software-rendered pages on two shared cores can starve the clicks; the 3D view is
     # not what this test is about (the View tab's control, as an operator would use it).
     stack.station.scene_rate.value = "paused"
-    # Smaller pages, and a longer bound on each step: two software-rendered pages on a
-    # loaded machine can hold a click for over 15 s (seen once with a CPU burner beside).
-    a = open_page(chrome, stack.url, width=1200, height=800)
-    b = open_page(chrome, stack.url, width=1200, height=800)
-    for p in (a, b):
-        p.set_default_timeout(45_000)
-    try:
-        # Only the page in front paints: one behind it can hold a click forever.
-        b.bring_to_front()
-        _tab(b, "Gains")
-        a.bring_to_front()
-        _tab(a, "Gains")
-        box = slider_number_box(a, "σx")
-        box.fill("0.7")
-        box.press("Enter")
-        wait_until(
-            lambda: (s := stack.probe.latest_status()) and s.gains["sigma_x"] == pytest.approx(0.7),
-            5.0,
-            "σx = 0.7 in the controller",
-        )
-        b.bring_to_front()
-        thumb_b = slider_root(b, "σx").get_by_role("slider")
-        wait_until(
-            lambda: thumb_b.get_attribute("aria-valuenow") == "0.7", 5.0, "the other browser"
-        )
-        assert stack.feed().status.flight_state in b.get_by_test_id("status").inner_text()
-        save(b, "07-second-browser")
-    finally:
-        a.close()
-        b.close()
-        stack.station.scene_rate.value = "live"
-        stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
+    # Two browsers, as two people would have: a headless page behind another in the same
+    # browser draws nothing and can hold a click for ever.
+    with browser() as other:
+        a = open_page(chrome, stack.url, width=1200, height=800)
+        b = open_page(other, stack.url, width=1200, height=800)
+        try:
+            _tab(b, "Gains")
+            _tab(a, "Gains")
+            box = slider_number_box(a, "σx")
+            box.fill("0.7")
+            box.press("Enter")
+            wait_until(
+                lambda: (
+                    (s := stack.probe.latest_status()) and s.gains["sigma_x"] == pytest.approx(0.7)
+                ),
+                10.0,
+                "σx = 0.7 in the controller",
+            )
+            thumb_b = slider_root(b, "σx").get_by_role("slider")
+            wait_until(
+                lambda: thumb_b.get_attribute("aria-valuenow") == "0.7", 10.0, "the other browser"
+            )
+            assert stack.feed().status.flight_state in b.get_by_test_id("status").inner_text()
+            save(b, "07-second-browser")
+        finally:
+            a.close()
+            b.close()
+            stack.station.scene_rate.value = "live"
+            stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
 
 
 def test_typed_gains_are_refused_out_of_range_and_applied_in_range(
