@@ -90,6 +90,14 @@ def _parser() -> Parser:
         "3 on the real clock, off on the sim clock)",
     )
     p.add_argument("--operator-action", choices=("hold", "land", "none"), default="hold")
+    p.add_argument(
+        "--floor-z",
+        type=finite_float,
+        default=None,
+        metavar="M",
+        help="height of the floor in the pose's frame, m (a mocap frame whose origin is not "
+        "on the floor); without it a MAVLink vehicle must report its landed state to arm",
+    )
     add_sim_arguments(p)
     from gcs.plugins._cli import add_plugin_arguments
 
@@ -297,6 +305,7 @@ def _refuse_duplicate(session: Any, vehicle: str, *, wait: bool) -> None:
 
 
 def _node_config(args: Any) -> Any:
+    from gcs.controller.flight import FlightLimits
     from gcs.controller.node import NodeConfig
     from gcs.core.envelope import GainEnvelope
     from gcs.vehicles.failsafe import FailsafeConfig
@@ -308,6 +317,8 @@ def _node_config(args: Any) -> Any:
     flag_range("--mocap-descent", args.mocap_descent, args.mocap_hold, 60.0, "s")
     failsafe = FailsafeConfig(mocap_hold_s=args.mocap_hold, mocap_descent_s=args.mocap_descent)
     flag_range("--rate", args.rate, 1.0, 1000.0, "Hz")
+    if args.floor_z is not None:
+        flag_range("--floor-z", args.floor_z, -1000.0, 1000.0, "m")
     flag_range("--gain-ramp", args.gain_ramp, 0.0, 10.0, "s")
     trajectory_args(args)  # checks --height and --duration
     mocap = mocap_from_args(args)
@@ -341,6 +352,7 @@ def _node_config(args: Any) -> Any:
         envelope=GainEnvelope() if args.gain_envelope == "on" else None,
         allow_no_log=args.allow_no_log or args.no_log,  # --no-log: no log asked for
         hover_thrust=args.hover_thrust,
+        limits=FlightLimits(floor_z=args.floor_z),
     )
 
 

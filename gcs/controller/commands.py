@@ -245,6 +245,12 @@ def _arm(node: ControllerNode, hw: HardwarePlant | None) -> None:
                 )
             report = follower.report()
             on_ground = None if report is None else report.landed
+            if on_ground is None and node.flight.limits.floor_z is None:
+                # Its frame's z = 0 need not be the ground (PX4 sets its origin at boot).
+                raise Refused(
+                    "arm: the vehicle has not reported its landed state (EXTENDED_SYS_STATE, "
+                    "asked for at 2 Hz); wait for it, or give the floor's height with --floor-z"
+                )
     node.flight.arm(node.t, node.estimate, on_ground=on_ground)
     node.law.reset()  # no integrator carries over from the last flight
     if hw is not None:

@@ -21,6 +21,15 @@ A real vehicle is not the sim plant, and three rules make the machine follow it
   DISARMED only when the vehicle's heartbeat says disarmed.
 * **Adopt, never drop.** :meth:`Flight.adopt` takes over a vehicle found armed and flying:
   HOVER at the pose it has, after a stop leg from the speed it has.
+
+**Height above the ground, not above an origin.** A vehicle's own estimator puts its origin
+where it settled at boot (PX4 SIH: the ground at z = -0.55 m on one boot, -0.16 m on the
+next), and a mocap frame's origin need not be on the floor. So nothing here takes z = 0 of
+the pose's frame for the ground. "On the ground" is the vehicle's own landed state
+(EXTENDED_SYS_STATE), or, without one, within 0.2 m of the configured floor
+(:attr:`FlightLimits.floor_z`). The ground's height (:attr:`Flight.ground_z`) is recorded at
+arming; the takeoff height and the fence's z limits are heights above it, and the landing
+descends to it. x and y stay in the pose's frame.
 """
 
 from __future__ import annotations
@@ -87,8 +96,9 @@ class FlightLimits:
     """Controller-side limits; the browser and scripts are never trusted for these.
 
     Attributes:
-        fence_min: Lower corner of the flight volume (geofence), m.
-        fence_max: Upper corner, m.
+        fence_min: Lower corner of the flight volume (geofence), m: x and y in the pose's
+            frame, z above the ground (0: the floor is the ground).
+        fence_max: Upper corner, m (likewise).
         takeoff_speed: Mean climb speed of a take-off, m/s.
         landing_speed: Mean descent speed of a landing, m/s.
         approach_speed: Mean speed of the leg to a trajectory's start, m/s.
@@ -100,6 +110,11 @@ class FlightLimits:
         landed_height: Below this height (m) and nearly still, a landing is done.
         max_duration_s: Longest trajectory accepted, s (checking one costs time and memory
             in proportion to its length).
+        floor_z: Height of the floor in the pose's frame, m, when it is known beforehand
+            (a mocap frame whose origin is not on the floor); None: not known, so a vehicle
+            must report its landed state to arm. The fence's z limits, the takeoff height
+            and the landing are heights above the ground recorded at arming, which starts
+            as this floor (0 when None: the sim's ground).
     """
 
     fence_min: tuple[float, float, float] = (-3.0, -3.0, 0.0)
@@ -114,8 +129,11 @@ class FlightLimits:
     min_leg_s: float = 1.0
     landed_height: float = 0.03
     max_duration_s: float = 1800.0
+    floor_z: float | None = None
 
     def __post_init__(self) -> None:
+        if self.floor_z is not None:
+            check_range("limit", "floor_z", self.floor_z, lo=-1000.0, hi=1000.0, unit="m")
         for axis, lo, hi in zip("xyz", self.fence_min, self.fence_max, strict=True):
             check_range("fence", f"{axis} min", lo, lo=-1000.0, hi=1000.0, unit="m")
             check_range("fence", f"{axis} max", hi, lo=-1000.0, hi=1000.0, unit="m")
@@ -129,10 +147,16 @@ class FlightLimits:
         check_range("limit", "min_leg_s", self.min_leg_s, lo=0.1, hi=60.0, unit="s")
         check_range("limit", "max_duration_s", self.max_duration_s, lo=1.0, hi=86400.0, unit="s")
 
-    def inside(self, points: FloatArray) -> int | None:
-        """Index of the first point (rows of x, y, z) outside the fence, or None."""
-        lo = np.asarray(self.fence_min)
-        hi = np.asarray(self.fence_max)
+    def inside(self, points: FloatArray, *, ground_z: float = 0.0) -> int | None:
+        """Index of the first point (rows of x, y, z) outside the fence, or None.
+
+        Args:
+            points: Rows of x, y, z in the pose's frame, m.
+            ground_z: Height of the ground in that frame, m (the fence's z is above it).
+        """
+        up = np.array([0.0, 0.0, ground_z])
+        lo = np.asarray(self.fence_min, dtype=float) + up
+        hi = np.asarray(self.fence_max, dtype=float) + up
         bad = np.flatnonzero(np.any((points < lo - 1e-9) | (points > hi + 1e-9), axis=1))
         return int(bad[0]) if bad.size else None
 
@@ -166,12 +190,32 @@ class Flight:
         self._legs: list[_Leg] = []
         self._rest_row = _rest(np.zeros(3), 0.0)
         self._landed_since: float | None = None
-        self.ground_z = self.limits.fence_min[2]
+        self.ground_z = 0.0
         """Height of the ground in the pose's frame, m: recorded at arming (a frame whose
-        origin is not on the floor), the fence's floor until then."""
+        origin is not on the floor), the configured floor until then."""
+        self.fence_lo: tuple[float, float, float] = self.limits.fence_min
+        """The fence's lower corner in the pose's frame, m (its z above the ground)."""
+        self.fence_hi: tuple[float, float, float] = self.limits.fence_max
+        """The fence's upper corner in the pose's frame, m."""
+        self._set_ground(self.floor)
         self.touched_down = False
         """LANDING on a real vehicle: down, motors at zero thrust, waiting for its disarm."""
         self._liftoff: tuple[float, float] | None = None  # (height, since) while spooling
+
+    @property
+    def floor(self) -> float:
+        """The configured floor's height in the pose's frame, m (0 when none is)."""
+        return 0.0 if self.limits.floor_z is None else self.limits.floor_z
+
+    def _set_ground(self, z: float) -> None:
+        self.ground_z = float(z)
+        lo, hi = self.limits.fence_min, self.limits.fence_max
+        self.fence_lo = (float(lo[0]), float(lo[1]), float(lo[2]) + self.ground_z)
+        self.fence_hi = (float(hi[0]), float(hi[1]), float(hi[2]) + self.ground_z)
+
+    def height(self, estimate: FloatArray) -> float:
+        """The estimate's height above the ground, m."""
+        return float(estimate[layout.Z]) - self.ground_z
 
     # ---- the reference -------------------------------------------------------------
     def _leg_at(self, t: float) -> _Leg | None:
@@ -214,7 +258,7 @@ class Flight:
         speed = float(np.linalg.norm(v))
         duration = max(self.limits.min_leg_s, 2.0 * speed / self.limits.brake_accel)
         target = row[layout.REF_POS] + v * duration / 2.0
-        target = np.clip(target, self.limits.fence_min, self.limits.fence_max)
+        target = np.clip(target, self.fence_lo, self.fence_hi)
         return _Leg(t, Transition(row, _rest(target, row[layout.REF_PSI]), duration), "leg")
 
     # ---- commands ------------------------------------------------------------------
@@ -230,17 +274,23 @@ class Flight:
             t: Controller time, s.
             estimate: The state estimate.
             on_ground: The vehicle's own landed state, when it reports one; without it the
-                vehicle must be within 0.2 m of the fence's floor.
+                vehicle must be within 0.2 m of the configured floor (the caller refuses a
+                real vehicle that reports none when no floor is configured).
         """
         self._require("arm", FlightState.DISARMED)
         if self.needs_reset:
             raise Refused("arm: the sim vehicle needs a reset after an estop")
         if on_ground is False:
             raise Refused("arm: the vehicle says it is in the air")
-        height = estimate[layout.Z] - self.limits.fence_min[2]
-        if on_ground is None and height > 0.2:
-            raise Refused(f"arm: vehicle must be on the ground, it is {height:.2f} m up")
-        self.ground_z = float(estimate[layout.Z])
+        height = estimate[layout.Z] - self.floor
+        if on_ground is None and abs(height) > 0.2:
+            raise Refused(
+                f"arm: vehicle must be on the ground, it is {height:.2f} m from the floor "
+                f"(z {self.floor:g} m) and reports no landed state"
+            )
+        if not math.isfinite(float(estimate[layout.Z])):
+            raise Refused("arm: no finite pose of the vehicle")
+        self._set_ground(float(estimate[layout.Z]))
         self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
         self._set_legs()
         self.touched_down = False
@@ -254,7 +304,9 @@ class Flight:
             raise Refused("adopt: no finite pose of the vehicle")
         row = _rest(estimate[0:3], estimate[layout.PSI])
         row[layout.REF_VEL] = estimate[layout.VX : layout.VZ + 1]
-        self.ground_z = self.limits.fence_min[2]  # not seen: the fence's floor
+        # Not seen: the configured floor, or else the frame's z = 0 (both autopilots put
+        # their origin near where they booted, the ground give or take their drift).
+        self._set_ground(self.floor)
         self.touched_down = False
         self._liftoff = None
         self._set_legs(self._stop_leg(t, row))
@@ -279,14 +331,17 @@ class Flight:
         Args:
             t: Controller time, s.
             estimate: The state estimate.
-            height: Where to climb to, m (in the pose's frame, as the fence).
+            height: Where to climb to, m above the ground (recorded at arming).
             wait_for_liftoff: The vehicle spools up first (a real autopilot): start the
                 climb once it has left the ground (see the module's notes).
         """
         self._require("takeoff", FlightState.ARMED)
         lo, hi = self.limits.fence_min[2] + 0.2, self.limits.fence_max[2]
         if not math.isfinite(height) or not lo <= height <= hi:
-            raise Refused(f"takeoff: height must be in [{lo:g}, {hi:g}] m, got {height:g}")
+            raise Refused(
+                f"takeoff: height must be in [{lo:g}, {hi:g}] m above the ground, got {height:g}"
+            )
+        height = self.ground_z + height  # in the pose's frame from here on
         if not wait_for_liftoff:
             self._climb(t, estimate, height, climbing=False)
             self.state = FlightState.TAKEOFF
@@ -304,7 +359,7 @@ class Flight:
 
     def _climb(self, t: float, estimate: FloatArray, height: float, *, climbing: bool) -> None:
         start = _rest(estimate[0:3], estimate[layout.PSI])
-        start[2] = max(start[2], self.limits.fence_min[2])
+        start[2] = max(start[2], self.fence_lo[2])
         if climbing:  # from the height and climb rate it has (below the target)
             start[2] = min(start[2], height)
             start[layout.REF_VEL.start + 2] = min(max(float(estimate[layout.VZ]), 0.0), 1.0)
@@ -380,12 +435,12 @@ class Flight:
             raise Refused(f"trajectory: {violations[0].message}")
         t = np.linspace(0.0, traj.duration, max(2, int(traj.duration * 20) + 1))
         rows = traj.sample(t)
-        bad = lim.inside(rows[:, 0:3])
+        bad = lim.inside(rows[:, 0:3], ground_z=self.ground_z)
         if bad is not None:
             p = rows[bad, 0:3]
             raise Refused(
                 f"trajectory: leaves the fence at t={t[bad]:.2f} s, ({p[0]:.2f}, {p[1]:.2f}, "
-                f"{p[2]:.2f}) m; fence {lim.fence_min} to {lim.fence_max} m"
+                f"{p[2]:.2f}) m; fence {self.fence_lo} to {self.fence_hi} m"
             )
 
     def set_trajectory(self, traj: Trajectory, *, checked: bool = False) -> None:
@@ -425,7 +480,7 @@ class Flight:
         else:
             raise Refused("start: no feasible approach to the trajectory's start")
         path = leg.sample(np.linspace(0.0, duration, 50))[:, 0:3]
-        if lim.inside(path) is not None:
+        if lim.inside(path, ground_z=self.ground_z) is not None:
             raise Refused("start: the approach to the trajectory's start leaves the fence")
         self._set_legs(_Leg(t, leg, "leg"), _Leg(t + duration, self.trajectory, "trajectory"))
         self.state = FlightState.TRACKING

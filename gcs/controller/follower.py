@@ -136,9 +136,9 @@ class VehicleFollower:
         node, hw = self._node, self._hw
         link = hw.link
         age = node.mocap_age()
-        limit = node.config.failsafe.mocap_hold_s
+        limit = hw.stale_after_s(node.config.failsafe.mocap_hold_s)
         fresh = age is not None and age <= limit and self._poses >= POSE_SETTLE_TICKS
-        height = float(node.estimate[Z] - node.flight.limits.fence_min[2])
+        height = node.flight.height(node.estimate)
         decision = self.takeover.decide(
             time.monotonic(), link.vehicle_state(), pose_fresh=fresh, height_m=height
         )
@@ -205,7 +205,7 @@ class VehicleFollower:
             node.estimate,
             self._throttle_sent,
             flying=flying,
-            height_m=float(node.estimate[Z] - flight.ground_z),
+            height_m=flight.height(node.estimate),
             vehicle_in_air=in_air,
         )
         link = self._hw.link

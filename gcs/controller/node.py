@@ -462,8 +462,11 @@ class ControllerNode:
             hw.link.check_arm()
         except ValueError as exc:
             raise Refused(str(exc)) from None
+        short = hw.pose_rate_shortfall()
+        if short is not None:
+            raise Refused(f"arm: {short}")
         age = hw.mocap_age_s()
-        limit = self.config.failsafe.mocap_hold_s
+        limit = hw.stale_after_s(self.config.failsafe.mocap_hold_s)
         if age is None or age > limit:
             seen = "none yet" if age is None else f"last {age * 1e3:.0f} ms ago"
             raise Refused(f"arm: no fresh mocap pose ({seen}; needs one within {limit:g} s)")

@@ -286,12 +286,12 @@ class SafetyMonitor:
         """Mocap stale or lost, link lost, geofence: each enters its failsafe state once."""
         node = self._node
         hw = node.hardware
-        lim = node.flight.limits
+        lo, hi = node.flight.fence_lo, node.flight.fence_hi  # z above the recorded ground
         margin = node.config.failsafe.fence_margin_m
         est = node.estimate
         outside = False
         for i in range(3):  # plain floats: numpy's reductions cost ~50 µs a tick here
-            if not lim.fence_min[i] - margin <= est[i] <= lim.fence_max[i] + margin:
+            if not lo[i] - margin <= est[i] <= hi[i] + margin:
                 outside = True
         link_ok = None if hw is None else hw.link.link_ok()
         if hw is not None:
@@ -303,6 +303,7 @@ class SafetyMonitor:
             mocap_age_s=node.mocap_age(),
             link_ok=link_ok,
             outside_fence=outside,
+            stale_s=None if hw is None else hw.stale_after_s(node.config.failsafe.mocap_hold_s),
         )
         if new is not None:
             node.mark_status_dirty()

@@ -60,6 +60,29 @@ def _parser() -> Parser:
         metavar="FILE",
         help="MAVLink 2 signing key (64 hex digits or a passphrase): take only signed messages",
     )
+    p.add_argument(
+        "--ground-z",
+        type=finite_float,
+        default=0.0,
+        metavar="M",
+        help="height of the ground in the frame of the poses it sends (ENU, m): an estimator "
+        "whose origin is not on the ground (PX4 SIH: 0.55 m on one boot)",
+    )
+    p.add_argument(
+        "--pose-max-hz",
+        type=finite_float,
+        default=None,
+        metavar="HZ",
+        help="stream the pose (ATTITUDE, LOCAL_POSITION_NED, ODOMETRY) at most this fast, "
+        "whatever is asked (a link that cannot go faster)",
+    )
+    p.add_argument(
+        "--pose-jitter-ms",
+        type=finite_float,
+        default=0.0,
+        metavar="MS",
+        help="delay each pose message by a random 0..MS ms on its way out (a busy machine)",
+    )
     p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
     return p
 
@@ -74,6 +97,10 @@ def main(argv: Sequence[str]) -> int:
     flag_range("--noise-mm", args.noise_mm, 0.0, 100.0, "mm")
     flag_range("--noise-mrad", args.noise_mrad, 0.0, 100.0, "mrad")
     flag_range("--spool-up", args.spool_up, 0.0, 10.0, "s")
+    flag_range("--ground-z", args.ground_z, -100.0, 100.0, "m")
+    if args.pose_max_hz is not None:
+        flag_range("--pose-max-hz", args.pose_max_hz, 1.0, 1000.0, "Hz")
+    flag_range("--pose-jitter-ms", args.pose_jitter_ms, 0.0, 500.0, "ms")
     if args.duration is not None:
         flag_range("--duration", args.duration, 0.1, 86400.0, "s")
     from gcs.vehicles._mav import load_signing_key
@@ -99,6 +126,9 @@ def main(argv: Sequence[str]) -> int:
         odometry=not args.no_odometry,
         message_interval=not args.no_message_interval,
         spool_up_s=args.spool_up,
+        ground_z=args.ground_z,
+        pose_max_hz=args.pose_max_hz,
+        pose_jitter_ms=args.pose_jitter_ms,
         signing_key=key,
     )
     try:

@@ -65,6 +65,7 @@ PX4_DISARM_LAND_S = 2.0  # PX4's COM_DISARM_LAND: disarm this long after landing
 # (Hz): stock ArduPilot Copter nothing (its SRn_/MAVn_ rates default to 0); PX4 its
 # onboard-link defaults, ODOMETRY at 30 Hz among them.
 ATTITUDE, LOCAL_POSITION_NED, ODOMETRY = 30, 32, 331
+POSE_IDS = frozenset({ATTITUDE, LOCAL_POSITION_NED, ODOMETRY})
 SYS_STATUS, EXTENDED_SYS_STATE, EKF_STATUS_REPORT, ESTIMATOR_STATUS = 1, 245, 193, 230
 GLOBAL_POSITION_INT, AHRS2, SYSTEM_TIME, VFR_HUD = 33, 178, 2, 74
 PX4_DEFAULT_HZ = {
@@ -109,6 +110,13 @@ class EmulatorConfig:
         message_interval: Honour MAV_CMD_SET_MESSAGE_INTERVAL (False: refuse it, as old
             firmware does, so only REQUEST_DATA_STREAM turns ArduPilot's streams on).
         spool_up_s: ArduPilot's spool-up after arming, s (0: none).
+        ground_z: Height of the ground in the frame of the poses sent (ENU, m): the
+            estimator's origin is this far below the ground (PX4 sets its origin while its
+            height still settles, so on the ground it can read z = 0.55 m).
+        pose_max_hz: The pose messages (ATTITUDE, LOCAL_POSITION_NED, ODOMETRY) stream at
+            most this fast, whatever is asked (None: as asked).
+        pose_jitter_ms: Each pose message leaves a random 0 to this many ms late (on the
+            physics tick), its stamp unchanged: a machine that delays some messages.
         signing_key: The 32-byte MAVLink 2 signing key, or None: with one, only messages
             signed with it are taken, and everything sent is signed.
     """
@@ -128,6 +136,9 @@ class EmulatorConfig:
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     message_interval: bool = True
     spool_up_s: float = SPOOL_UP_S
+    ground_z: float = 0.0
+    pose_max_hz: float | None = None
+    pose_jitter_ms: float = 0.0
     signing_key: bytes | None = dataclasses.field(default=None, repr=False)
 
 
@@ -165,6 +176,7 @@ class VehicleEmulator:
         if not config.odometry:
             self.intervals.pop(ODOMETRY, None)
         self._next_send: dict[int, float] = {}
+        self._held: list[tuple[float, int, Any]] = []  # (due, msg id, message) held back
         self.gcs_system: int | None = None  # the first ground station heard
         self.forwarded = 0
         self.bad_signature = 0
@@ -576,7 +588,10 @@ class VehicleEmulator:
 
     def _due(self, now: float) -> set[int]:
         due = set()
+        cap = self.config.pose_max_hz
         for m, interval in self.intervals.items():
+            if cap is not None and m in POSE_IDS:
+                interval = max(interval, 1.0 / cap)
             if interval <= self.dt * 1.01:  # as fast as the physics: every step
                 due.add(m)
                 continue
@@ -588,6 +603,7 @@ class VehicleEmulator:
         return due
 
     def _send_streams(self, now: float) -> None:
+        self._release_held(now)
         due = self._due(now)
         if not due:
             return
@@ -618,8 +634,29 @@ class VehicleEmulator:
         if VFR_HUD in due:
             self.mav.vfr_hud_send(0.0, 0.0, 0, 0, float(s[Z]), float(s[VZ]))
 
+    def _release_held(self, now: float) -> None:
+        if not self._held:
+            return
+        while self._held and now >= self._held[0][0]:
+            _, _, msg = self._held.pop(0)
+            self.mav.send(msg)
+
+    def _out(self, m: int, msg: Any) -> None:
+        """Sends a pose message now, or holds it back a random while (``pose_jitter_ms``)."""
+        jitter = self.config.pose_jitter_ms
+        if jitter > 0.0:
+            # In order, as a delayed process sends: never before one held back earlier.
+            due = self.now() + float(self.rng.uniform(0.0, jitter)) * 1e-3
+            if self._held:
+                due = max(due, self._held[-1][0])
+            if due - self.now() >= 0.5 * self.dt:
+                self._held.append((due, m, msg))
+                return
+        self.mav.send(msg)
+
     def _send_pose(self, due: set[int]) -> None:
         s = self.plant.state.copy()
+        s[Z] += self.config.ground_z  # the estimator's frame, not the ground's
         if self.config.noise_mm > 0.0:
             s[0:3] += self.rng.normal(0.0, self.config.noise_mm * 1e-3, 3)
         if self.config.noise_mrad > 0.0:
@@ -630,13 +667,16 @@ class VehicleEmulator:
         n, e, d = enu_to_ned(s[X], s[Y], s[Z])
         vn, ve, vd = enu_to_ned(s[VX], s[VY], s[VZ])
         if ATTITUDE in due:
-            self.mav.attitude_send(boot, roll, pitch, yaw, p, -q, -r)
+            self._out(ATTITUDE, self.mav.attitude_encode(boot, roll, pitch, yaw, p, -q, -r))
         if LOCAL_POSITION_NED in due:
-            self.mav.local_position_ned_send(boot, n, e, d, vn, ve, vd)
+            self._out(
+                LOCAL_POSITION_NED,
+                self.mav.local_position_ned_encode(boot, n, e, d, vn, ve, vd),
+            )
         if ODOMETRY in due and self.config.odometry:
             quat = euler_to_quat(roll, pitch, yaw)
             nan21 = [math.nan] * 21
-            self.mav.odometry_send(
+            odometry = self.mav.odometry_encode(
                 int(self.now() * 1e6),
                 _mav.MAV_FRAME_LOCAL_NED,
                 _mav.MAV_FRAME_BODY_FRD,
@@ -653,6 +693,7 @@ class VehicleEmulator:
                 nan21,
                 nan21,
             )
+            self._out(ODOMETRY, odometry)
 
     # ---- running ---------------------------------------------------------------------
     def stop(self) -> None:

@@ -3,8 +3,9 @@
 =================  ============================================  =========================
 state              when (while airborne)                         what the controller does
 =================  ============================================  =========================
-``mocap_hold``     no accepted mocap pose for > 50 ms            level attitude at hover
-                                                                 thrust; the reference stops
+``mocap_hold``     no accepted pose for > 3 pose periods,        level attitude at hover
+                   never under 50 ms (:func:`stale_after_s`)     thrust; the reference stops
+                                                                 only if it lasts twice that
 ``mocap_descent``  none for > 0.5 s                              level, 0.9·m·g: a slow blind
                                                                  descent (LANDING); motors off
                                                                  after ``descent_timeout_s``
@@ -17,12 +18,20 @@ state              when (while airborne)                         what the contro
 The mocap states override the controller's command (a controller fed a stale estimate
 would chase it); the others act through the flight state machine. A failsafe ends when its
 cause does: a pose arrives, the heartbeat returns, the vehicle is on the ground.
+
+**Staleness from the stream itself.** A pose is stale after three of the stream's own
+measured periods (:class:`PeriodMeter`), never under ``mocap_hold_s`` (50 ms): at 120 Hz
+that is 50 ms, at PX4's default 30 Hz 100 ms, where a fixed 50 ms tripped on one message
+the machine had delayed to 65 ms. A single late message then never drops a trajectory:
+the level hold acts at once, but the reference stops (HOVER) only when no pose came for
+twice the threshold, a real loss.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from typing import Literal
 
 import numpy as np
@@ -31,10 +40,60 @@ import numpy.typing as npt
 from gcs.core._validate import check_range
 from gcs.core.layout import CMD_THRUST
 
-__all__ = ["Action", "FailsafeConfig", "FailsafeState", "Failsafes"]
+__all__ = [
+    "STALE_PERIODS",
+    "Action",
+    "FailsafeConfig",
+    "FailsafeState",
+    "Failsafes",
+    "PeriodMeter",
+    "stale_after_s",
+]
 
 FloatArray = npt.NDArray[np.float64]
 Action = Literal["hold", "land", "off"]
+STALE_PERIODS = 3.0  # a pose this many stream periods old is stale
+LOSS_FACTOR = 2.0  # stale for this many thresholds is a real loss: the reference stops
+
+
+def stale_after_s(period_s: float | None, *, floor_s: float) -> float:
+    """The pose age that counts as stale, s: 3 measured periods, never under ``floor_s``.
+
+    Args:
+        period_s: The pose stream's measured mean period, s (None: not measured yet).
+        floor_s: The least threshold (``mocap_hold_s``, 50 ms by default), s.
+    """
+    if period_s is None or not math.isfinite(period_s) or period_s <= 0.0:
+        return floor_s
+    return max(floor_s, STALE_PERIODS * period_s)
+
+
+class PeriodMeter:
+    """The mean period of a stream from its running count of arrivals, over windows of at
+    least ``window_s`` (the last one measured is kept while nothing arrives: then the age
+    itself says the stream is gone).
+
+    Args:
+        window_s: Shortest window, s.
+    """
+
+    def __init__(self, *, window_s: float = 1.0) -> None:
+        self.window_ns = int(window_s * 1e9)
+        self._start: tuple[int, int] | None = None
+        self.period_s: float | None = None
+
+    def update(self, now_ns: int, count: int) -> float | None:
+        """Takes the running count at ``now_ns``; returns the mean period, s (None: none)."""
+        if self._start is None or count < self._start[1]:
+            self._start = (now_ns, count)
+            return self.period_s
+        t0, n0 = self._start
+        if now_ns - t0 < self.window_ns:
+            return self.period_s
+        if count > n0:
+            self.period_s = (now_ns - t0) / 1e9 / (count - n0)
+        self._start = (now_ns, count)
+        return self.period_s
 
 
 class FailsafeState(enum.StrEnum):
@@ -63,7 +122,8 @@ class FailsafeConfig:
     """Thresholds of the failsafes (not in the paper; see docs/hardware.md).
 
     Attributes:
-        mocap_hold_s: Mocap age that starts the level hold, s (6 ticks at 120 Hz).
+        mocap_hold_s: The least pose age that starts the level hold, s (6 ticks at
+            120 Hz); the threshold is 3 measured pose periods when that is longer.
         mocap_descent_s: Mocap age that starts the blind descent, s.
         descent_thrust: Thrust of the blind descent, fraction of m·g.
         descent_timeout_s: Blind descent after which the motors go off, s.
@@ -109,6 +169,14 @@ class Failsafes:
         self.weight = weight
         self.state = FailsafeState.NOMINAL
         self._since = 0.0
+        self._loss_told = False
+
+    def _loss(self, age_s: float | None, hold_s: float) -> Action | None:
+        """ "hold" once the pose has been missing for a real loss (twice the threshold)."""
+        if age_s is not None and age_s >= LOSS_FACTOR * hold_s:
+            self._loss_told = True
+            return "hold"
+        return None
 
     def update(
         self,
@@ -118,6 +186,7 @@ class Failsafes:
         mocap_age_s: float | None,
         link_ok: bool | None,
         outside_fence: bool,
+        stale_s: float | None = None,
     ) -> tuple[FailsafeState | None, Action | None]:
         """Advances one tick; returns (the new state when it changed, the action to take).
 
@@ -127,8 +196,11 @@ class Failsafes:
             mocap_age_s: Age of the last accepted pose, s (None: none ever).
             link_ok: Whether the vehicle link is alive (None: no link, the sim plant).
             outside_fence: Whether the estimate is outside the fence by the margin.
+            stale_s: The pose age that is stale, s (:func:`stale_after_s`; None: the
+                configured ``mocap_hold_s``).
         """
         c = self.config
+        hold_s = c.mocap_hold_s if stale_s is None else min(stale_s, c.mocap_descent_s)
         before = self.state
         if not airborne:
             new = FailsafeState.NOMINAL
@@ -136,7 +208,7 @@ class Failsafes:
             new = FailsafeState.LINK_LOST
         elif mocap_age_s is None or mocap_age_s > c.mocap_descent_s:
             new = FailsafeState.MOCAP_DESCENT
-        elif mocap_age_s > c.mocap_hold_s:
+        elif mocap_age_s > hold_s:
             # Once descending blind, a pose or two does not make a fix: stay until the
             # mocap is back under the hold threshold.
             new = (
@@ -155,13 +227,17 @@ class Failsafes:
             self.state = new
             self._since = t
             actions: dict[FailsafeState, Action] = {
-                FailsafeState.MOCAP_HOLD: "hold",
                 FailsafeState.MOCAP_DESCENT: "land",
                 FailsafeState.LINK_LOST: "land",
                 FailsafeState.FENCE_HOLD: "hold",
             }
             action = actions.get(new)
+            if new == FailsafeState.MOCAP_HOLD:
+                self._loss_told = False
+                action = self._loss(mocap_age_s, hold_s)
             return new, action
+        if new == FailsafeState.MOCAP_HOLD and not self._loss_told:
+            return None, self._loss(mocap_age_s, hold_s)
         if new == FailsafeState.FENCE_HOLD and t - self._since >= c.fence_hold_s:
             self.state = FailsafeState.FENCE_LAND
             self._since = t

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from gcs.mocap.gating import GateConfig, PoseGate, PoseSlot
+from gcs.vehicles.failsafe import PeriodMeter, stale_after_s
 from gcs.vehicles.mavlink import LinkEvent, MavlinkConfig, MavlinkLink
 
 __all__ = ["HardwarePlant", "MocapSource"]
 
 FloatArray = npt.NDArray[np.float64]
 MocapSource = Literal["zenoh", "mavlink"]
+POSE_MIN_HZ = 25.0  # slower than this, arming is refused (stale after 120 ms or more)
+METER_EVERY = 12  # ticks between reads of the gate's accepted count (10 Hz at 120 Hz)
 
 
 class HardwarePlant:
@@ -63,10 +67,15 @@ class HardwarePlant:
                 self.link.close()
                 raise
         self._pose = np.zeros(6)
+        self.pose_period = PeriodMeter()
+        self._ticks = 0
 
     def sample(self) -> tuple[FloatArray, bool]:
         """The newest accepted pose (x, y, z, φ, θ, ψ) and whether it is new this tick."""
         pose, fresh, stamp = self.slot.take()
+        self._ticks += 1
+        if self._ticks % METER_EVERY == 0:
+            self.pose_period.update(time.monotonic_ns(), self.slot.counts().get("accepted", 0))
         if pose is not None:
             self._pose[:] = pose
             if fresh and self.mocap == "zenoh":
@@ -76,6 +85,22 @@ class HardwarePlant:
     def mocap_age_s(self) -> float | None:
         """Seconds since the last accepted pose (None: none yet)."""
         return self.slot.age_s()
+
+    def stale_after_s(self, floor_s: float) -> float:
+        """The pose age that counts as stale here: 3 of the stream's measured periods,
+        never under ``floor_s`` (``--mocap-hold``), s."""
+        return stale_after_s(self.pose_period.period_s, floor_s=floor_s)
+
+    def pose_rate_shortfall(self) -> str | None:
+        """Why the accepted poses come too slowly to arm, in one line, or None."""
+        period = self.pose_period.period_s
+        if period is None or 1.0 / period >= POSE_MIN_HZ:
+            return None
+        return (
+            f"poses arrive at {1.0 / period:.1f} Hz (accepted, measured over 1 s), needs >= "
+            f"{POSE_MIN_HZ:g} Hz (stale after 3 periods: {3e3 * period:.0f} ms); raise the "
+            f"pose stream's rate"
+        )
 
     def send(self, command: FloatArray, *, motors_on: bool, psi: float, dt: float) -> None:
         """This tick's setpoint, then the link's slower traffic."""

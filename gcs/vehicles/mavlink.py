@@ -857,6 +857,10 @@ class MavlinkLink:
                     "bytes the MAVLink parser could not take (noise on the link?); counted",
                     {"count": bad},
                 )
+        if "disarm_failed" in self._faults and self.link_ok() and not self.vehicle_armed():
+            # The heartbeat says disarmed (PX4 "Disarmed by landing" after refusing ours):
+            # what the disarm was for has happened.
+            self._clear("disarm_failed")
         if self.sequence.phase != "armed":
             return
         armed, in_mode = self.vehicle_armed(), self.in_attitude_mode()

@@ -7,7 +7,13 @@ import pytest
 
 from gcs.bus.messages import SimpleRequest, TakeoffRequest
 from gcs.controller.node import ControllerNode, NodeConfig
-from gcs.vehicles.failsafe import FailsafeConfig, Failsafes, FailsafeState
+from gcs.vehicles.failsafe import (
+    FailsafeConfig,
+    Failsafes,
+    FailsafeState,
+    PeriodMeter,
+    stale_after_s,
+)
 
 W = 4.9
 
@@ -25,9 +31,12 @@ def _step(fs: Failsafes, t: float, **kw: object) -> tuple:
 def test_mocap_stale_holds_level_then_descends_then_cuts() -> None:
     fs = _fs()
     assert _step(fs, 0.0) == (None, None)
-    assert _step(fs, 0.1, mocap_age_s=0.06) == (FailsafeState.MOCAP_HOLD, "hold")
+    # Level at once; the reference stops only at twice the threshold (a real loss).
+    assert _step(fs, 0.1, mocap_age_s=0.06) == (FailsafeState.MOCAP_HOLD, None)
     cmd = np.array([0.3, -0.2, 1.0, 9.0, 0.1])
     assert fs.override(cmd) and list(cmd) == [0.0, 0.0, 0.0, W, 0.0]
+    assert _step(fs, 0.14, mocap_age_s=0.1) == (None, "hold")
+    assert _step(fs, 0.15, mocap_age_s=0.11) == (None, None)  # once
     assert _step(fs, 0.6, mocap_age_s=0.51) == (FailsafeState.MOCAP_DESCENT, "land")
     assert fs.override(cmd) and cmd[3] == pytest.approx(0.9 * W)
     assert _step(fs, 0.7, mocap_age_s=0.2) == (None, None)  # still blind enough: descending
@@ -124,3 +133,29 @@ def test_mocap_stale_in_the_node_levels_at_hover_thrust() -> None:
         assert n.flight.state.value == "DISARMED"
     finally:
         n.close()
+
+
+def test_the_stale_threshold_is_three_measured_periods_never_under_the_floor() -> None:
+    assert stale_after_s(None, floor_s=0.05) == 0.05
+    assert stale_after_s(1 / 120, floor_s=0.05) == 0.05  # 25 ms: the floor
+    assert stale_after_s(1 / 30, floor_s=0.05) == pytest.approx(0.1)
+    assert stale_after_s(float("nan"), floor_s=0.05) == 0.05
+    meter = PeriodMeter()
+    assert meter.update(0, 0) is None
+    assert meter.update(500_000_000, 15) is None  # under a window: not yet
+    assert meter.update(1_000_000_000, 30) == pytest.approx(1 / 30)
+    assert meter.update(2_000_000_000, 30) == pytest.approx(1 / 30)  # none came: kept
+
+
+def test_a_single_late_pose_at_30_hz_never_drops_the_trajectory() -> None:
+    """PX4's 30 Hz ODOMETRY with one message delayed to 65 ms (measured on PX4 SIH)."""
+    fs = _fs()
+    stale = stale_after_s(1 / 30, floor_s=0.05)
+    for k, age in enumerate([0.0, 0.02, 0.033, 0.05, 0.065, 0.0]):
+        assert _step(fs, k * 0.01, mocap_age_s=age, stale_s=stale) == (None, None)
+    # A real loss: stale (level hold, no flight action), then the hold at twice that.
+    assert _step(fs, 1.0, mocap_age_s=0.11, stale_s=stale) == (FailsafeState.MOCAP_HOLD, None)
+    assert _step(fs, 1.1, mocap_age_s=0.21, stale_s=stale) == (None, "hold")
+    # Never past the blind descent's own threshold, however slow the stream.
+    fs = _fs()
+    assert _step(fs, 0.0, mocap_age_s=0.51, stale_s=5.0)[0] == FailsafeState.MOCAP_DESCENT
