@@ -68,6 +68,13 @@ def test_arm_take_off_one_metre_above_the_ground_and_land(
             )
             assert done is not None, [(e.name, e.detail) for e in bus.snapshot_events()][-20:]
             bus.wait_state("HOVER", 10.0)
+            tel = [t for _, t in bus.snapshot_telemetry() if t.flight_state == "TRACKING"]
+            err = np.array([np.subtract(t.state.pos, t.ref.pos) for t in tel[-480:]])
+            rmse = np.sqrt((err**2).mean(axis=0)) * 1e3
+            stale = [e for e in bus.snapshot_events() if e.name == "mocap_stale"]
+            print(f"\n30 Hz poses, 40 ms jitter, ground {ground_z} m: circle (r 0.5 m, 5 s) "
+                  f"RMSE x/y/z {rmse[0]:.1f} / {rmse[1]:.1f} / {rmse[2]:.1f} mm over the last "
+                  f"{len(err)} ticks; mocap_stale x{len(stale)}")  # fmt: skip
         bus.ok("land")
         bus.wait_state("DISARMED", 30.0)
         assert _z_now(bus, 30) == pytest.approx(ground_z, abs=0.03)

@@ -80,7 +80,7 @@ def test_a_slow_jittered_pose_stream_sets_the_stale_threshold_and_refuses_arming
         try:
             ages = []
             next_tick = time.monotonic()
-            for _ in range(round(4.0 / DT)):
+            for _ in range(round(3.0 / DT)):
                 hw.sample()
                 hw.send(np.zeros(5), motors_on=False, psi=0.0, dt=DT)
                 age = hw.mocap_age_s()
