@@ -18,6 +18,7 @@ FloatArray = npt.NDArray[np.float64]
 MocapSource = Literal["zenoh", "mavlink"]
 POSE_MIN_HZ = 25.0  # slower than this, arming is refused (stale after 120 ms or more)
 METER_EVERY = 12  # ticks between reads of the gate's accepted count (10 Hz at 120 Hz)
+ALARM_CLEAR_S = 5.0  # a gate alarm's fault clears after this long with no pose refused
 
 
 class HardwarePlant:
@@ -69,6 +70,10 @@ class HardwarePlant:
         self._pose = np.zeros(6)
         self.pose_period = PeriodMeter()
         self._ticks = 0
+        self.alarm_clear_s = ALARM_CLEAR_S
+        self._alarmed: set[str] = set()  # gate alarms raised as faults, not cleared yet
+        self._refused = 0
+        self._refused_ns = 0
 
     def sample(self) -> tuple[FloatArray, bool]:
         """The newest accepted pose (x, y, z, φ, θ, ψ) and whether it is new this tick."""
@@ -112,8 +117,28 @@ class HardwarePlant:
         q = self.link.events
         for _ in range(len(q)):
             out.append(q.popleft())
-        # The mocap gate's alarms (source change, step, reject burst) are faults too.
-        out += [LinkEvent("fault", a.name, a.detail, a.data) for a in self.slot.alarms()]
+        # The mocap gate's alarms (source change, step, reject burst) are faults too; each
+        # clears once no pose was refused for alarm_clear_s while poses kept coming.
+        now = time.monotonic_ns()
+        for a in self.slot.alarms():
+            out.append(LinkEvent("fault", a.name, a.detail, a.data))
+            self._alarmed.add(a.name)
+            self._refused_ns = now
+        if self._alarmed:
+            counts = self.slot.counts()
+            refused = sum(n for k, n in counts.items() if k not in ("accepted", "acquiring"))
+            if refused != self._refused:
+                self._refused, self._refused_ns = refused, now
+            age = self.slot.age_s(now)
+            quiet = (now - self._refused_ns) / 1e9 >= self.alarm_clear_s
+            if quiet and age is not None and age < 0.5:
+                for name in sorted(self._alarmed):
+                    out.append(
+                        LinkEvent(
+                            "clear", name, f"{name}: no pose refused for {self.alarm_clear_s:g} s"
+                        )
+                    )
+                self._alarmed.clear()
         return out
 
     def counts(self) -> dict[str, int]:

@@ -107,3 +107,38 @@ def test_a_slow_jittered_pose_stream_sets_the_stale_threshold_and_refuses_arming
             bench.emu.stop()
             bench._thread.join(5.0)
             bench.emu.close()
+
+
+def test_a_mocap_gate_fault_clears_once_no_pose_is_refused_for_a_while() -> None:
+    hw = HardwarePlant(
+        MavlinkConfig(url="udpout:127.0.0.1:9"),  # nobody there: only the gate matters
+        mocap="mavlink",
+        session=None,
+        vehicle_id="v",
+        weight=4.9,
+        tilt_max=0.5,
+    )
+    hw.alarm_clear_s = 0.3
+    try:
+        stamp = 0.0
+
+        def put(x: float) -> None:
+            nonlocal stamp
+            stamp += DT
+            hw.slot.put((x, 0.0, 0.0, 0.0, 0.0, 0.0), stamp)
+
+        for _ in range(5):
+            put(0.0)
+        for _ in range(12):  # a pose 1 m away, again and again: a step, then a burst
+            put(1.0)
+        raised = {e.name for e in hw.events() if e.kind == "fault"}
+        assert {"mocap_step", "mocap_rejects"} <= raised
+        cleared: set[str] = set()
+        for _ in range(100):  # good poses again, ~0.5 s of ticks
+            put(0.0)
+            cleared |= {e.name for e in hw.events() if e.kind == "clear"}
+            time.sleep(DT)
+        assert {"mocap_step", "mocap_rejects"} <= cleared
+        assert not [e for e in hw.events() if e.kind in ("fault", "clear")]  # once each
+    finally:
+        hw.close()
