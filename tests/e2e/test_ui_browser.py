@@ -17,6 +17,8 @@ import pytest
 from gcs.core.smc import SlidingModeGains
 
 from .ui_harness import (
+    CHROMIUM,
+    CHROMIUM_FLAGS,
     UiStack,
     browser,
     nonblank,
@@ -112,7 +114,9 @@ def test_moving_lambda_x_slider_changes_the_controller(page: Any, stack: UiStack
         st = stack.probe.latest_status()
         return st if st and abs(st.gains["lambda_x"] - before.gains["lambda_x"]) > 0.5 else None
 
-    st = wait_until(changed, 5.0, "lambda_x to change in the controller's status")
+    # The value is committed on release; at software WebGL's 3-5 frames/s the drag's last
+    # steps and the release take a few frames to leave the page.
+    st = wait_until(changed, 15.0, "lambda_x to change in the controller's status")
     assert st.gains["lambda_x"] == pytest.approx(expected, abs=0.6)
     assert st.gains_rev > before.gains_rev
     events = [e for e in stack.probe.snapshot_events() if e.kind == "command" and e.name == "gains"]
@@ -210,9 +214,10 @@ def test_dragging_a_waypoint_changes_the_uploaded_trajectory(page: Any, stack: U
     )
     save(page, "04-waypoint-dragged")
     assert moved.points[0] == start.points[0] and moved.points[2] == start.points[2]
+    editor.last_result = ""
     page.get_by_role("button", name="Upload to vehicle").click()
-    ok = wait_until(lambda: editor.uploads and editor.uploads[-1], 5.0, "the upload's answer")
-    assert ok[1], ok[2]
+    said = wait_until(lambda: editor.last_result, 10.0, "the upload's answer")
+    assert "accepted the waypoints trajectory" in said, said
     st = wait_until(
         lambda: (
             (s := stack.probe.latest_status())
@@ -316,7 +321,8 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
     stack.station.scene_rate.value = "paused"
     # Two browsers, as two people would have: a headless page behind another in the same
     # browser draws nothing and can hold a click for ever.
-    with browser() as other:
+    other = chrome.browser_type.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
+    try:
         a = open_page(chrome, stack.url, width=1200, height=800)
         b = open_page(other, stack.url, width=1200, height=800)
         try:
@@ -343,6 +349,8 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
             b.close()
             stack.station.scene_rate.value = "live"
             stack.probe.command("gains", {"gains": {"sigma_x": 0.5}})
+    finally:
+        other.close()
 
 
 def test_typed_gains_are_refused_out_of_range_and_applied_in_range(
@@ -446,7 +454,6 @@ def _settle_new(stack: UiStack, before: int, what: str) -> list[Any]:
     return _gain_commands(stack)[before:]
 
 
-@UNVERIFIED
 def test_a_value_typed_key_by_key_is_sent_once_and_exactly(
     calm: None, page: Any, stack: UiStack
 ) -> None:
@@ -498,7 +505,6 @@ def test_a_value_typed_key_by_key_is_sent_once_and_exactly(
     stack.probe.ok("gains", {"gains": {"lambda_x": 2.0, "epsilon": 0.5}})
 
 
-@UNVERIFIED
 def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiStack) -> None:
     _tab(page, "Gains")
     before = len(_gain_commands(stack))

@@ -60,6 +60,7 @@ class UiStack:
         controller_args: tuple[str, ...] = (),
         plugin_dirs: tuple[str, ...] = (),
         operator_token: str | None = None,
+        render_hz: float = 15.0,
     ) -> None:
         self.vehicle = vehicle
         plugins = [arg for d in plugin_dirs for arg in ("--plugins", d)]
@@ -77,6 +78,10 @@ class UiStack:
                 operator="ui-test",
                 plugin_dirs=plugin_dirs,
                 operator_token=operator_token,
+                # 15 Hz, not the product's 40: chromium draws this page in software here
+                # (SwiftShader) at 3-5 frames/s, and every update costs it a frame. Measured
+                # at 1280x720: 40 Hz 1.7 frames/s, 15 Hz 5.2 (the rate has its own tests).
+                render_hz=render_hz,
             ),
         )
         self.station.start()
@@ -123,7 +128,7 @@ def browser() -> Iterator[Any]:
 
 
 def open_page(
-    b: Any, url: str, *, width: int = 1600, height: int = 1000, uncovered: bool = True
+    b: Any, url: str, *, width: int = 1280, height: int = 720, uncovered: bool = True
 ) -> Any:
     """Opens the UI and waits until it is connected and drawn (and, with ``uncovered``,
     until nothing covers E-STOP)."""
