@@ -112,7 +112,10 @@ def _pid_axis(
     dt: float,
 ) -> float:
     """Updates ∫err (clamped) and returns the PID acceleration demand."""
-    i = min(max(integral[axis] + err * dt, -limit), limit)
+    i = integral[axis] + err * dt
+    # A non-finite error (a difference of two huge angles overflows) is not integrated:
+    # the integrator carries to the next tick, and one bad sample must not poison it.
+    i = min(max(i, -limit), limit) if np.isfinite(i) else integral[axis]
     integral[axis] = i
     return float(acc_d - kp * err - ki * i - kd * err_dot)
 
