@@ -54,6 +54,7 @@ LIFTOFF_RISE_M = 0.02  # a rise that counts as having left the ground, m
 LIFTOFF_CLIMB_MS = 0.1  # or a climb rate, m/s
 LIFTOFF_TIMEOUT_S = 4.0  # the climb starts anyway (ArduPilot spools in ~2.5 s from arming)
 TOUCHDOWN_S = 0.5  # low and still this long: touched down
+UNSEEN_GROUND_TOL_M = 0.15  # "low" when the ground was assumed, not seen at arming
 
 
 class FlightState(enum.StrEnum):
@@ -198,6 +199,8 @@ class Flight:
         self.fence_hi: tuple[float, float, float] = self.limits.fence_max
         """The fence's upper corner in the pose's frame, m."""
         self._set_ground(self.floor)
+        self.ground_seen = self.limits.floor_z is not None
+        """The ground's height was seen at arming or configured (not assumed after an adopt)."""
         self.touched_down = False
         """LANDING on a real vehicle: down, motors at zero thrust, waiting for its disarm."""
         self._liftoff: tuple[float, float] | None = None  # (height, since) while spooling
@@ -291,6 +294,7 @@ class Flight:
         if not math.isfinite(float(estimate[layout.Z])):
             raise Refused("arm: no finite pose of the vehicle")
         self._set_ground(float(estimate[layout.Z]))
+        self.ground_seen = True
         self._rest_row = _rest(estimate[0:3], estimate[layout.PSI])
         self._set_legs()
         self.touched_down = False
@@ -307,6 +311,7 @@ class Flight:
         # Not seen: the configured floor, or else the frame's z = 0 (both autopilots put
         # their origin near where they booted, the ground give or take their drift).
         self._set_ground(self.floor)
+        self.ground_seen = self.limits.floor_z is not None
         self.touched_down = False
         self._liftoff = None
         self._set_legs(self._stop_leg(t, row))
@@ -530,7 +535,12 @@ class Flight:
             if vehicle is not None and not vehicle.armed and self.touched_down:
                 return self._landed(estimate)  # its heartbeat confirms the disarm
             still = abs(estimate[layout.VZ]) < 0.1
-            low = estimate[2] < self.ground_z + self.limits.landed_height
+            # An adopted vehicle's ground is assumed (z = 0 of the frame) and an EKF's ground
+            # sits a few cm off its origin (seen on ArduPilot SITL): a vehicle resting 4 cm
+            # above the assumed ground must still count as down, or its autopilot never
+            # sees the low thrust its landing detector needs (stuck in LANDING for 40 s).
+            tolerance = self.limits.landed_height if self.ground_seen else UNSEEN_GROUND_TOL_M
+            low = estimate[2] < self.ground_z + tolerance
             if (low and still) or (vehicle is not None and vehicle.landed is True):
                 if self._landed_since is None:
                     self._landed_since = t

@@ -31,7 +31,11 @@ if TYPE_CHECKING:
 
 __all__ = ["VehicleFollower"]
 
-DISARM_RETRY_S = 1.0
+# ArduPilot refuses a normal disarm until its landing detector trips, and its heartbeat
+# (1 Hz) is the only confirmation: retried at 1 s, touchdown to disarmed measured 3.32 s on
+# SITL, against the 3 s wanted. A refusal is answered within milliseconds, so retry often.
+DISARM_RETRY_S = 0.25
+FORCE_DISARM_AFTER_S = 2.0  # touched down and refused this long: force the disarm
 POSE_SETTLE_TICKS = 12  # poses since the fix before the estimate's velocity is usable
 HEARTBEAT_FRESH_S = 3.0
 
@@ -63,6 +67,7 @@ class VehicleFollower:
             )
         self._throttle_sent = 0.0
         self._next_disarm_s = 0.0
+        self._down_since: float | None = None  # touched down, zero thrust, still armed
         self._poses = 0
         self._last_k = -1
 
@@ -90,16 +95,24 @@ class VehicleFollower:
             self._take_over(t)
         node, link = self._node, self._hw.link
         flight = node.flight
-        if (
+        down = (
             flight.state == FlightState.LANDING
             and flight.touched_down
             and report is not None
             and report.armed
-            and link.phase != "disarming"
-            and now >= self._next_disarm_s
-        ):
+        )
+        if not down:
+            self._down_since = None
+        elif self._down_since is None:
+            self._down_since = now
+        if down and link.phase != "disarming" and now >= self._next_disarm_s:
             self._next_disarm_s = now + DISARM_RETRY_S
-            link.request_disarm()
+            # Still refused after this long on the ground at zero thrust: ArduPilot's
+            # landing detector did not trip (seen on SITL after a controller restart, its
+            # disarm FAILED for 40 s with the vehicle resting at 1-3 cm). A forced disarm
+            # of a vehicle that is down and still is what an operator would do.
+            assert self._down_since is not None
+            link.request_disarm(force=now - self._down_since >= FORCE_DISARM_AFTER_S)
         state = link.vehicle_state()
         age = state.heartbeat_age_s
         ours = flight.state not in (FlightState.DISARMED, FlightState.ESTOP)
