@@ -93,19 +93,24 @@ def test_page_renders_the_scene(page: Any, stack: UiStack) -> None:
     assert page.get_by_role("button", name="E-STOP").is_enabled()
 
 
-def test_moving_lambda_x_slider_changes_the_controller(page: Any, stack: UiStack) -> None:
+def test_moving_lambda_x_slider_changes_the_controller(
+    calm: None, page: Any, stack: UiStack
+) -> None:
     _tab(page, "Gains")
     before = stack.probe.latest_status()
     assert before is not None
     track = slider_root(page, "λx")
+    track.scroll_into_view_if_needed()  # below the fold of a 1280x720 page
     box = track.bounding_box()
     assert box is not None
-    # A real drag: press on the thumb's side of the track, move, release at 40 %.
+    # A real drag: press on the thumb's side of the track, move slowly, release at 40 %
+    # (at software WebGL's few frames/s, a fast drag's moves arrive as one).
     y = box["y"] + box["height"] / 2
     page.mouse.move(box["x"] + 0.10 * box["width"], y)
     page.mouse.down()
-    page.mouse.move(box["x"] + 0.25 * box["width"], y, steps=5)
-    page.mouse.move(box["x"] + 0.40 * box["width"], y, steps=5)
+    for k in range(1, 11):
+        page.mouse.move(box["x"] + (0.10 + 0.03 * k) * box["width"], y, steps=2)
+        time.sleep(0.08)
     page.mouse.up()
     lo, hi = 0.1, 20.0
     expected = lo + 0.40 * (hi - lo)
@@ -325,6 +330,8 @@ def test_two_browsers_see_the_same_vehicle_and_changes(chrome: Any, stack: UiSta
     try:
         a = open_page(chrome, stack.url, width=1200, height=800)
         b = open_page(other, stack.url, width=1200, height=800)
+        for p in (a, b):  # two software-rendered pages share the two cores
+            p.set_default_timeout(60_000)
         try:
             _tab(b, "Gains")
             _tab(a, "Gains")
@@ -509,6 +516,7 @@ def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiSt
     _tab(page, "Gains")
     before = len(_gain_commands(stack))
     rev = stack.probe.latest_status().gains_rev  # type: ignore[union-attr]
+    slider_root(page, "λy").scroll_into_view_if_needed()
     box = slider_root(page, "λy").bounding_box()
     assert box is not None
     y = box["y"] + box["height"] / 2
