@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -73,3 +75,17 @@ def read_text(path: str, what: str) -> str:
         raise UsageError(f"{what} {path!r}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(f"{what} {path!r}: cannot read ({exc.__class__.__name__})") from None
+
+
+def progress_printer() -> Callable[[float], None] | None:
+    """A progress bar on stderr for a long run (None when stderr is not a terminal)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(fraction: float) -> None:
+        bar = "#" * int(30 * fraction)
+        end = "\n" if fraction >= 1.0 else ""
+        sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %{end}")
+        sys.stderr.flush()
+
+    return show

@@ -14,6 +14,7 @@ from gcs._cliutil import (
     UsageError,
     finite_float,
     flag_range,
+    progress_printer,
     read_text,
     whole,
 )
@@ -74,19 +75,6 @@ def _waypoint_trajectory(path: str) -> Any:
     return parse_waypoints(read_text(path, "--waypoints"), fmt=suffix)  # type: ignore[arg-type]
 
 
-def _progress_printer() -> Any:
-    if not sys.stderr.isatty():
-        return None
-
-    def show(fraction: float) -> None:
-        bar = "#" * int(30 * fraction)
-        end = "\n" if fraction >= 1.0 else ""
-        sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %{end}")
-        sys.stderr.flush()
-
-    return show
-
-
 def _cmd_sim(argv: Sequence[str]) -> int:
     if argv and argv[0] == "compare":
         return _cmd_compare(argv[1:])
@@ -140,7 +128,7 @@ def _cmd_sim(argv: Sequence[str]) -> int:
         seed=args.seed,
         eval_from=args.eval_from,
     )
-    progress = _progress_printer() if scenario.flight_time > 600 else None
+    progress = progress_printer() if scenario.flight_time > 600 else None
     if plant_options:
         from gcs.plugins import simulate_with_plugins
 

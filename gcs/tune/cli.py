@@ -7,9 +7,8 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-from gcs._cliutil import Parser, UsageError, whole
+from gcs._cliutil import Parser, UsageError, progress_printer, whole
 
 __all__ = ["identify_main", "tune_main"]
 
@@ -85,19 +84,6 @@ def _sweep_parser() -> Parser:
     return p
 
 
-def _progress() -> Any:
-    if not sys.stderr.isatty():
-        return None
-
-    def show(fraction: float) -> None:
-        bar = "#" * int(30 * fraction)
-        end = "\n" if fraction >= 1.0 else ""
-        sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:5.1f} %{end}")
-        sys.stderr.flush()
-
-    return show
-
-
 def sweep_main(argv: Sequence[str]) -> int:
     """``gcs tune sweep --x NAME:LO:HI:N --y NAME:LO:HI:N --scenario NAME ...``."""
     args = _sweep_parser().parse_args(argv)
@@ -122,7 +108,7 @@ def sweep_main(argv: Sequence[str]) -> int:
         seeds=args.seeds,
         base=base,
         workers=args.workers,
-        progress=_progress(),
+        progress=progress_printer(),
     )
     if args.csv:
         try:
