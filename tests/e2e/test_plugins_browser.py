@@ -14,6 +14,8 @@ import pytest
 
 from .ui_harness import UiStack, browser, open_page, save, wait_until
 
+# Every wait on what the page shows or sends is generous: chromium draws this page in
+# software here (SwiftShader) at a few frames per second.
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 ZIGZAG = '''
@@ -100,13 +102,13 @@ def test_a_plugin_s_parameters_become_inputs_and_its_trajectory_flies(
     _choose(page, "Source", "zigzag")
     # One input per declared parameter, built from the dataclass's fields.
     for name in ("amplitude", "period", "turns", "height"):
-        page.get_by_label(name, exact=True).first.wait_for(state="visible", timeout=5000)
+        page.get_by_label(name, exact=True).first.wait_for(state="visible", timeout=20_000)
     page.get_by_text("Back and forth along x at a fixed height.").first.wait_for()
     box = page.get_by_label("amplitude", exact=True).first
     box.fill("0.3")
     box.press("Enter")
     editor = stack.station.editor
-    wait_until(lambda: editor.preset_params("zigzag")["amplitude"] == 0.3, 5.0, "amplitude 0.3")
+    wait_until(lambda: editor.preset_params("zigzag")["amplitude"] == 0.3, 15.0, "amplitude 0.3")
     save(page, "plugins-01-zigzag-inputs")
     page.get_by_role("button", name="Upload to vehicle").click()
     wait_until(
@@ -121,7 +123,7 @@ def test_a_plugin_s_parameters_become_inputs_and_its_trajectory_flies(
     )
     # The checkout's examples are sources too.
     _choose(page, "Source", "lissajous")
-    page.get_by_label("ratio", exact=True).first.wait_for(state="visible", timeout=5000)
+    page.get_by_label("ratio", exact=True).first.wait_for(state="visible", timeout=20_000)
 
 
 def test_a_controller_plugin_is_chosen_in_the_page_and_flies(page: Any, stack: PluginStack) -> None:
@@ -130,30 +132,30 @@ def test_a_controller_plugin_is_chosen_in_the_page_and_flies(page: Any, stack: P
     _choose(page, "Controller", "pd")
     # The inputs come from the controller process's catalog (its config), not the UI's.
     box = page.get_by_label("kp", exact=True).first
-    box.wait_for(state="visible", timeout=5000)
+    box.wait_for(state="visible", timeout=20_000)
     box.fill("5")
     box.press("Enter")
-    wait_until(lambda: stack.station.controllers.params("pd").get("kp") == 5.0, 5.0, "kp = 5")
+    wait_until(lambda: stack.station.controllers.params("pd").get("kp") == 5.0, 15.0, "kp = 5")
     use = page.get_by_role("button", name="Use this controller")
     use.click()
-    wait_until(lambda: (s := probe.latest_status()) and s.controller == "pd", 10.0, "pd to fly")
-    page.get_by_test_id("live-controllers").get_by_text("pd").first.wait_for(timeout=5000)
+    wait_until(lambda: (s := probe.latest_status()) and s.controller == "pd", 20.0, "pd to fly")
+    page.get_by_test_id("live-controllers").get_by_text("pd").first.wait_for(timeout=20_000)
     save(page, "plugins-03-controller-pd")
     # The student's law flies the vehicle to a hover; meanwhile no switch is offered.
     probe.ok("arm")
     probe.ok("takeoff", {"height": 1.0})
     wait_until(lambda: stack.state() == "HOVER", 30.0, "HOVER under pd")
-    wait_until(lambda: use.is_disabled(), 5.0, "the switch to be disabled in flight")
+    wait_until(lambda: use.is_disabled(), 15.0, "the switch to be disabled in flight")
     refused = probe.command("controller", {"name": "smc"})
     assert not refused.ok and "only while DISARMED" in (refused.error or "")
     st = probe.latest_status()
     assert st is not None and st.controller == "pd" and "plugin" not in st.faults
     probe.ok("estop")
     probe.ok("disarm")
-    wait_until(lambda: not use.is_disabled(), 5.0, "the switch offered again on the ground")
+    wait_until(lambda: not use.is_disabled(), 15.0, "the switch offered again on the ground")
     _choose(page, "Controller", "smc")
     use.click()
-    wait_until(lambda: (s := probe.latest_status()) and s.controller == "smc", 10.0, "smc back")
+    wait_until(lambda: (s := probe.latest_status()) and s.controller == "smc", 20.0, "smc back")
     probe.command("reset")
 
 
@@ -161,7 +163,7 @@ def test_a_gust_switched_on_in_the_page_pushes_the_hovering_vehicle(
     page: Any, stack: PluginStack
 ) -> None:
     probe = stack.probe
-    wait_until(lambda: stack.state() == "DISARMED", 10.0, "DISARMED")
+    wait_until(lambda: stack.state() == "DISARMED", 20.0, "DISARMED")
     probe.ok("arm")
     probe.ok("takeoff", {"height": 1.0})
     wait_until(lambda: stack.state() == "HOVER", 30.0, "HOVER")
@@ -170,21 +172,23 @@ def test_a_gust_switched_on_in_the_page_pushes_the_hovering_vehicle(
     _choose(page, "Disturbance", "gust")
     for name, value in (("peak", "0.4"), ("start", "0.5"), ("length", "4")):
         box = page.get_by_label(name, exact=True).first
-        box.wait_for(state="visible", timeout=5000)
+        box.wait_for(state="visible", timeout=20_000)
         box.fill(value)
         box.press("Enter")
     chooser = stack.station.disturbances
-    wait_until(lambda: chooser.params("gust").get("length") == 4.0, 5.0, "the gust's inputs")
+    wait_until(lambda: chooser.params("gust").get("length") == 4.0, 15.0, "the gust's inputs")
     n0 = len(probe.snapshot_telemetry())
     page.get_by_role("button", name="Switch on").click()
-    wait_until(lambda: (s := probe.latest_status()) and s.plant_options == ["gust"], 5.0, "gust on")
-    page.get_by_test_id("live-plant_options").get_by_text("gust").first.wait_for(timeout=5000)
+    wait_until(
+        lambda: (s := probe.latest_status()) and s.plant_options == ["gust"], 15.0, "gust on"
+    )
+    page.get_by_test_id("live-plant_options").get_by_text("gust").first.wait_for(timeout=20_000)
     time.sleep(3.0)  # the gust's peak comes 2.5 s after switch-on
     save(page, "plugins-04-gust")
     pushed = max(t.state.pos[0] for _, t in probe.snapshot_telemetry()[n0:])
     assert pushed > 0.02, f"the gust moved the vehicle {pushed * 1e3:.1f} mm along x"
     page.get_by_role("button", name="Switch all off").click()
-    wait_until(lambda: (s := probe.latest_status()) and s.plant_options == [], 5.0, "gust off")
+    wait_until(lambda: (s := probe.latest_status()) and s.plant_options == [], 15.0, "gust off")
     assert stack.state() == "HOVER"
     probe.ok("estop")
     probe.ok("disarm")
@@ -206,10 +210,10 @@ def test_a_lesson_sets_up_with_one_click_and_shows_its_metric(
     page.get_by_role("button", name="Set up this lesson").click()
     wait_until(lambda: stack.state() == "TRACKING", 40.0, "the lesson's hover to be flown")
     wait_until(
-        lambda: (s := stack.probe.latest_status()) and s.gains["epsilon"] == 0.5, 5.0, "ε = 0.5"
+        lambda: (s := stack.probe.latest_status()) and s.gains["epsilon"] == 0.5, 15.0, "ε = 0.5"
     )
     time.sleep(3.0)  # two seconds of the metric's window, at ε = 0.5
-    calm = wait_until(lambda: _chatter(page), 10.0, "the chatter metric")
+    calm = wait_until(lambda: _chatter(page), 20.0, "the chatter metric")
     page.get_by_role("button", name="ε = 1e-3").click()
     wait_until(
         lambda: (s := stack.probe.latest_status()) and s.gains["epsilon"] == 0.001,
@@ -217,7 +221,7 @@ def test_a_lesson_sets_up_with_one_click_and_shows_its_metric(
         "ε = 1e-3",
     )
     time.sleep(3.0)
-    rough = wait_until(lambda: _chatter(page), 10.0, "the chatter metric")
+    rough = wait_until(lambda: _chatter(page), 20.0, "the chatter metric")
     save(page, "plugins-02-lesson-chattering")
     assert rough > 2.0 * calm, (calm, rough)  # the lesson's claim, live
     stack.probe.ok("estop")
