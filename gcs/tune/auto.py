@@ -30,9 +30,8 @@ from gcs._cliutil import Parser, UsageError, finite_float, flag_range, whole
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.vehicle_model import TABLE_I_MODEL, VehicleModel
-from gcs.sim.runner import Scenario, simulate
-from gcs.sim.scenarios import TrajectoryArgs, build_trajectory
-from gcs.tune.sweep import SWEEP_SCENARIOS
+from gcs.sim.runner import simulate
+from gcs.tune.sweep import SWEEP_SCENARIOS, cell_scenario
 
 __all__ = ["TUNED", "AutoResult", "auto_main", "autotune", "evaluate"]
 
@@ -58,25 +57,17 @@ class _Task:
     mocap: MocapNoise
 
 
-def _scenario(task: _Task) -> Scenario:
-    settings = task.base.apply(task.gains)
-    return Scenario(
-        name=task.scenario,
-        trajectory=build_trajectory(task.scenario, TrajectoryArgs()),
-        gains=settings.gains,
-        pid_gains=settings.pid_gains,
-        options=settings.options,
-        plant="autopilot" if task.model is None else "identified",
+def evaluate(task: _Task) -> dict[str, float]:
+    """One run's figures: RMSE per axis (mm), chatter, max tilt, and the share of ticks
+    whose tilt or thrust command sat at its limit."""
+    scenario = cell_scenario(
+        scenario=task.scenario,
+        gains=task.gains,
+        base=task.base,
         model=task.model,
         mocap=task.mocap,
         seed=task.seed,
     )
-
-
-def evaluate(task: _Task) -> dict[str, float]:
-    """One run's figures: RMSE per axis (mm), chatter, max tilt, and the share of ticks
-    whose tilt or thrust command sat at its limit."""
-    scenario = _scenario(task)
     result = simulate(scenario)
     s = result.summary()
     opts = scenario.options

@@ -28,6 +28,7 @@ __all__ = [
     "SWEEP_SCENARIOS",
     "GridAxis",
     "SweepResult",
+    "cell_scenario",
     "fly_cell",
     "parse_axis",
     "run_sweep",
@@ -96,17 +97,27 @@ class CellJob:
     mocap: MocapNoise
 
 
-def _scenario(job: CellJob, seed: int) -> Scenario:
-    settings = job.base.apply(job.gains)
+def cell_scenario(
+    *,
+    scenario: str,
+    gains: dict[str, float],
+    base: ControllerSettings,
+    model: VehicleModel | None,
+    mocap: MocapNoise,
+    seed: int,
+) -> Scenario:
+    """The `gcs sim` run of ``scenario`` with ``gains`` over ``base`` (a sweep cell or an
+    autotune candidate): on ``model``, or on the autopilot plant when None."""
+    settings = base.apply(gains)
     return Scenario(
-        name=job.scenario,
-        trajectory=build_trajectory(job.scenario, TrajectoryArgs()),
+        name=scenario,
+        trajectory=build_trajectory(scenario, TrajectoryArgs()),
         gains=settings.gains,
         pid_gains=settings.pid_gains,
         options=settings.options,
-        plant="autopilot" if job.model is None else "identified",
-        model=job.model,
-        mocap=job.mocap,
+        plant="autopilot" if model is None else "identified",
+        model=model,
+        mocap=mocap,
         seed=seed,
     )
 
@@ -116,7 +127,16 @@ def fly_cell(job: CellJob) -> tuple[dict[str, float], float]:
     sums = dict.fromkeys(METRICS, 0.0)
     sim_s = 0.0
     for seed in job.seeds:
-        s = simulate(_scenario(job, seed)).summary()
+        s = simulate(
+            cell_scenario(
+                scenario=job.scenario,
+                gains=job.gains,
+                base=job.base,
+                model=job.model,
+                mocap=job.mocap,
+                seed=seed,
+            )
+        ).summary()
         row = {
             "rmse_x_mm": s["rmse_mm"]["x"],
             "rmse_y_mm": s["rmse_mm"]["y"],
