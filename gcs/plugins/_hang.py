@@ -8,8 +8,9 @@ within the limit plus the interpreter's switch interval (5 ms). A call blocked i
 (a ten-second ``time.sleep``, a socket read) gets it only when the C call returns.
 
 The raise can arrive anywhere the calling thread runs Python, including just after the
-plugin returned. :meth:`HangWatch.call` therefore clears any raise still pending before it
-returns, under the same lock the watcher raises under, so none escapes into the loop.
+plugin returned. :meth:`HangWatch.call` therefore ends the watch before its first check
+point, then clears any raise still pending under the same lock the watcher raises under,
+so none escapes into the loop.
 """
 
 from __future__ import annotations
@@ -67,8 +68,9 @@ class HangWatch:
         self.poll_s = poll_s
         self.stopped = 0
         self._lock = threading.Lock()
-        self._active: tuple[int, int, float] | None = None  # thread, call number, deadline
-        self._raised: set[int] = set()
+        self._active: tuple[int, int] | None = None  # thread, call number
+        self._next_raise = 0.0  # monotonic s
+        self._raised = -1  # the call number last raised into
         self._calls = 0
         self._thread: threading.Thread | None = None
 
@@ -87,31 +89,40 @@ class HangWatch:
             with self._lock:
                 self._calls += 1
                 number = self._calls
-                self._active = (me, number, time.monotonic() + self.limit_s)
+                self._next_raise = time.monotonic() + self.limit_s
+                self._active = (me, number)
             result = fn(*args)
         except PluginHung:
             hung = True
         finally:
-            # A raise may land anywhere up to the end of _leave; _leave clears one still
-            # pending, so this loop runs at most a few times.
-            for _ in range(100):
+            # CPython delivers a raise only at a check point (a call, a function's entry, a
+            # backward jump). Between here and the first call below there is none, so the
+            # store ends the watch before one can land outside a ``try``. At most two raises
+            # can still arrive after it (one pending, one from a look already under way),
+            # and each attempt below takes one; the third finds the lock free of looks and
+            # nothing left to clear. A loop would not do: its backward jump is a check point
+            # outside the ``try``, where a raise once escaped into the caller.
+            self._active = None
+            try:
+                hung = self._settle(me, number) or hung
+            except PluginHung:
+                hung = True
                 try:
-                    hung = self._leave(me, number) or hung
-                    break
+                    hung = self._settle(me, number) or hung
                 except PluginHung:
                     hung = True
+                    hung = self._settle(me, number) or hung
         if hung:
             self.stopped += 1
             raise PluginStuck(f"did not return within {1e3 * self.limit_s:.0f} ms and was stopped")
         return result  # type: ignore[no-any-return]
 
-    def _leave(self, me: int, number: int) -> bool:
+    def _settle(self, me: int, number: int) -> bool:
+        # Under the lock no look is under way, and _active is None, so none will start a
+        # raise: clearing what is pending leaves nothing to land later.
         with self._lock:
-            self._active = None
-            raised = number in self._raised
-            if raised:
-                self._raised.discard(number)
-                _async_raise(me, None)
+            raised = self._raised == number
+            _async_raise(me, None)
         return raised
 
     def _start(self) -> None:
@@ -126,12 +137,12 @@ class HangWatch:
             active = self._active
             if active is None:
                 return
-            thread_id, number, deadline = active
             now = time.monotonic()
-            if now < deadline:
+            if now < self._next_raise:
                 return
-            self._raised.add(number)
-            self._active = (thread_id, number, now + self.limit_s)  # again if swallowed
+            thread_id, number = active
+            self._raised = number
+            self._next_raise = now + self.limit_s  # again if swallowed
             _async_raise(thread_id, PluginHung)
 
 

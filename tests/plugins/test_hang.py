@@ -4,6 +4,7 @@ never lands outside the call it was meant for."""
 from __future__ import annotations
 
 import random
+import sys
 import threading
 import time
 
@@ -86,6 +87,39 @@ def test_the_stop_never_escapes_the_call_it_was_meant_for() -> None:
     time.sleep(0.02)  # a raise still pending would land here
     assert returned > 0 and stuck > 0, (returned, stuck)
     assert stuck == watch.stopped
+
+
+def test_no_stop_lands_after_the_call_even_with_constant_thread_switches() -> None:
+    """A switch every 10 us lets the watcher's raise land at almost any check point. Before
+    the watch ended ahead of its first check point, one landed in ``call``'s own cleanup:
+    it escaped, the watch stayed on, and the watcher went on raising into the caller
+    (this killed a CI run)."""
+    watch = HangWatch(limit_s=0.002, poll_s=0.001)
+    rng = random.Random(1)
+    escaped = left_on = 0
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    deadline = time.monotonic() + 20.0
+    try:
+        for _ in range(1500):
+            if time.monotonic() > deadline:
+                break
+            try:
+                watch.call(_spin, rng.uniform(0.0, 0.004))
+                if watch._active is not None:
+                    left_on += 1
+                total = 0
+                for i in range(200):
+                    total += i
+            except PluginStuck:
+                pass
+            except BaseException:
+                escaped += 1
+        time.sleep(0.01)
+    finally:
+        sys.setswitchinterval(old)
+    assert (escaped, left_on) == (0, 0)
+    assert watch.stopped > 0
 
 
 def test_bad_limits_are_refused() -> None:
