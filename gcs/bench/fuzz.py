@@ -28,7 +28,7 @@ from gcs.bus.keys import COMMAND_NAMES
 __all__ = ["Payload", "bench_fuzz", "format_fuzz", "payloads"]
 
 _BIG = "9" * 400
-_SIMPLE = ("arm", "disarm", "land", "hold", "start", "estop", "reset")
+_SIMPLE = ("arm", "disarm", "land", "hold", "start", "resume", "estop", "reset")
 _FIELDS: dict[str, dict[str, Any]] = {
     "gains": {"gains": {"lambda_x": 2.0}},
     "trajectory": {"name": "circle", "params": {"radius": 0.5}},

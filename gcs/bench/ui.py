@@ -13,10 +13,12 @@ process; Debian's chromium (driven by Playwright) opens the page. Measured in on
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import urllib.request
@@ -25,15 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from gcs.bench._browser import CHROMIUM, CHROMIUM_FLAGS, dismiss_webgl_alert, wait_settled
 from gcs.bench.bus import _ms, spawn_controller
 
 __all__ = ["bench_ui", "format_ui"]
 
-CHROMIUM = os.environ.get("GCS_CHROMIUM", "/usr/bin/chromium")
-FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
 _COUNT_REDRAWS = """
 (() => {
   // Keyed by the plot's title: the client may replace a plot's canvas while it lives.
@@ -78,6 +76,7 @@ class _Events:
 
         self.lock = threading.Lock()
         self.gains: list[tuple[int, dict[str, Any], str | None]] = []
+        self.revs: list[int] = []
         self.state: str | None = None
         self._decode_event, self._decode_status = decode_event, decode_status
         self.subs = [
@@ -90,6 +89,7 @@ class _Events:
         if ev.kind == "command" and ev.name == "gains" and ev.ok:
             with self.lock:
                 self.gains.append((ev.stamp_ns, dict(ev.data.get("new", {})), ev.requester))
+                self.revs.append(int(ev.data.get("gains_rev", -1)))
 
     def _on_status(self, sample: Any) -> None:
         self.state = self._decode_status(sample.payload).flight_state
@@ -131,6 +131,7 @@ def _wait(predicate: Any, timeout: float, what: str) -> None:
 def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
     """Runs the stack and returns the figures (see the module docstring)."""
     try:
+        from playwright.sync_api import Error as PlaywrightError
         from playwright.sync_api import sync_playwright
     except ImportError:
         raise RuntimeError("bench ui: needs playwright (pip install playwright)") from None
@@ -155,6 +156,7 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
     session = zenoh.open(default_config(connect=[endpoint]))
     events = _Events(session, vehicle)
     out: dict[str, Any] = {}
+    failure_shot = [""]
     try:
         _wait(lambda: events.state is not None, 60.0, "the controller")
 
@@ -172,37 +174,39 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
         _wait(lambda: events.state == "HOVER", 30.0, "HOVER")
         _command(session, vehicle, "start", {})
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
-            page = browser.new_page(viewport={"width": 1600, "height": 1000})
+            browser = p.chromium.launch(
+                executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True
+            )
+            page = browser.new_page(viewport={"width": 1280, "height": 720})
             page.add_init_script(_COUNT_REDRAWS)
-            page.goto(f"http://127.0.0.1:{port}/")
-            page.get_by_role("button", name="E-STOP").wait_for(timeout=30_000)
-            time.sleep(2.0)
-            out["bus_to_applied"] = _bus_latency(session, vehicle, events, releases)
-            # With the 3D view paused (the browser left to the panels and plots), then
-            # live; both in this run, because software WebGL makes the 3D view the cost.
-            for rate in ("paused", "live"):
-                key = "3d_" + rate
-                out[f"plot_refresh_hz_{key}"] = _refresh(page, rate, min(10.0, seconds))
-                out[f"slider_to_applied_{key}"] = _slider_latency(page, events, releases)
-            # Steady state with the browser attached: CPU, memory.
-            redraws0 = page.evaluate("window.__redraws()")
-            cpu0, t0 = _cpu_s(ui.pid), time.monotonic()
-            rss = [_rss_mb(ui.pid)]
-            end = t0 + seconds
-            while time.monotonic() < end:
-                time.sleep(min(5.0, max(0.0, end - time.monotonic())))
-                rss.append(_rss_mb(ui.pid))
-            wall = time.monotonic() - t0
-            cpu = _cpu_s(ui.pid) - cpu0
-            redraws = page.evaluate("window.__redraws()")
-            browser.close()
-        rates = [(redraws[k] - redraws0.get(k, 0)) / wall for k in redraws]
-        out["plot_refresh_hz_session"] = float(np.median(rates)) if rates else 0.0
-        out["ui_cpu_percent"] = 100.0 * cpu / wall
-        out["ui_rss_mb"] = {"start": rss[0], "end": rss[-1], "max": max(rss)}
-        out["ui_rss_growth_percent"] = 100.0 * (rss[-1] - rss[0]) / rss[0]
-        out["seconds"] = wall
+            received = [0]  # websocket bytes, server to page
+
+            def on_socket(ws: Any) -> None:
+                def on_frame(payload: Any) -> None:
+                    received[0] += len(payload)
+
+                ws.on("framereceived", on_frame)
+
+            page.on("websocket", on_socket)
+            try:
+                page.set_default_timeout(60_000)
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.get_by_role("button", name="E-STOP").wait_for(timeout=90_000)
+                dismiss_webgl_alert(page)
+                wait_settled(page)
+                _measure(page, session, vehicle, events, ui.pid, out, seconds, releases, received)
+            except PlaywrightError:
+                shot = Path(tempfile.gettempdir()) / "gcs-bench-ui-failure.png"
+                with contextlib.suppress(PlaywrightError):
+                    page.screenshot(path=str(shot))
+                    failure_shot[0] = str(shot)
+                raise
+            finally:
+                browser.close()
+    except PlaywrightError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        where = f" (screenshot: {failure_shot[0]})" if failure_shot[0] else ""
+        raise RuntimeError(f"bench ui: the page did not answer: {first}{where}") from None
     finally:
         for sub in events.subs:
             sub.undeclare()
@@ -215,6 +219,47 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
                 proc.kill()
                 proc.wait()
     return out
+
+
+def _measure(
+    page: Any,
+    session: Any,
+    vehicle: str,
+    events: _Events,
+    ui_pid: int,
+    out: dict[str, Any],
+    seconds: float,
+    releases: int,
+    received: list[int],
+) -> None:
+    out["bus_to_applied"] = _bus_latency(session, vehicle, events, releases)
+    # With the 3D view paused (the browser left to the panels and plots), then
+    # live; both in this run, because software WebGL makes the 3D view the cost.
+    for rate in ("paused", "live"):
+        key = "3d_" + rate
+        out[f"plot_refresh_hz_{key}"] = _refresh(page, rate, min(10.0, seconds))
+        applied, shown = _slider_latency(page, events, releases)
+        out[f"slider_to_applied_{key}"] = applied
+        out[f"click_to_shown_{key}"] = shown
+    # Steady state with the browser attached: CPU, memory, bytes to the page.
+    redraws0 = page.evaluate("window.__redraws()")
+    cpu0, t0 = _cpu_s(ui_pid), time.monotonic()
+    bytes0 = received[0]
+    rss = [_rss_mb(ui_pid)]
+    end = t0 + seconds
+    while time.monotonic() < end:
+        time.sleep(min(5.0, max(0.0, end - time.monotonic())))
+        rss.append(_rss_mb(ui_pid))
+    wall = time.monotonic() - t0
+    cpu = _cpu_s(ui_pid) - cpu0
+    out["ws_kbytes_per_s"] = (received[0] - bytes0) / wall / 1e3
+    redraws = page.evaluate("window.__redraws()")
+    rates = [(redraws[k] - redraws0.get(k, 0)) / wall for k in redraws]
+    out["plot_refresh_hz_session"] = float(np.median(rates)) if rates else 0.0
+    out["ui_cpu_percent"] = 100.0 * cpu / wall
+    out["ui_rss_mb"] = {"start": rss[0], "end": rss[-1], "max": max(rss)}
+    out["ui_rss_growth_percent"] = 100.0 * (rss[-1] - rss[0]) / rss[0]
+    out["seconds"] = wall
 
 
 def _refresh(page: Any, rate: str, seconds: float) -> dict[str, float]:
@@ -236,12 +281,18 @@ def _refresh(page: Any, rate: str, seconds: float) -> dict[str, float]:
     }
 
 
-def _slider_latency(page: Any, events: _Events, releases: int) -> dict[str, float]:
+def _slider_latency(
+    page: Any, events: _Events, releases: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Per click on the λx track: release → applied in the controller, and release → the
+    page showing the new revision (what the operator sees)."""
     page.get_by_role("tab", name="Gains").first.click()
+    wait_settled(page)
     label = page.locator("label", has_text="λx").first
     track = page.locator(f"[id='{label.get_attribute('for')}']")
     box = track.bounding_box()
     samples: list[float] = []
+    shown: list[float] = []
     for i in range(releases):
         fraction = 0.08 + 0.03 * (i % 2) + 0.002 * i  # a new value every time, near Table I
         before = time.time_ns()
@@ -250,8 +301,33 @@ def _slider_latency(page: Any, events: _Events, releases: int) -> dict[str, floa
         ups = page.evaluate("window.__ups")
         if stamp is not None and ups:
             samples.append(stamp / 1e6 - ups[-1])
+            with events.lock:
+                rev = events.revs[-1]
+            seen = _wait_shown(page, rev, 10.0)
+            if seen is not None:
+                shown.append(seen - ups[-1])
         time.sleep(0.15)  # past the panel's 50 ms throttle: each release is sent alone
-    return _stats_ms(samples)
+    return _stats_ms(samples), _stats_ms(shown)
+
+
+# Checked once per frame the page draws: what a person sees changes only with a frame.
+_SHOWN_JS = """(rev) => {
+  const want = "(rev " + rev + ",";
+  for (const el of document.querySelectorAll("p"))
+    if (el.textContent.includes(want)) return performance.timeOrigin + performance.now();
+  return false;
+}"""
+
+
+def _wait_shown(page: Any, rev: int, timeout: float) -> float | None:
+    """When the page first showed gains revision ``rev`` (epoch ms), or None."""
+    from playwright.sync_api import Error as PlaywrightError
+
+    try:
+        handle = page.wait_for_function(_SHOWN_JS, arg=rev, polling="raf", timeout=timeout * 1e3)
+    except PlaywrightError:
+        return None
+    return float(handle.json_value())
 
 
 def _bus_latency(session: Any, vehicle: str, events: _Events, n: int) -> dict[str, float]:
@@ -270,6 +346,7 @@ def _bus_latency(session: Any, vehicle: str, events: _Events, n: int) -> dict[st
 def format_ui(f: dict[str, Any]) -> str:
     s, b = f["slider_to_applied_3d_paused"], f["bus_to_applied"]
     sl = f["slider_to_applied_3d_live"]
+    cs, cl = f["click_to_shown_3d_paused"], f["click_to_shown_3d_live"]
     r, m = f["plot_refresh_hz_3d_live"], f["ui_rss_mb"]
     p = f["plot_refresh_hz_3d_paused"]
     return "\n".join(
@@ -280,6 +357,10 @@ def format_ui(f: dict[str, Any]) -> str:
             f"  {s.get('max_ms', 0):7.2f}   ({s['n']})   target p99 <= 50",
             f"  slider→applied, 3D live {sl.get('p50_ms', 0):7.2f}  {sl.get('p99_ms', 0):7.2f}"
             f"  {sl.get('max_ms', 0):7.2f}   ({sl['n']})",
+            f"  click→page shows, 3D off{cs.get('p50_ms', 0):7.2f}  {cs.get('p99_ms', 0):7.2f}"
+            f"  {cs.get('max_ms', 0):7.2f}   ({cs['n']})",
+            f"  click→page shows, 3D live{cl.get('p50_ms', 0):6.2f}  {cl.get('p99_ms', 0):7.2f}"
+            f"  {cl.get('max_ms', 0):7.2f}   ({cl['n']})",
             f"  bus command→applied     {b.get('p50_ms', 0):7.2f}  {b.get('p99_ms', 0):7.2f}"
             f"  {b.get('max_ms', 0):7.2f}   ({b['n']})   the floor",
             f"  plot refresh, 3D paused {p['median']:.1f} Hz median, {p['min']:.1f} Hz slowest of"
@@ -287,6 +368,7 @@ def format_ui(f: dict[str, Any]) -> str:
             f"  plot refresh, 3D live   {r['median']:.1f} Hz median, {r['min']:.1f} Hz slowest"
             f" (browser {r['browser_fps']:.0f} fps; software WebGL here)",
             f"  UI process CPU          {f['ui_cpu_percent']:.1f} % of one core   target <= 15",
+            f"  page websocket          {f['ws_kbytes_per_s']:.0f} kB/s received (3D live)",
             f"  UI resident memory      {m['start']:.0f} → {m['end']:.0f} MB (max {m['max']:.0f},"
             f" {f['ui_rss_growth_percent']:+.1f} %)   target <= 300, flat",
         ]

@@ -29,6 +29,7 @@ from gcs.bus.messages import ReplayRequest as ReplayRequest
 from gcs.bus.messages import Reply as Reply
 from gcs.bus.messages import RmseMsg as RmseMsg
 from gcs.bus.messages import SimpleRequest as SimpleRequest
+from gcs.bus.messages import StartRequest as StartRequest
 from gcs.bus.messages import StateMsg as StateMsg
 from gcs.bus.messages import Status as Status
 from gcs.bus.messages import TakeoffRequest as TakeoffRequest

@@ -38,6 +38,7 @@ __all__ = [
     "Reply",
     "RmseMsg",
     "SimpleRequest",
+    "StartRequest",
     "StateMsg",
     "Status",
     "TakeoffRequest",
@@ -156,13 +157,21 @@ class TrajectoryInfo(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_f
         name: Generator name (``"circle"`` …) or ``"waypoints"``.
         params: The generator's parameters as given (SI units).
         duration: Length of the trajectory, s.
-        progress: Fraction flown, 0 to 1 (0 until ``start``).
+        progress: Fraction flown, 0 to 1 (0 until ``start``; of this repetition with
+            ``repeat``; where a Hold stopped it while ``resume_at_s`` is set).
+        repeat: Whether it is flown again each time it ends, until Hold or Land.
+        laps_flown: Whole repetitions flown since ``start`` (with ``repeat``).
+        resume_at_s: Where ``resume`` would continue, s into the trajectory (None: a Hold
+            while tracking sets it; start, land, a new trajectory or E-STOP clear it).
     """
 
     name: str
     params: dict[str, Any] = {}
     duration: float
     progress: float = 0.0
+    repeat: bool = False
+    laps_flown: int = 0
+    resume_at_s: float | None = None
 
 
 class LoopMsg(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -316,7 +325,19 @@ class CommandRequest(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_f
 
 
 class SimpleRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
-    """Request of the commands without arguments: arm, disarm, land, hold, start, estop, reset."""
+    """Request of the commands without arguments: arm, disarm, land, hold, resume, estop,
+    reset."""
+
+
+class StartRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
+    """Fly the loaded trajectory from its start.
+
+    Attributes:
+        repeat: Fly it again each time it ends, until Hold or Land (a closed trajectory
+            only: one that ends at its start point and speed).
+    """
+
+    repeat: bool = False
 
 
 class GainsRequest(CommandRequest, kw_only=True, frozen=True, forbid_unknown_fields=True):
@@ -445,7 +466,8 @@ REQUEST_TYPES: Final[Mapping[str, type[CommandRequest]]] = types.MappingProxyTyp
         "takeoff": TakeoffRequest,
         "land": SimpleRequest,
         "hold": SimpleRequest,
-        "start": SimpleRequest,
+        "start": StartRequest,
+        "resume": SimpleRequest,
         "estop": SimpleRequest,
         "plant": PlantRequest,
         "reset": SimpleRequest,

@@ -59,6 +59,7 @@ COMMAND_NAMES: Final[tuple[str, ...]] = (
     "land",
     "hold",
     "start",
+    "resume",
     "estop",
     "plant",
     "reset",

@@ -59,6 +59,7 @@ from gcs.bus._schemas import ReplayRequest as ReplayRequest
 from gcs.bus._schemas import Reply as Reply
 from gcs.bus._schemas import RmseMsg as RmseMsg
 from gcs.bus._schemas import SimpleRequest as SimpleRequest
+from gcs.bus._schemas import StartRequest as StartRequest
 from gcs.bus._schemas import StateMsg as StateMsg
 from gcs.bus._schemas import Status as Status
 from gcs.bus._schemas import TakeoffRequest as TakeoffRequest
@@ -98,6 +99,7 @@ __all__ = [
     "Reply",
     "RmseMsg",
     "SimpleRequest",
+    "StartRequest",
     "StateMsg",
     "Status",
     "TakeoffRequest",

@@ -35,6 +35,7 @@ from gcs.bus.messages import (
     PlantOptionsRequest,
     PlantRequest,
     SimpleRequest,
+    StartRequest,
     TakeoffRequest,
     TrajectoryInfo,
     TrajectoryRequest,
@@ -271,9 +272,17 @@ def _hold(node: ControllerNode, hw: HardwarePlant | None) -> None:
     node.flight.hold(node.t)
 
 
-def _start(node: ControllerNode, hw: HardwarePlant | None) -> None:
-    node.flight.start(node.t)
+def _apply_start(node: ControllerNode, request: StartRequest, prepared: None) -> Result:
+    before = node.flight.state
+    node.flight.start(node.t, repeat=request.repeat)
     node.rmse.reset()
+    if node.flight.state != before:
+        node.state_event(before)
+    return {"flight_state": node.flight.state.value, "repeat": request.repeat}
+
+
+def _resume(node: ControllerNode, hw: HardwarePlant | None) -> None:
+    node.flight.resume(node.t)  # the RMSE goes on: the same run, interrupted
 
 
 def _estop(node: ControllerNode, hw: HardwarePlant | None) -> None:
@@ -454,7 +463,8 @@ COMMANDS: Mapping[str, Command] = {
     "takeoff": Command(request=TakeoffRequest, apply=_apply_takeoff),
     "land": Command(request=SimpleRequest, apply=_flight_command(_land)),
     "hold": Command(request=SimpleRequest, apply=_flight_command(_hold)),
-    "start": Command(request=SimpleRequest, apply=_flight_command(_start)),
+    "start": Command(request=StartRequest, apply=_apply_start),
+    "resume": Command(request=SimpleRequest, apply=_flight_command(_resume)),
     "estop": Command(request=SimpleRequest, apply=_flight_command(_estop)),
     "reset": Command(request=SimpleRequest, apply=_apply_reset),
     "gains": Command(request=GainsRequest, apply=_apply_gains, asked=_asked_gains),

@@ -45,7 +45,7 @@ from gcs.core import layout
 from gcs.core._validate import check_range
 from gcs.core.trajectories import Trajectory, Transition, check_feasibility
 
-__all__ = ["Flight", "FlightLimits", "FlightState", "Refused", "VehicleReport"]
+__all__ = ["Flight", "FlightLimits", "FlightState", "Refused", "VehicleReport", "is_closed"]
 
 FloatArray = npt.NDArray[np.float64]
 LIFTOFF_PULL_M = 0.05  # what the reference asks above the ground while the vehicle spools
@@ -169,6 +169,18 @@ class _Leg:
     kind: str  # "leg" (take-off, approach, stop, landing) or "trajectory"
 
 
+def is_closed(traj: Trajectory, *, tol: float = 1e-6) -> bool:
+    """Whether ``traj`` ends at its start position, velocity and acceleration (so it can be
+    flown again at once without a jump in the reference).
+
+    Args:
+        traj: The trajectory.
+        tol: Largest difference allowed, in SI units (m, m/s, m/s²).
+    """
+    rows = traj.sample(np.array([0.0, traj.duration]))
+    return bool(np.all(np.abs(rows[1] - rows[0]) <= tol * np.maximum(1.0, np.abs(rows[0]))))
+
+
 def _rest(position: FloatArray, yaw: float) -> FloatArray:
     row = np.zeros(layout.REF_SIZE)
     row[0:3] = position
@@ -204,6 +216,13 @@ class Flight:
         self.touched_down = False
         """LANDING on a real vehicle: down, motors at zero thrust, waiting for its disarm."""
         self._liftoff: tuple[float, float] | None = None  # (height, since) while spooling
+        self.repeat = False
+        """TRACKING a periodic trajectory again and again until Hold or Land."""
+        self.laps_flown = 0
+        """Whole repetitions of the trajectory flown since ``start`` (with ``repeat``)."""
+        self.resume_at: float | None = None
+        """Where :meth:`resume` would continue, s into the trajectory (None: nothing to
+        resume; set by a Hold while tracking)."""
 
     @property
     def floor(self) -> float:
@@ -250,6 +269,8 @@ class Flight:
         for leg in self._legs:
             if leg.kind == "trajectory":
                 return float(min(max((t - leg.t0) / leg.traj.duration, 0.0), 1.0))
+        if self.state == FlightState.HOVER and self.resume_at is not None and self.trajectory:
+            return float(min(self.resume_at / self.trajectory.duration, 1.0))
         return 0.0
 
     def _set_legs(self, *legs: _Leg) -> None:
@@ -385,13 +406,26 @@ class Flight:
             FlightState.LANDING,
         )
         self._liftoff = None
+        if self.state == FlightState.TRACKING:
+            self.resume_at = self._elapsed(t)
         self._set_legs(self._stop_leg(t, self.reference(t)))
         self.state = FlightState.HOVER
+
+    def _elapsed(self, t: float) -> float | None:
+        """Seconds into the trajectory at ``t`` (0 on the approach leg; None after it)."""
+        if self.trajectory is None:
+            return None
+        for leg in self._legs:
+            if leg.kind == "trajectory":
+                elapsed = t - leg.t0
+                return elapsed if elapsed < leg.traj.duration else None
+        return 0.0
 
     def land(self, t: float) -> None:
         """TAKEOFF, HOVER or TRACKING → LANDING: stop, then descend at the landing speed."""
         self._require("land", FlightState.TAKEOFF, FlightState.HOVER, FlightState.TRACKING)
         self._liftoff = None
+        self.resume_at = None
         stop = self._stop_leg(t, self.reference(t))
         top = stop.traj.sample(np.array([stop.traj.duration]))[0]
         ground = top.copy()
@@ -407,6 +441,7 @@ class Flight:
     def estop(self, t: float) -> None:
         """Any state → ESTOP: motors off at once."""
         self.state = FlightState.ESTOP
+        self.resume_at = None
         self.needs_reset = True
         self.touched_down = False
         self._liftoff = None
@@ -456,14 +491,44 @@ class Flight:
         if not checked:
             self.check_trajectory(traj)
         self.trajectory = traj
+        self.resume_at = None
 
-    def start(self, t: float) -> None:
-        """HOVER → TRACKING: an approach leg to the trajectory's start state, then it."""
+    def start(self, t: float, *, repeat: bool = False) -> None:
+        """HOVER → TRACKING: an approach leg to the trajectory's start state, then it.
+
+        Args:
+            t: Controller time, s.
+            repeat: Fly the trajectory again each time it ends, until Hold or Land; only a
+                closed trajectory (it ends where, and as fast as, it starts).
+        """
         self._require("start", FlightState.HOVER)
         if self.trajectory is None:
             raise Refused("start: no trajectory loaded")
+        if repeat and not is_closed(self.trajectory):
+            raise Refused(
+                "start: repeat needs a closed trajectory (one that ends at its start point "
+                "and speed: a circle, a figure eight, a closed waypoint loop)"
+            )
+        self._approach_then(t, 0.0, "start")
+        self.repeat = repeat
+        self.laps_flown = 0
+        self.resume_at = None
+
+    def resume(self, t: float) -> None:
+        """HOVER → TRACKING from where the last Hold stopped the trajectory: an approach
+        leg to the trajectory's state at that moment, then the rest of it."""
+        self._require("resume", FlightState.HOVER)
+        if self.trajectory is None or self.resume_at is None:
+            raise Refused("resume: nothing to resume (a Hold while tracking sets it); use start")
+        self._approach_then(t, self.resume_at, "resume")
+        self.resume_at = None
+
+    def _approach_then(self, t: float, elapsed: float, command: str) -> None:
+        """An approach leg from the reference now to the trajectory's state ``elapsed`` s
+        in, then the trajectory from there; TRACKING."""
+        assert self.trajectory is not None
         now = self.reference(t)
-        first = self.trajectory.sample(np.array([0.0]))[0]
+        first = self.trajectory.sample(np.array([elapsed]))[0]
         distance = float(np.linalg.norm(first[0:3] - now[0:3]))
         speed = float(np.linalg.norm(first[layout.REF_VEL]))
         duration = max(
@@ -483,17 +548,21 @@ class Flight:
                 break
             duration *= 1.5
         else:
-            raise Refused("start: no feasible approach to the trajectory's start")
+            raise Refused(f"{command}: no feasible approach to the trajectory")
         path = leg.sample(np.linspace(0.0, duration, 50))[:, 0:3]
         if lim.inside(path, ground_z=self.ground_z) is not None:
-            raise Refused("start: the approach to the trajectory's start leaves the fence")
-        self._set_legs(_Leg(t, leg, "leg"), _Leg(t + duration, self.trajectory, "trajectory"))
+            raise Refused(f"{command}: the approach to the trajectory leaves the fence")
+        self._set_legs(
+            _Leg(t, leg, "leg"), _Leg(t + duration - elapsed, self.trajectory, "trajectory")
+        )
         self.state = FlightState.TRACKING
 
     def begin_scenario(self, t: float, traj: Trajectory) -> None:
         """Starts TRACKING ``traj`` at once, from its own initial state (the vehicle is
         placed there): the ``gcs sim`` scenarios, flown by the controller process."""
         self.trajectory = traj
+        self.repeat = False
+        self.resume_at = None
         self._set_legs(_Leg(t, traj, "trajectory"))
         self.state = FlightState.TRACKING
 
@@ -527,6 +596,11 @@ class Flight:
             leg = self._legs[-1]
             if leg.kind == "trajectory" and t >= leg.t0 + leg.traj.duration:
                 t_end = leg.t0 + leg.traj.duration
+                if self.repeat:
+                    # Closed: its end is its start, so the next repetition joins smoothly.
+                    self.laps_flown += 1
+                    self._set_legs(_Leg(t_end, leg.traj, "trajectory"))
+                    return None
                 end = leg.traj.sample(np.array([leg.traj.duration]))[0]
                 self._set_legs(*self._legs, self._stop_leg(t_end, end))
                 self.state = FlightState.HOVER

@@ -30,7 +30,14 @@ def status(node: ControllerNode) -> Status:
     stats = node.loop.stats()
     info = node.trajectory_info
     if info is not None:
-        info = msgspec.structs.replace(info, progress=node.flight.trajectory_progress(node.t))
+        flight = node.flight
+        info = msgspec.structs.replace(
+            info,
+            progress=flight.trajectory_progress(node.t),
+            repeat=flight.repeat and flight.state.value == "TRACKING",
+            laps_flown=flight.laps_flown,
+            resume_at_s=flight.resume_at,
+        )
     rmse = node.rmse.mm()
     hw = node.hardware
     jitter = stats.period_jitter_ms.p99

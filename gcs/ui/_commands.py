@@ -15,6 +15,7 @@ ALLOWED_IN: Final[dict[str, frozenset[str]]] = {
     "disarm": frozenset({"ARMED", "ESTOP"}),
     "takeoff": frozenset({"ARMED"}),
     "start": frozenset({"HOVER"}),
+    "resume": frozenset({"HOVER"}),
     "hold": frozenset({"TAKEOFF", "HOVER", "TRACKING", "LANDING"}),
     "land": frozenset({"TAKEOFF", "HOVER", "TRACKING"}),
     "reset": frozenset({"DISARMED", "ESTOP"}),

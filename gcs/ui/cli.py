@@ -34,6 +34,11 @@ def _ui_arguments(p: Parser) -> None:
     p.add_argument("--port", type=whole(1, 65535), default=8080, help="HTTP port (default 8080)")
     p.add_argument("--presets", metavar="DIR", help="folder of gain presets")
     p.add_argument(
+        "--render-hz", type=whole(1, 60), default=40, metavar="HZ",
+        help="how often the 3D view and the plots redraw, 1 to 60 (default 40; lower it for "
+        "a laptop without a GPU or a slow Wi-Fi link)",
+    )  # fmt: skip
+    p.add_argument(
         "--plugins", action="append", default=[], metavar="DIR",
         help="a folder of plugin files (plugins/ of the checkout is always read)",
     )  # fmt: skip
@@ -131,6 +136,7 @@ def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> in
             preset_dir=Path(args.presets) if args.presets else default_preset_dir(),
             plugin_dirs=tuple(args.plugins),
             lesson=getattr(args, "lesson", None),
+            render_hz=float(args.render_hz),
         )
         station = GroundStation(session, config=config)
     except (PortBusy, ValueError) as exc:

@@ -41,6 +41,12 @@ def _age(value: float | None) -> str:
     return f"{value * 1e3:.0f} ms" if value < 10 else f"{value:.0f} s"
 
 
+_BUTTON_HINTS = {
+    "start": "fly the loaded trajectory from its start",
+    "resume": "after a Hold while tracking: fly the rest of the trajectory from where it stopped",
+}
+
+
 class StatusPanel:
     """Vehicle, plant, armed, flight state, loop, link ages, faults."""
 
@@ -71,6 +77,10 @@ class StatusPanel:
         if s.trajectory is not None:
             info = s.trajectory
             traj = f"{html.escape(info.name)} {info.duration:.1f} s, {100 * info.progress:.0f} %"
+            if info.repeat:
+                traj += f", repeating (lap {info.laps_flown + 1})"
+            if info.resume_at_s is not None:
+                traj += f", held at {info.resume_at_s:.1f} s: Resume goes on from there"
         loop = (
             f"{s.loop.rate_hz:.1f} Hz, jitter p99 {s.loop.jitter_p99_ms:.2f} ms, "
             f"{s.loop.overruns} overruns"
@@ -129,14 +139,23 @@ class CommandBar(VehiclePanel):
             ("arm", "Arm…"),
             ("takeoff", "Takeoff"),
             ("start", "Start trajectory"),
+            ("resume", "Resume"),
             ("hold", "Hold"),
             ("land", "Land"),
             ("disarm", "Disarm"),
             ("reset", "Reset sim vehicle"),
         ):
             key = SHORTCUTS.get(name)
-            button = gui.add_button(label, disabled=True, hint=f"key: {key}" if key else None)
+            hint = _BUTTON_HINTS.get(name, "") + (f" (key: {key})" if key else "")
+            button = gui.add_button(label, disabled=True, hint=hint.strip() or None)
             self.buttons[name] = button
+            if name == "start":
+                self.repeat = gui.add_checkbox(
+                    "Repeat until stopped",
+                    initial_value=False,
+                    hint="fly a closed trajectory (a circle, a figure eight) again and again "
+                    "until Hold or Land: time to tune while it flies",
+                )
         # Keyboard shortcuts (viser's command palette): they fire from anywhere on the page
         # but inside a text field; E-STOP asks for no confirmation.
         self.shortcuts: dict[str, viser.CommandHandle] = {}
@@ -153,7 +172,10 @@ class CommandBar(VehiclePanel):
         self.buttons["takeoff"].on_click(
             lambda e: self._send("takeoff", {"height": float(self.height.value)}, e.client)
         )
-        for name in ("start", "hold", "land", "disarm", "reset"):
+        self.buttons["start"].on_click(
+            lambda e: self._send("start", {"repeat": bool(self.repeat.value)}, e.client)
+        )
+        for name in ("resume", "hold", "land", "disarm", "reset"):
             self.buttons[name].on_click(self._sender(name))
         self.plant = gui.add_dropdown("Plant", ("sim", "mavlink"), visible=False)
         self.plant_button = gui.add_button("Switch plant", visible=False)
@@ -162,6 +184,7 @@ class CommandBar(VehiclePanel):
         )
         self.result = gui.add_markdown("")
         self._state: str | None = "?"
+        self._resumable = False
         self._degraded = False
         self._plant: str | None = None
 
@@ -223,9 +246,14 @@ class CommandBar(VehiclePanel):
         state = alive.flight_state if alive is not None else None
         degraded = alive is not None and LOOP_DEGRADED in alive.faults
         plant = alive.plant if alive is not None else None
-        if (state, degraded, plant) == (self._state, self._degraded, self._plant):
+        info = alive.trajectory if alive is not None else None
+        resumable = info is not None and info.resume_at_s is not None
+        if (state, degraded, plant, resumable) == (
+            self._state, self._degraded, self._plant, self._resumable
+        ):  # fmt: skip
             return
         self._state, self._degraded, self._plant = state, degraded, plant
+        self._resumable = resumable
         who = feed.vehicle if feed is not None else "no vehicle"
         warning = (
             "<div style='color:#d00;font-weight:bold' data-testid='safety-loop-degraded'>"
@@ -240,6 +268,8 @@ class CommandBar(VehiclePanel):
         replay = alive is not None and alive.plant == "replay"  # a replay refuses them all
         for name, button in self.buttons.items():
             button.disabled = replay or not allowed(name, state)
+        if not resumable:
+            self.buttons["resume"].disabled = True  # HOVER, but no Hold while tracking
         show_plant = state == "DISARMED"
         self.plant.visible = self.plant_button.visible = show_plant
         if feed is not None and feed.status is not None:

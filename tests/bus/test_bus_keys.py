@@ -36,6 +36,7 @@ def test_command_names() -> None:
         "land",
         "hold",
         "start",
+        "resume",
         "estop",
         "plant",
         "reset",

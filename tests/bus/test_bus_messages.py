@@ -300,8 +300,9 @@ def test_heartbeat_and_pose_round_trip() -> None:
 
 def test_request_types_cover_every_command() -> None:
     assert tuple(m.REQUEST_TYPES) == COMMAND_NAMES
-    for name in ("arm", "disarm", "land", "hold", "start", "estop", "reset"):
+    for name in ("arm", "disarm", "land", "hold", "resume", "estop", "reset"):
         assert m.REQUEST_TYPES[name] is m.SimpleRequest
+    assert m.REQUEST_TYPES["start"] is m.StartRequest
 
 
 REQUESTS: list[tuple[str, m.CommandRequest]] = [
@@ -320,6 +321,7 @@ REQUESTS: list[tuple[str, m.CommandRequest]] = [
     ("takeoff", m.TakeoffRequest()),
     ("plant", m.PlantRequest(plant="mavlink", requester="script")),
     ("arm", m.SimpleRequest()),
+    ("start", m.StartRequest(repeat=True)),
     ("estop", m.SimpleRequest(requester="ui@laptop")),
 ]
 
@@ -341,11 +343,12 @@ def test_takeoff_height_survives(height: float) -> None:
     assert m.decode_request("takeoff", payload) == m.TakeoffRequest(height=height)
 
 
-@pytest.mark.parametrize("name", ["arm", "disarm", "land", "hold", "start", "estop", "reset"])
+@pytest.mark.parametrize("name", ["arm", "disarm", "land", "hold", "resume", "estop", "reset"])
 @pytest.mark.parametrize("payload", [b"", b"  \n", None, b"{}"])
 def test_empty_payload_is_fine_when_all_fields_have_defaults(name: str, payload: bytes) -> None:
     assert m.decode_request(name, payload) == m.SimpleRequest()
     assert m.decode_request("takeoff", payload) == m.TakeoffRequest(height=1.0)
+    assert m.decode_request("start", payload) == m.StartRequest(repeat=False)
 
 
 def test_requests_may_omit_requester_and_schema() -> None:

@@ -320,3 +320,92 @@ def test_adopt_holds_where_the_vehicle_is_without_a_jump() -> None:
     assert abs(rig.est[2] - 1.2) < 0.2
     with pytest.raises(Refused, match="adopt: not allowed in HOVER"):
         f.adopt(rig.t, rig.est)
+
+
+def _hovering_rig() -> Rig:
+    rig = Rig()
+    rig.flight.arm(rig.t, rig.est)
+    rig.flight.takeoff(rig.t, rig.est, height=1.0)
+    rig.run(6.0)
+    assert rig.flight.state == FlightState.HOVER
+    return rig
+
+
+def test_repeat_flies_a_closed_trajectory_until_hold_without_a_jump() -> None:
+    rig = _hovering_rig()
+    f = rig.flight
+    f.set_trajectory(Circle(radius=0.3, period=2.0, laps=1))
+    f.start(rig.t, repeat=True)
+    n = len(rig.refs)
+    rig.run(9.0)  # an approach leg, then over three laps
+    assert f.state == FlightState.TRACKING and f.repeat
+    assert f.laps_flown >= 3
+    # Each lap joins the next without a jump: per tick the velocity changes by no more
+    # than the circle's own centripetal a = (2πR/T)²/R, times the tick.
+    a = (2 * math.pi * 0.3 / 2.0) ** 2 / 0.3
+    assert _max_jump(rig.refs[n:], slice(0, 3)) < 0.01
+    assert _max_jump(rig.refs[n:], slice(3, 6)) < 1.05 * a * DT
+    f.hold(rig.t)
+    rig.run(2.0)
+    assert f.state == FlightState.HOVER
+
+
+def test_repeat_is_refused_for_a_trajectory_that_ends_elsewhere() -> None:
+    from gcs.core.trajectories import Helix
+
+    rig = _hovering_rig()
+    f = rig.flight
+    f.set_trajectory(Helix())
+    with pytest.raises(Refused, match="repeat needs a closed trajectory"):
+        f.start(rig.t, repeat=True)
+    assert f.state == FlightState.HOVER
+    f.start(rig.t)  # without repeat it flies once
+    assert f.state == FlightState.TRACKING and not f.repeat
+
+
+def test_resume_continues_from_where_hold_stopped_the_trajectory() -> None:
+    rig = _hovering_rig()
+    f = rig.flight
+    circle = Circle(radius=0.3, period=4.0, laps=1)
+    f.set_trajectory(circle)
+    with pytest.raises(Refused, match="nothing to resume"):
+        f.resume(rig.t)
+    f.start(rig.t)
+    into = f._legs[1].t0 + 2.0  # two seconds into the circle
+    rig.run(into - rig.t)
+    f.hold(rig.t)
+    assert f.resume_at == pytest.approx(2.0, abs=2 * DT)
+    assert f.trajectory_progress(rig.t) == pytest.approx(0.5, abs=0.01)  # held, not reset
+    rig.run(3.0)
+    held_at = f.resume_at
+    assert held_at is not None
+    f.resume(rig.t)
+    assert f.state == FlightState.TRACKING and f.resume_at is None
+    leg = f._legs[1]
+    # The trajectory leg picks up at the held moment, so the rest of it is flown once.
+    np.testing.assert_allclose(f.reference(leg.t0 + held_at), circle.sample(held_at)[0], atol=1e-9)
+    n = len(rig.refs)
+    rig.run(leg.t0 + circle.duration - rig.t + 0.1)
+    assert f.state == FlightState.HOVER  # the rest of the circle, then a stop leg
+    assert _max_jump(rig.refs[n:], slice(0, 3)) < 0.01
+    f.hold(rig.t)
+    assert f.resume_at is None  # a Hold in HOVER has nothing to keep
+
+
+def test_land_and_a_new_trajectory_forget_the_resume_point() -> None:
+    rig = _hovering_rig()
+    f = rig.flight
+    f.set_trajectory(Circle(radius=0.3, period=4.0, laps=1))
+    f.start(rig.t)
+    rig.run(4.0)
+    f.hold(rig.t)
+    assert f.resume_at is not None
+    f.set_trajectory(Circle(radius=0.3, period=4.0, laps=2))
+    assert f.resume_at is None
+    f.start(rig.t)
+    rig.run(4.0)
+    f.hold(rig.t)
+    f.land(rig.t)
+    assert f.resume_at is None
+    with pytest.raises(Refused, match="resume: not allowed in LANDING"):
+        f.resume(rig.t)

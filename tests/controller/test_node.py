@@ -284,3 +284,25 @@ def test_on_the_ground_or_with_the_envelope_off_any_range_value_goes() -> None:
     with node_harness.running(NodeConfig(clock="sim", envelope=None)) as n:
         _hover(n)
         assert _cmd(n, "gains", gains={"epsilon": 0.001})["ok"]
+
+
+def test_start_with_repeat_and_resume_after_hold_over_the_command_path(
+    running: ControllerNode,
+) -> None:
+    n = running
+    _hover(n)
+    circle = {"laps": 1, "period": 3.0, "radius": 0.3}
+    assert _cmd(n, "trajectory", name="circle", params=circle)["ok"]
+    reply = _cmd(n, "start", repeat=True)
+    assert reply["ok"] and reply["repeat"] is True
+    _wait(n, 10.0)  # an approach leg, then laps of 3 s
+    s = n.status()
+    assert s.flight_state == "TRACKING" and s.trajectory is not None
+    assert s.trajectory.repeat and s.trajectory.laps_flown >= 2
+    assert _cmd(n, "hold")["ok"]
+    s = n.status()
+    assert s.trajectory is not None and s.trajectory.resume_at_s is not None
+    assert _cmd(n, "resume")["ok"]
+    assert n.status().flight_state == "TRACKING"
+    bad = _cmd(n, "start", repeat="yes")
+    assert not bad["ok"] and "repeat" in str(bad["error"])

@@ -8,7 +8,6 @@ here. Every wait is bounded.
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
 import time
 from collections.abc import Callable, Iterator
@@ -17,22 +16,12 @@ from typing import Any
 
 import pytest
 
+from gcs.bench._browser import CHROMIUM, CHROMIUM_FLAGS, dismiss_webgl_alert, wait_settled
 from gcs.bus.session import default_config, free_tcp_port, open_session
 from gcs.ui.app import GroundStation, UiConfig
 
 from .conftest import BusClient, ControllerProcess
 
-CHROMIUM = os.environ.get("GCS_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-output" / "ui"
 
 
@@ -144,44 +133,6 @@ def open_page(
         dismiss_webgl_alert(page)
     wait_settled(page)
     return page
-
-
-# Resolves once `calm` frames in a row each came within `frameMs` of the one before, or
-# after `limitMs` (returns false then): the first frames compile every shader in software.
-_SETTLED_JS = """([calm, frameMs, limitMs]) => new Promise(resolve => {
-  const t0 = performance.now(); let last = t0, run = 0;
-  function frame(t) {
-    run = (t - last) < frameMs ? run + 1 : 0; last = t;
-    if (run >= calm) resolve(true);
-    else if (t - t0 > limitMs) resolve(false);
-    else requestAnimationFrame(frame);
-  }
-  requestAnimationFrame(frame);
-  setTimeout(() => resolve(false), limitMs + 1000);  // a page behind another draws nothing
-})"""
-
-
-def wait_settled(
-    page: Any, *, calm: int = 3, frame_ms: float = 600.0, limit_s: float = 60.0
-) -> bool:
-    """Waits (bounded) until the page draws steadily again, so that the next click is not
-    queued behind seconds of shader compiling; True when it did settle."""
-    with contextlib.suppress(Exception):
-        return bool(page.evaluate(_SETTLED_JS, [calm, frame_ms, limit_s * 1000.0]))
-    return False
-
-
-def dismiss_webgl_alert(page: Any) -> None:
-    """SwiftShader makes viser warn about software WebGL; close that notice if shown.
-
-    The page's own script closes it too; this stays as the harness's fallback, because a
-    page that is still busy drawing can answer an evaluate() only after the test's timeout.
-    """
-    with contextlib.suppress(Exception):
-        page.get_by_text("Software WebGL rendering detected").wait_for(timeout=3000)
-        page.locator("#webgl-software-rendering button").first.click(timeout=2000)
-    # Hidden, not removed, if the close button did not take (React owns the node).
-    page.add_style_tag(content="#webgl-software-rendering { display: none !important; }")
 
 
 def slider_root(page: Any, label: str) -> Any:

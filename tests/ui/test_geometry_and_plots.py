@@ -96,7 +96,9 @@ def _flight_in(state: FlightState) -> Flight:
 
 
 @pytest.mark.parametrize("state", list(FlightState))
-@pytest.mark.parametrize("command", ["arm", "disarm", "takeoff", "start", "hold", "land", "reset"])
+@pytest.mark.parametrize(
+    "command", ["arm", "disarm", "takeoff", "start", "resume", "hold", "land", "reset"]
+)
 def test_button_table_matches_the_flight_state_machine(state: FlightState, command: str) -> None:
     f = _flight_in(state)
     est = np.zeros(12)
@@ -108,6 +110,9 @@ def test_button_table_matches_the_flight_state_machine(state: FlightState, comma
             f.takeoff(0.0, est, height=1.0)
         elif command == "reset":
             f.reset_done(est)
+        elif command == "resume":
+            f.resume_at = 1.0  # as a Hold while tracking leaves it: only the state decides
+            f.resume(0.0)
         else:
             getattr(f, command)(0.0)
         accepted = True
@@ -129,3 +134,33 @@ def test_a_click_ray_meets_the_waypoint_plane() -> None:
     assert p == pytest.approx((0.0, -2.0, 1.0))
     assert ray_at_height((0.0, 0.0, 3.0), (1.0, 0.0, 0.0), 1.0) is None  # parallel
     assert ray_at_height((0.0, 0.0, 3.0), (0.0, 0.0, 1.0), 1.0) is None  # looking away
+
+
+def test_plots_are_decimated_with_the_newest_sample_at_zero() -> None:
+    """Each redraw sends at most 30 points a second of the 15 s window, the newest sample
+    sits at 0 s ago, and a gain change is marked once."""
+    import viser
+
+    from gcs.bus.session import free_tcp_port
+    from gcs.ui._buffer import COL, COLUMNS
+    from gcs.ui.plots import POINTS_PER_S, WINDOW_S, LivePlots
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_tcp_port(), verbose=False)
+    try:
+        plots = LivePlots(server.gui)
+        n = 120 * 20  # 20 s of telemetry at 120 Hz
+        rows = np.zeros((n, len(COLUMNS)))
+        rows[:, COL["t"]] = np.arange(n) / 120.0
+        rows[:, COL["x"]] = np.sin(rows[:, COL["t"]])
+        rows[n // 2 :, COL["gains_rev"]] = 1.0  # one gain change, 10 s ago
+        assert plots.update(rows)
+        for handle in plots.handles:
+            data = handle.data
+            assert len(data[0]) <= WINDOW_S * POINTS_PER_S + 1
+            assert data[0][-1] == 0.0 and data[0][0] >= -WINDOW_S
+        x_plot = plots.handles[0].data
+        np.testing.assert_allclose(x_plot[1][-1], math.sin(rows[-1, COL["t"]]), atol=1e-6)
+        marks = x_plot[-1]
+        assert np.isfinite(marks).sum() == 1  # the one gain change, marked once
+    finally:
+        server.stop()
