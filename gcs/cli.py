@@ -249,6 +249,13 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         help="core: skip the pure-Python (NUMBA_DISABLE_JIT) comparison",
     )
     p.add_argument(
+        "--render-hz",
+        type=whole(1, 60),
+        default=40,
+        metavar="HZ",
+        help="ui: the page's redraw rate (gcs ui --render-hz; default 40, the product's)",
+    )
+    p.add_argument(
         "--autopilot",
         choices=("px4", "ardupilot"),
         default="px4",
@@ -291,7 +298,9 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     elif args.what == "ui":
         from gcs.bench.ui import bench_ui, format_ui
 
-        figures = bench_ui(seconds=args.seconds or (10.0 if args.quick else 30.0))
+        figures = bench_ui(
+            seconds=args.seconds or (10.0 if args.quick else 30.0), render_hz=args.render_hz
+        )
         text = format_ui(figures)
     elif args.what == "logs":
         from gcs.bench.logs import bench_logs, format_logs

@@ -128,8 +128,14 @@ def _wait(predicate: Any, timeout: float, what: str) -> None:
     raise RuntimeError(f"bench ui: timed out waiting for {what}")
 
 
-def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
-    """Runs the stack and returns the figures (see the module docstring)."""
+def bench_ui(*, seconds: float = 30.0, releases: int = 40, render_hz: int = 40) -> dict[str, Any]:
+    """Runs the stack and returns the figures (see the module docstring).
+
+    Args:
+        seconds: Length of the steady-state part, s.
+        releases: Slider clicks per 3D setting.
+        render_hz: The UI's redraw rate (``gcs ui --render-hz``), Hz.
+    """
     try:
         from playwright.sync_api import Error as PlaywrightError
         from playwright.sync_api import sync_playwright
@@ -150,12 +156,13 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
         os.environ, PYTHONPATH=os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)
     )
     ui = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "ui", "--port", str(port), "--connect", endpoint],
+        [sys.executable, "-m", "gcs.cli", "ui", "--port", str(port), "--connect", endpoint,
+         "--render-hz", str(render_hz)],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     session = zenoh.open(default_config(connect=[endpoint]))
     events = _Events(session, vehicle)
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"render_hz": render_hz}
     failure_shot = [""]
     try:
         _wait(lambda: events.state is not None, 60.0, "the controller")
@@ -206,7 +213,10 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40) -> dict[str, Any]:
     except PlaywrightError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         where = f" (screenshot: {failure_shot[0]})" if failure_shot[0] else ""
-        raise RuntimeError(f"bench ui: the page did not answer: {first}{where}") from None
+        raise RuntimeError(
+            f"bench ui: the page did not answer: {first}{where}; without a GPU (software "
+            f"WebGL) try a lower --render-hz than {render_hz}"
+        ) from None
     finally:
         for sub in events.subs:
             sub.undeclare()
@@ -351,7 +361,8 @@ def format_ui(f: dict[str, Any]) -> str:
     p = f["plot_refresh_hz_3d_paused"]
     return "\n".join(
         [
-            f"gcs bench ui ({f['seconds']:.0f} s, one browser, telemetry at 120 Hz)",
+            f"gcs bench ui ({f['seconds']:.0f} s, one browser, telemetry at 120 Hz, page redrawn"
+            f" at {f['render_hz']} Hz)",
             "                            p50 ms   p99 ms   max ms   (n)",
             f"  slider→applied, 3D off  {s.get('p50_ms', 0):7.2f}  {s.get('p99_ms', 0):7.2f}"
             f"  {s.get('max_ms', 0):7.2f}   ({s['n']})   target p99 <= 50",

@@ -191,7 +191,13 @@ class GroundStation:
             self._lessons_tab(gui, tabs)
         panel = gui.add_panel()
         with panel.add_tab("Live plots"):
+            from gcs.ui.tuning import TuneView
+
+            # The folder comes first so that the tuning view sits above the column it hides.
+            tune_slot = gui.add_folder("Tuning", expand_by_default=True)
             self.plots = LivePlots(gui)
+            with tune_slot:
+                self.tune = TuneView(gui, gains=self.gains, rmse=self.rmse, all_plots=self.plots)
         panel.dock_left()
         panel.set_width(420)
         self._safety_tab = safety_tab
@@ -338,7 +344,7 @@ class GroundStation:
                 view.update(rows)
             if feed.vehicle == selected:
                 self._track_rmse(feed, rows)
-                if self.plots.update(rows):
+                if self.plots.update(rows) or self.tune.update(rows):
                     self.frames += 1
             if slow:
                 self._sync_reference(feed, view)
@@ -350,6 +356,7 @@ class GroundStation:
             self.disturbances.update(chosen)
             self.replay.update(chosen)
             self.rmse.update()
+            self.tune.update_line()
             self.lessons.update(feeds)
             if chosen is not None:
                 if chosen.status is not None:

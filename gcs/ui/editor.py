@@ -539,6 +539,8 @@ class TrajectoryEditor:
             self._say(client, "upload: no vehicle selected", False)
             return False
         src = self.source.value
+        # The feasibility line always describes what is sent, whatever was committed last.
+        self._redraw(force=True)
         try:
             traj = self.current_trajectory()
         except ValueError as exc:

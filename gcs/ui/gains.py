@@ -176,6 +176,9 @@ class GainPanel(VehiclePanel):
         super().__init__(gui, bus, vehicle=vehicle, notify=notify)
         self.preset_dir = preset_dir
         self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
+        self.mirrors: list[dict[str, viser.GuiSliderHandle[float]]] = []
+        """More sliders for some gains elsewhere on the page (the tuning view), each
+        committing and following the controller exactly as the panel's own."""
         self._syncing = False
         self._staged: dict[str, float] = {}
         self._edits = EditTracker()
@@ -239,10 +242,37 @@ class GainPanel(VehiclePanel):
 
         return make
 
+    def add_mirror(
+        self, gui: viser.GuiApi, names: tuple[str, ...], *, visible: bool = True
+    ) -> dict[str, viser.GuiSliderHandle[float]]:
+        """Sliders for ``names`` built where ``gui`` builds now, bound like the panel's own:
+        the same commit (range check, live or staged) and the same sync from the status.
+
+        Args:
+            gui: Where to build.
+            names: Gains on the bus (``lambda_x`` …).
+            visible: Shown at first.
+        """
+        mirror: dict[str, viser.GuiSliderHandle[float]] = {}
+        for name in names:
+            slider = add_committed(gui, self._slider_maker(gui, name), self._commit(name))
+            slider.visible = visible
+            slider.min, slider.max = self.sliders[name].min, self.sliders[name].max
+            set_value(slider, float(self.sliders[name].value))
+            mirror[name] = slider
+        self.mirrors.append(mirror)
+        return mirror
+
+    def _all_sliders(self) -> list[tuple[str, viser.GuiSliderHandle[float]]]:
+        out = list(self.sliders.items())
+        for mirror in self.mirrors:
+            out += list(mirror.items())
+        return out
+
     # ---- limits and sync from the controller ----------------------------------------
     def set_limits(self, limits: dict[str, Any]) -> None:
         """Slider ranges from the controller's ``gain_limits``."""
-        for name, slider in self.sliders.items():
+        for name, slider in self._all_sliders():
             lo_hi = limits.get(name)
             if isinstance(lo_hi, list | tuple) and len(lo_hi) == 2:
                 slider.min, slider.max = float(lo_hi[0]), float(lo_hi[1])
@@ -254,7 +284,7 @@ class GainPanel(VehiclePanel):
         """Moves the sliders to the flying gains (not those staged or being edited)."""
         self._syncing = True
         try:
-            for name, slider in self.sliders.items():
+            for name, slider in self._all_sliders():
                 value = gains.get(name)
                 if value is None or name in self._staged or self._edits.editing(name):
                     continue

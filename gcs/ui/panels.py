@@ -299,6 +299,11 @@ class RmsePanel:
         with self._lock:
             self.tracker.add(t, error, lap=lap)
 
+    def rows(self) -> tuple[Any, Any, list[Any]]:
+        """The rolling window's row, the since-start row and the laps' rows."""
+        with self._lock:
+            return self.tracker.window(), self.tracker.total(), self.tracker.laps()
+
     def render(self) -> str:
         with self._lock:
             rows = [self.tracker.window(), self.tracker.total(), *self.tracker.laps()[-5:]]

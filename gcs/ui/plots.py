@@ -15,14 +15,16 @@ import numpy.typing as npt
 
 from gcs.ui._buffer import COL
 
-__all__ = ["PLOT_SPECS", "LivePlots"]
+__all__ = ["MIN_SPANS", "PLOT_SPECS", "LivePlots", "PlotSpec"]
 
 FloatArray = npt.NDArray[np.float64]
 WINDOW_S = 15.0
 POINTS_PER_S = 30.0  # decimated from 120 Hz: 450 points a series over 15 s, smooth
 
-# (title, [(label, column, scale, colour)]) ; scale converts SI to what a person reads.
-PLOT_SPECS: tuple[tuple[str, tuple[tuple[str, str, float, str], ...]], ...] = (
+PlotSpec = tuple[str, tuple[tuple[str, str, float, str], ...]]
+"""(title, [(label, column, scale, colour)]); scale converts SI to what a person reads."""
+
+PLOT_SPECS: tuple[PlotSpec, ...] = (
     ("x / xd (m)", (("x", "x", 1.0, "#d62728"), ("xd", "xd", 1.0, "#1f77b4"))),
     ("y / yd (m)", (("y", "y", 1.0, "#d62728"), ("yd", "yd", 1.0, "#1f77b4"))),
     ("z / zd (m)", (("z", "z", 1.0, "#d62728"), ("zd", "zd", 1.0, "#1f77b4"))),
@@ -65,13 +67,36 @@ MIN_SPANS = (0.02, 0.02, 0.02, 0.02, 0.5, 0.2)  # m, m, m, s, deg, N: flat data 
 
 
 class LivePlots:
-    """The plot panel of the selected vehicle."""
+    """A column of live plots of the selected vehicle.
 
-    def __init__(self, gui: Any, *, window_s: float = WINDOW_S) -> None:
+    Args:
+        gui: Where to build.
+        specs: The plots, top to bottom.
+        min_spans: Smallest y span of each plot, in its units (flat data stays legible).
+        window_s: Time shown, s.
+        aspect: Width over height of each plot.
+        visible: Shown at first; a hidden column is not sent (it costs the page nothing).
+    """
+
+    def __init__(
+        self,
+        gui: Any,
+        *,
+        specs: tuple[PlotSpec, ...] = PLOT_SPECS,
+        min_spans: tuple[float, ...] = (),
+        window_s: float = WINDOW_S,
+        aspect: float = 2.2,
+        visible: bool = True,
+    ) -> None:
         self.window_s = window_s
+        self.specs = specs
+        self.min_spans = min_spans or MIN_SPANS
+        if len(self.min_spans) != len(specs):
+            raise ValueError(f"plots: {len(specs)} plots need as many min_spans")
         self.handles: list[Any] = []
+        self._visible = visible
         empty = np.array([-window_s, 0.0])
-        for title, series in PLOT_SPECS:
+        for title, series in specs:
             cfg: list[dict[str, Any]] = [{"label": "s ago"}]
             cfg += [
                 {"label": label, "stroke": colour, "width": 1.5} for label, _, _, colour in series
@@ -92,15 +117,27 @@ class LivePlots:
                     tuple(cfg),
                     title=title,
                     scales={"x": {"time": False, "range": [-window_s, 0.0]}},
-                    aspect=2.2,
+                    aspect=aspect,
+                    visible=visible,
                 )
             )
         self.frames = 0
         self._ranges: list[tuple[float, float] | None] = [None] * len(self.handles)
 
+    @property
+    def visible(self) -> bool:
+        """Whether the column is shown (and redrawn)."""
+        return self._visible
+
+    @visible.setter
+    def visible(self, shown: bool) -> None:
+        self._visible = shown
+        for handle in self.handles:
+            handle.visible = shown
+
     def update(self, rows: FloatArray) -> bool:
-        """Redraws from ring rows (oldest first); False when there was nothing to draw."""
-        if len(rows) < 2:
+        """Redraws from ring rows (oldest first); False when hidden or nothing to draw."""
+        if not self._visible or len(rows) < 2:
             return False
         t = rows[:, COL["t"]]
         recent = rows[t >= t[-1] - self.window_s]
@@ -111,7 +148,7 @@ class LivePlots:
         rev = recent[:, COL["gains_rev"]]
         changed_t = recent[1:, COL["t"]][np.diff(rev) != 0]
         mark_idx = np.searchsorted(pick[:, COL["t"]], changed_t).clip(0, len(pick) - 1)
-        for k, (handle, (_, series)) in enumerate(zip(self.handles, PLOT_SPECS, strict=True)):
+        for k, (handle, (_, series)) in enumerate(zip(self.handles, self.specs, strict=True)):
             cols = [pick[:, COL[col]] * scale for _, col, scale, _ in series]
             marks = np.full(len(pick), np.nan)
             marks[mark_idx] = cols[0][mark_idx]
@@ -129,7 +166,10 @@ class LivePlots:
         if len(stacked) == 0:
             return
         new = fit_range(
-            self._ranges[k], float(stacked.min()), float(stacked.max()), min_span=MIN_SPANS[k]
+            self._ranges[k],
+            float(stacked.min()),
+            float(stacked.max()),
+            min_span=self.min_spans[k],
         )
         if new is not None:
             self._ranges[k] = new

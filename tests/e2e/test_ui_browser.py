@@ -551,3 +551,37 @@ def test_a_typed_waypoint_coordinate_is_applied_once(calm: None, page: Any, stac
     )
     time.sleep(0.5)
     assert len(editor.history._undo) == depth + 1, "one edit, one undo step"
+
+
+def test_the_tuning_view_puts_one_axis_gains_rmse_and_plots_together(
+    calm: None, page: Any, stack: UiStack
+) -> None:
+    _choose(page, "Show", "tune x")
+    try:
+        line = page.get_by_test_id("tune-line")
+        wait_until(lambda: "RMSE x (mm)" in line.inner_text(), 30.0, "the tuning view's RMSE")
+        titles = page.locator(".u-title").all_inner_texts()
+        assert "x / xd (m)" in titles and "sliding variable s_x" in titles, titles
+        assert "thrust u1 (N)" not in titles  # the six-plot column is hidden, not sent
+        # At 1280x720 the λx box, the RMSE line and both plots are in view together.
+        box = page.locator("label", has_text="λx").filter(visible=True).first
+        box_input = page.locator(f"[id='{box.get_attribute('for')}']").locator(
+            "xpath=..").locator("input[inputmode='decimal']")  # fmt: skip
+        for el in (box_input, line, page.locator(".uplot").filter(visible=True).last):
+            r = el.bounding_box()
+            assert r is not None and 0 <= r["y"] and r["y"] + r["height"] <= 720, r
+        save(page, "12-tuning-view")
+        before = len(_gain_commands(stack))
+        box_input.click()
+        box_input.press("Control+a")
+        box_input.press_sequentially("3.25", delay=60)
+        box_input.press("Enter")
+        new = _settle_new(stack, before, "the λx command from the tuning view")
+        assert [(e.ok, e.data["new"]) for e in new] == [(True, {"lambda_x": 3.25})]
+        # The Gains tab's own slider follows what is flying.
+        wait_until(
+            lambda: stack.station.gains.sliders["lambda_x"].value == 3.25, 10.0, "the Gains slider"
+        )
+    finally:
+        _choose(page, "Show", "all plots")
+        stack.probe.ok("gains", {"gains": {"lambda_x": 2.0}})
