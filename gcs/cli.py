@@ -370,6 +370,12 @@ def _cmd_vehicle_emulator(argv: Sequence[str]) -> int:
     return emulator_main(argv)
 
 
+def _cmd_vehicle(argv: Sequence[str]) -> int:
+    from gcs.vehicles.cli import vehicle_main
+
+    return vehicle_main(argv)
+
+
 def _cmd_ui(argv: Sequence[str]) -> int:
     from gcs.ui.cli import main_ui
 
@@ -421,6 +427,7 @@ COMMANDS = {
     "logs": _cmd_logs,
     "replay": _cmd_replay,
     "vehicle-emulator": _cmd_vehicle_emulator,
+    "vehicle": _cmd_vehicle,
     "plugins": _cmd_plugins,
     "identify": _cmd_identify,
     "tune": _cmd_tune,
@@ -428,8 +435,8 @@ COMMANDS = {
     "secure": _cmd_secure,
     "mocap": _cmd_mocap,
 }
-USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,bench,logs,replay,
-           secure,mocap,identify,tune} ...
+USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,vehicle,plugins,bench,logs,
+           replay,secure,mocap,identify,tune} ...
 
   demo [--vehicles N]      sim vehicles and the browser UI (gcs demo --help)
   lesson NAME              the demo, set up for a lesson (gcs lesson --help lists them)
@@ -442,6 +449,10 @@ USAGE = """usage: gcs {demo,lesson,ui,sim,controller,vehicle-emulator,plugins,be
   controller --vehicle ID  one vehicle's controller process on Zenoh (records flight logs)
   vehicle-emulator --listen URL [--autopilot px4|ardupilot]
                            a MAVLink vehicle on the wire, the paper's model underneath
+                           (also gcs vehicle emulate)
+  vehicle params --autopilot px4|ardupilot [--out FILE]
+                           the autopilot parameters the controller needs, as QGC's
+                           .params (PX4) or ArduPilot's .parm
   logs list|summary|export|calibrate
                            flight logs: list a folder, RMSE and gains of a file, CSV,
                            the hover throttle from a logged MAVLink hover

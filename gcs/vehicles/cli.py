@@ -1,15 +1,17 @@
-"""``gcs vehicle-emulator``: a MAVLink vehicle (PX4 or ArduPilot on the wire) with no hardware."""
+"""``gcs vehicle-emulator`` (``gcs vehicle emulate``): a MAVLink vehicle (PX4 or ArduPilot on
+the wire) with no hardware; ``gcs vehicle params``: the parameter file each autopilot needs."""
 
 from __future__ import annotations
 
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType
 
 from gcs._cliutil import Parser, UsageError, finite_float, flag_range, vector3, whole
 
-__all__ = ["main"]
+__all__ = ["main", "params_main", "vehicle_main"]
 
 
 def _parser() -> Parser:
@@ -169,3 +171,54 @@ def main(argv: Sequence[str]) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
     return 0
+
+
+def _params_parser() -> Parser:
+    p = Parser(
+        prog="gcs vehicle params",
+        description="Print the autopilot parameters the controller needs, in the autopilot's "
+        "own file format: QGroundControl's .params (PX4) or ArduPilot's .parm.",
+    )
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), required=True)
+    p.add_argument("--out", metavar="FILE", default=None, help="write FILE instead of stdout")
+    p.add_argument(
+        "--fuse-mocap",
+        action="store_true",
+        help="add the estimator settings that fuse the mocap of --forward-mocap",
+    )
+    p.add_argument("--sysid", type=whole(1, 255), default=1, help="the vehicle's system id")
+    p.add_argument("--compid", type=whole(1, 255), default=1, help="its autopilot's component id")
+    return p
+
+
+def params_main(argv: Sequence[str]) -> int:
+    """Runs ``gcs vehicle params``; returns the exit status."""
+    args = _params_parser().parse_args(argv)
+    from gcs.vehicles.paramfile import format_ardupilot_parm, format_qgc_params, parameter_set
+
+    entries = parameter_set(args.autopilot, fuse_mocap=args.fuse_mocap)
+    if args.autopilot == "px4":
+        text = format_qgc_params(entries, system_id=args.sysid, component_id=args.compid)
+    else:
+        text = format_ardupilot_parm(entries)
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    want = ".params" if args.autopilot == "px4" else ".parm"
+    if Path(args.out).suffix not in (want, ".param"):
+        raise UsageError(f"--out {args.out!r}: a {args.autopilot} parameter file ends in {want}")
+    try:
+        Path(args.out).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"--out {args.out!r}: cannot write ({exc.strerror})") from None
+    print(f"gcs vehicle params: {len(entries)} parameters in {args.out}", file=sys.stderr)
+    return 0
+
+
+def vehicle_main(argv: Sequence[str]) -> int:
+    """Runs ``gcs vehicle params|emulate``; returns the exit status."""
+    commands = {"params": params_main, "emulate": main}
+    if not argv or argv[0] not in commands:
+        got = repr(argv[0]) if argv else "nothing"
+        raise UsageError(f"gcs vehicle: choose params or emulate, got {got}")
+    return commands[argv[0]](argv[1:])
