@@ -25,7 +25,7 @@ from gcs.core.trajectories import Trajectory
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._door import Door, is_loopback, read_only_html
-from gcs.ui._page import add_page_script
+from gcs.ui._page import add_page_script, set_value
 from gcs.ui._rmse import error_units
 from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
@@ -33,6 +33,7 @@ from gcs.ui.gains import GainPanel, default_preset_dir
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
 from gcs.ui.plots import LivePlots
 from gcs.ui.scene import Stage, VehicleView, load_vehicle_model
+from gcs.ui.tuning import SHOW_ALL, TuneView
 
 __all__ = ["GroundStation", "PortBusy", "UiConfig", "check_port_free"]
 
@@ -43,6 +44,14 @@ SCENE_RATES = ("live", "10 Hz", "2 Hz", "paused")
 
 class PortBusy(RuntimeError):
     """The UI's port is taken (viser would silently move to the next one)."""
+
+
+PRESENT_CSS = (
+    "<style data-gcs-present='1'>html { font-size: 125% !important; }"
+    " .u-title { font-size: 1.3em !important; } .u-legend { font-size: 1.1em !important; }"
+    "</style>"
+)
+"""Lecture-hall mode's page style: everything in rem grows a quarter, plot titles more."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -57,6 +66,7 @@ class UiConfig:
         render_hz: Scene and plot refresh rate, Hz (40: above the 30 Hz target with margin).
         plugin_dirs: Plugin folders besides the checkout's ``plugins/`` (``--plugins``).
         lesson: The lesson to open on, first among the tabs (``gcs lesson NAME``).
+        present: Lecture-hall mode at start (``--present``; a toggle in the View tab).
         operator_token: The token a browser must give to command (see
             :mod:`gcs.ui._door`); None leaves the page open, which only loopback allows.
     """
@@ -69,6 +79,7 @@ class UiConfig:
     plugin_dirs: tuple[str, ...] = ()
     lesson: str | None = None
     operator_token: str | None = None
+    present: bool = False
 
     def __post_init__(self) -> None:
         if self.operator_token is None and not is_loopback(self.host):
@@ -187,12 +198,19 @@ class GroundStation:
                 initial_value="live",
                 hint="live: every frame; 10 Hz or paused leave the browser to the plots",
             )
+            self.present = gui.add_checkbox(
+                "Lecture-hall mode",
+                initial_value=self.config.present,
+                hint="large type, a narrow plot column of the lesson's axis, no waypoint "
+                "gizmos: for a projector (gcs demo --present)",
+            )
+            self.present.on_update(lambda _: self.apply_present())
+            # A <style> in viser's HTML applies to the whole page (it is not a script).
+            self.present_style = gui.add_html("")
         if self.config.lesson is None:
             self._lessons_tab(gui, tabs)
         panel = gui.add_panel()
         with panel.add_tab("Live plots"):
-            from gcs.ui.tuning import TuneView
-
             # The folder comes first so that the tuning view sits above the column it hides.
             tune_slot = gui.add_folder("Tuning", expand_by_default=True)
             self.plots = LivePlots(gui)
@@ -200,9 +218,23 @@ class GroundStation:
                 self.tune = TuneView(gui, gains=self.gains, rmse=self.rmse, all_plots=self.plots)
         panel.dock_left()
         panel.set_width(420)
+        self._plot_panel = panel
         self._safety_tab = safety_tab
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(lambda client: self.door.forget(client.client_id))
+        if self.config.present:
+            self.apply_present()
+
+    def apply_present(self) -> None:
+        """Lecture-hall mode on or off, from the View tab's checkbox: type a quarter larger,
+        the plots column narrowed to the tuning view of x (the 3D view gets the room), and
+        no waypoint gizmos."""
+        on = bool(self.present.value)
+        self.present_style.content = PRESENT_CSS if on else ""
+        self.editor.hide_gizmos(on)
+        self._plot_panel.set_width(360 if on else 420)
+        set_value(self.tune.show, "tune x" if on else SHOW_ALL)
+        self.tune.apply()
 
     def _lessons_tab(self, gui: Any, tabs: Any) -> None:
         from gcs.ui.lessons import LessonPanel

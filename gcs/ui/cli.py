@@ -34,6 +34,11 @@ def _ui_arguments(p: Parser) -> None:
     p.add_argument("--port", type=whole(1, 65535), default=8080, help="HTTP port (default 8080)")
     p.add_argument("--presets", metavar="DIR", help="folder of gain presets")
     p.add_argument(
+        "--present", action="store_true",
+        help="lecture-hall mode: large type, the 3D view first, no waypoint gizmos "
+        "(also a toggle in the View tab)",
+    )  # fmt: skip
+    p.add_argument(
         "--render-hz", type=whole(1, 60), default=40, metavar="HZ",
         help="how often the 3D view and the plots redraw, 1 to 60 (default 40; lower it for "
         "a laptop without a GPU or a slow Wi-Fi link)",
@@ -137,6 +142,7 @@ def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> in
             plugin_dirs=tuple(args.plugins),
             lesson=getattr(args, "lesson", None),
             render_hz=float(args.render_hz),
+            present=bool(args.present),
         )
         station = GroundStation(session, config=config)
     except (PortBusy, ValueError) as exc:
@@ -221,10 +227,10 @@ def _autostart(session: Any, vehicles: list[str], stop: threading.Event) -> None
         for i, v in enumerate(vehicles):
             centre = [1.2 * (i % 3) - 1.2 * min(2, len(vehicles) - 1) / 2, 1.2 * (i // 3), 1.0]
             steps: list[tuple[str, dict[str, Any], str | None]] = [
-                ("trajectory", {"name": "circle", "params": {"center": centre, "laps": 170}}, None),
+                ("trajectory", {"name": "circle", "params": {"center": centre, "laps": 1}}, None),
                 ("arm", {}, None),
                 ("takeoff", {"height": 1.0}, "HOVER"),
-                ("start", {}, None),
+                ("start", {"repeat": True}, None),  # until stopped
             ]
             for name, body, wait_for in steps:
                 reply = bus.command(v, name, body)

@@ -115,6 +115,8 @@ class TrajectoryEditor:
         self._lock = threading.RLock()
         self._gizmos: list[Any] = []
         self._labels: list[Any] = []
+        self.gizmos_hidden = False
+        """Lecture-hall mode: no waypoint gizmos in the 3D view, whatever the source."""
         self._segments: Any = None
         self._last_redraw = 0.0
         self._dragging: int | None = None
@@ -281,9 +283,9 @@ class TrajectoryEditor:
         self.preset_buttons.visible = src != "waypoints"
         self.wp_folder.visible = src == "waypoints"
         for g in self._gizmos:
-            g.visible = src == "waypoints"
+            g.visible = self._gizmos_shown()
         for label in self._labels:
-            label.visible = src == "waypoints"
+            label.visible = self._gizmos_shown()
         self._redraw(force=True)
 
     def _preset_action(self, event: Any) -> None:
@@ -394,13 +396,21 @@ class TrajectoryEditor:
         self._rebuild_gizmos()
 
     # ---- gizmos -------------------------------------------------------------------------
+    def _gizmos_shown(self) -> bool:
+        return self.source.value == "waypoints" and not self.gizmos_hidden
+
+    def hide_gizmos(self, hidden: bool) -> None:
+        """Hides (or shows again) the waypoint gizmos and their labels."""
+        self.gizmos_hidden = hidden
+        self._show_source()
+
     def _rebuild_gizmos(self) -> None:
         with self._lock:
             plan = self.history.plan
             for g in self._gizmos:
                 g.remove()  # its label is its child and goes with it
             self._gizmos, self._labels = [], []
-            visible = self.source.value == "waypoints"
+            visible = self._gizmos_shown()
             limits = tuple((lo, hi) for lo, hi in zip(self.fence.lo, self.fence.hi, strict=True))
             for i, p in enumerate(plan.points):
                 g = self.scene.add_transform_controls(

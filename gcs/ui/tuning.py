@@ -84,7 +84,7 @@ class TuneView:
                 gui, specs=axis_specs(axis), min_spans=(0.02 if axis != "psi" else 0.5, 0.02),
                 aspect=2.6, visible=False,
             )  # fmt: skip
-        self.show.on_update(lambda _: self._apply())
+        self.show.on_update(lambda _: self.apply())
         self._text = ""
 
     @property
@@ -96,7 +96,8 @@ class TuneView:
                 return a
         return None
 
-    def _apply(self) -> None:
+    def apply(self) -> None:
+        """Shows what the *Show* dropdown says."""
         axis = self.axis
         self.all_plots.visible = axis is None
         self.line.visible = axis is not None
