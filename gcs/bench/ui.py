@@ -62,6 +62,14 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _written(pid: int) -> int:
+    """Bytes the process has written to any descriptor (its sockets, here), from /proc."""
+    for line in Path(f"/proc/{pid}/io").read_text().splitlines():
+        if line.startswith("wchar:"):
+            return int(line.split()[1])
+    return 0
+
+
 def _rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -175,33 +183,24 @@ def bench_ui(*, seconds: float = 30.0, releases: int = 40, render_hz: int = 40) 
                 return False
 
         _wait(page_up, 30.0, "the UI's page")
-        _command(session, vehicle, "trajectory", {"name": "circle", "params": {"laps": 170}})
+        _command(session, vehicle, "trajectory", {"name": "circle", "params": {"laps": 1}})
         _command(session, vehicle, "arm", {})
         _command(session, vehicle, "takeoff", {"height": 1.0})
         _wait(lambda: events.state == "HOVER", 30.0, "HOVER")
-        _command(session, vehicle, "start", {})
+        _command(session, vehicle, "start", {"repeat": True})  # the circle until the end
         with sync_playwright() as p:
             browser = p.chromium.launch(
                 executable_path=CHROMIUM, args=CHROMIUM_FLAGS, headless=True
             )
             page = browser.new_page(viewport={"width": 1280, "height": 720})
             page.add_init_script(_COUNT_REDRAWS)
-            received = [0]  # websocket bytes, server to page
-
-            def on_socket(ws: Any) -> None:
-                def on_frame(payload: Any) -> None:
-                    received[0] += len(payload)
-
-                ws.on("framereceived", on_frame)
-
-            page.on("websocket", on_socket)
             try:
                 page.set_default_timeout(60_000)
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.get_by_role("button", name="E-STOP").wait_for(timeout=90_000)
                 dismiss_webgl_alert(page)
                 wait_settled(page)
-                _measure(page, session, vehicle, events, ui.pid, out, seconds, releases, received)
+                _measure(page, session, vehicle, events, ui.pid, out, seconds, releases)
             except PlaywrightError:
                 shot = Path(tempfile.gettempdir()) / "gcs-bench-ui-failure.png"
                 with contextlib.suppress(PlaywrightError):
@@ -240,7 +239,6 @@ def _measure(
     out: dict[str, Any],
     seconds: float,
     releases: int,
-    received: list[int],
 ) -> None:
     out["bus_to_applied"] = _bus_latency(session, vehicle, events, releases)
     # With the 3D view paused (the browser left to the panels and plots), then
@@ -254,7 +252,7 @@ def _measure(
     # Steady state with the browser attached: CPU, memory, bytes to the page.
     redraws0 = page.evaluate("window.__redraws()")
     cpu0, t0 = _cpu_s(ui_pid), time.monotonic()
-    bytes0 = received[0]
+    bytes0 = _written(ui_pid)
     rss = [_rss_mb(ui_pid)]
     end = t0 + seconds
     while time.monotonic() < end:
@@ -262,7 +260,7 @@ def _measure(
         rss.append(_rss_mb(ui_pid))
     wall = time.monotonic() - t0
     cpu = _cpu_s(ui_pid) - cpu0
-    out["ws_kbytes_per_s"] = (received[0] - bytes0) / wall / 1e3
+    out["ui_kbytes_per_s"] = (_written(ui_pid) - bytes0) / wall / 1e3
     redraws = page.evaluate("window.__redraws()")
     rates = [(redraws[k] - redraws0.get(k, 0)) / wall for k in redraws]
     out["plot_refresh_hz_session"] = float(np.median(rates)) if rates else 0.0
@@ -300,6 +298,8 @@ def _slider_latency(
     wait_settled(page)
     label = page.locator("label", has_text="λx").first
     track = page.locator(f"[id='{label.get_attribute('for')}']")
+    track.scroll_into_view_if_needed()  # below the fold of a 1280x720 page
+    wait_settled(page)
     box = track.bounding_box()
     samples: list[float] = []
     shown: list[float] = []
@@ -379,7 +379,8 @@ def format_ui(f: dict[str, Any]) -> str:
             f"  plot refresh, 3D live   {r['median']:.1f} Hz median, {r['min']:.1f} Hz slowest"
             f" (browser {r['browser_fps']:.0f} fps; software WebGL here)",
             f"  UI process CPU          {f['ui_cpu_percent']:.1f} % of one core   target <= 15",
-            f"  page websocket          {f['ws_kbytes_per_s']:.0f} kB/s received (3D live)",
+            f"  UI process sends        {f['ui_kbytes_per_s']:.0f} kB/s (the page's websocket,"
+            " 3D live; viser's socket lives in a worker, out of the page's sight)",
             f"  UI resident memory      {m['start']:.0f} → {m['end']:.0f} MB (max {m['max']:.0f},"
             f" {f['ui_rss_growth_percent']:+.1f} %)   target <= 300, flat",
         ]

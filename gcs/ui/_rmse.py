@@ -94,6 +94,8 @@ class RmseTracker:
         self._total = _Accumulator()
         self._laps: dict[int, _Accumulator] = {}
         self.started_t: float | None = None
+        self.last_t: float | None = None
+        """Telemetry time of the newest sample counted, s."""
 
     def add(self, t: float, error: FloatArray, *, lap: int | None = None) -> None:
         """Counts one sample at telemetry time ``t`` (s); ``lap`` from 0 when known."""
@@ -102,6 +104,7 @@ class RmseTracker:
             return
         if self.started_t is None:
             self.started_t = t
+        self.last_t = t
         self._total.add(e)
         self._window.append((t, e))
         self._win_sq += e * e

@@ -53,6 +53,17 @@ PRESENT_CSS = (
 )
 """Lecture-hall mode's page style: everything in rem grows a quarter, plot titles more."""
 
+SOFTWARE_WEBGL_HINT = (
+    "<style>.gcs-swgl-hint{display:none}"
+    "html[data-gcs-software-webgl='1'] .gcs-swgl-hint{display:block}</style>"
+    "<div class='gcs-swgl-hint' data-testid='software-webgl-hint' style='padding:0.3em 0.75em;"
+    "font-size:0.8em;background:#fff4d6;border-radius:4px'>This browser draws the 3D view "
+    "without a GPU, which slows the whole page: <b>View › 3D view updates › paused</b> (or "
+    "10 Hz) gives the plots and clicks their speed back.</div>"
+)
+"""The page's offer to pause the 3D view, shown by CSS once the page script has seen
+viser's software-WebGL notice (it sets ``data-gcs-software-webgl`` on the page)."""
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class UiConfig:
@@ -162,6 +173,8 @@ class GroundStation:
             self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
             # Here because the Safety panel is always shown: the script runs on every load.
             add_page_script(gui)
+        # Shown only in a browser that draws WebGL in software (the page script marks it).
+        gui.add_html(SOFTWARE_WEBGL_HINT)
         self.commands = CommandBar(
             gui, self.bus, vehicle=self.selected, notify=self.notify, safety=safety_tab
         )

@@ -91,6 +91,10 @@ def test_page_renders_the_scene(page: Any, stack: UiStack) -> None:
     assert page.get_by_role("button", name="Takeoff").is_disabled()
     assert page.get_by_role("button", name="Arm…").is_enabled()
     assert page.get_by_role("button", name="E-STOP").is_enabled()
+    # Chromium here has no GPU: the page offers to pause the 3D view, and says where.
+    if page.evaluate("!!window.__gcsSoftwareWebgl"):
+        hint = page.get_by_test_id("software-webgl-hint")
+        assert hint.is_visible() and "3D view updates" in hint.inner_text()
 
 
 def test_moving_lambda_x_slider_changes_the_controller(
@@ -300,18 +304,26 @@ def _check_rmse_panel(page: Any, stack: UiStack) -> None:
     shown = [float(v) for v in cells[1:5]]
     n = int(cells[5])
     assert n > 300
-    tracking = [t for _, t in stack.probe.snapshot_telemetry() if t.flight_state == "TRACKING"]
-    # The panel counted every TRACKING sample it received from the start of the circle to
-    # the E-STOP; the probe received the same stream (a sample the controller's publisher
-    # dropped under load is missing from both), so its last n samples are the same ones.
-    last = tracking[-n:]
+    tracker = stack.station.rmse.tracker
+    first_t, last_t = tracker.started_t, tracker.last_t
+    assert first_t is not None and last_t is not None
+    # The panel counted the TRACKING samples it received from the start of the circle to
+    # the E-STOP. The probe is another subscriber: on a loaded machine Zenoh may drop a
+    # sample for one and not the other, so the probe's samples are taken by time (the
+    # same span), and the two RMSEs agree to 2 %, not to the sample.
+    last = [
+        t
+        for _, t in stack.probe.snapshot_telemetry()
+        if t.flight_state == "TRACKING" and first_t <= t.t <= last_t
+    ]
+    assert abs(len(last) - n) <= 0.02 * n + 2, (len(last), n)
     err = np.array([[a - b for a, b in zip(t.state.pos, t.ref.pos, strict=True)] for t in last])
     rmse = np.sqrt((err**2).mean(axis=0)) * 1e3
-    assert shown[0:3] == pytest.approx(rmse, rel=0.01, abs=0.011)
+    assert shown[0:3] == pytest.approx(rmse, rel=0.02, abs=0.011)
     yaw = np.degrees(
         [(t.state.rpy[2] - t.ref.yaw + math.pi) % (2 * math.pi) - math.pi for t in last]
     )
-    assert shown[3] == pytest.approx(math.sqrt(float(np.mean(yaw**2))), rel=0.01, abs=0.011)
+    assert shown[3] == pytest.approx(math.sqrt(float(np.mean(yaw**2))), rel=0.02, abs=0.011)
     # The whole table, sample counts included, fits inside the panel.
     table = page.get_by_test_id("rmse").bounding_box()
     button = page.get_by_role("button", name="Reset RMSE").bounding_box()
