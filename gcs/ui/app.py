@@ -29,6 +29,7 @@ from gcs.ui._page import add_page_script, set_value
 from gcs.ui._rmse import error_units
 from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
+from gcs.ui.fleet import FleetPlot
 from gcs.ui.gains import GainPanel, default_preset_dir
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
 from gcs.ui.plots import LivePlots
@@ -226,9 +227,13 @@ class GroundStation:
         with panel.add_tab("Live plots"):
             # The folder comes first so that the tuning view sits above the column it hides.
             tune_slot = gui.add_folder("Tuning", expand_by_default=True)
+            fleet_slot = gui.add_folder("Every vehicle", expand_by_default=True, visible=False)
             self.plots = LivePlots(gui)
             with tune_slot:
                 self.tune = TuneView(gui, gains=self.gains, rmse=self.rmse, all_plots=self.plots)
+            with fleet_slot:
+                self.fleet = FleetPlot(gui)
+            self._fleet_slot, self._fleet_shown = fleet_slot, False
         panel.dock_left()
         panel.set_width(420)
         self._plot_panel = panel
@@ -379,12 +384,15 @@ class GroundStation:
         draw_scene = interval is not None and now - self._scene_drawn >= interval
         if draw_scene:
             self._scene_drawn = now
+        rings: dict[str, Any] = {}
         for feed in feeds:
             view = self.views.get(feed.vehicle)
             if view is None:
                 continue
             view.set_lost(not feed.alive)
             rows = feed.ring.snapshot()
+            if feed.alive:
+                rings[feed.vehicle] = rows
             if feed.alive and draw_scene:
                 view.update(rows)
             if feed.vehicle == selected:
@@ -393,6 +401,9 @@ class GroundStation:
                     self.frames += 1
             if slow:
                 self._sync_reference(feed, view)
+        if self.fleet.update(rings) != self._fleet_shown:
+            self._fleet_shown = not self._fleet_shown
+            self._fleet_slot.visible = self._fleet_shown
         if slow:
             chosen = self.selected_feed()
             self.status.update(chosen)
@@ -412,7 +423,10 @@ class GroundStation:
         names = sorted(f.vehicle for f in feeds)
         for feed in feeds:
             if feed.vehicle not in self.views:
-                self.views[feed.vehicle] = VehicleView(self.server, feed.vehicle, self._parts)
+                self.views[feed.vehicle] = VehicleView(
+                    self.server, feed.vehicle, self._parts,
+                    tag_colour=self.fleet.colour_of(feed.vehicle),
+                )  # fmt: skip
         options = tuple(names) if names else ("(none)",)
         if tuple(self.vehicle_select.options) != options:
             current = self.vehicle_select.value

@@ -129,7 +129,12 @@ class VehicleView:
     """One vehicle in the scene: its model, label, setpoint, reference curve and trail."""
 
     def __init__(
-        self, server: viser.ViserServer, vehicle: str, parts: list[VehicleModelPart]
+        self,
+        server: viser.ViserServer,
+        vehicle: str,
+        parts: list[VehicleModelPart],
+        *,
+        tag_colour: tuple[int, int, int] | None = None,
     ) -> None:
         self.scene = server.scene
         self.vehicle = vehicle
@@ -156,6 +161,12 @@ class VehicleView:
                     position=part.position, cast_shadow=False, receive_shadow=False,
                 )  # fmt: skip
         self.label = self.scene.add_label(root + "/body/label", vehicle, position=(0.0, 0.0, 0.15))
+        if tag_colour is not None:
+            # The vehicle's colour in the overlay plot of every vehicle (gcs.ui.fleet).
+            self.scene.add_icosphere(
+                root + "/body/tag", radius=0.03, color=tag_colour, position=(0.0, 0.0, 0.09),
+                cast_shadow=False, receive_shadow=False,
+            )  # fmt: skip
         self.setpoint = self.scene.add_icosphere(
             root + "/setpoint", radius=0.025, color=(0, 170, 255), opacity=0.8,
             cast_shadow=False, receive_shadow=False,
