@@ -320,7 +320,10 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
         figures = bench_mavlink(
-            laps=1 if args.quick else 3, autopilot=args.autopilot, controller=args.controller
+            laps=1 if args.quick else 3,
+            autopilot=args.autopilot,
+            controller=args.controller,
+            forward_s=5.0 if args.quick else 10.0,
         )
         text = format_mavlink(figures)
     elif args.what == "mocap":

@@ -8,6 +8,12 @@ forwards both ways. Latency = kernel stamp of tick k's SET_ATTITUDE_TARGET − t
 time at which tick k began. The same circle is then flown on the sim plant, same node,
 same flight sequence, and the two RMSEs are compared.
 
+The forward: while the vehicle hovers, a fifth process plays QGroundControl on the link's
+``--mavlink-forward`` (it listens, sends its heartbeat, a parameter list request and a mode
+change a second, all judged by the filter); the loop's tick (its duration, and tick start to
+SET_ATTITUDE_TARGET on the wire) is compared with the relay paused, in alternate 1 s slices
+of the same hover.
+
 The flood: while the vehicle hovers, a fourth process sends garbage (random bytes, and one
 in ten a valid HEARTBEAT that claims to be the vehicle) to the link's own socket from
 another port, at ``flood_pps``. The setpoints that reach the relay in each second of it,
@@ -125,6 +131,97 @@ def _relay(listen_port: int, emulator_port: int, out_path: str) -> None:
     Path(out_path).write_text(json.dumps(stamps))
 
 
+def _qgc(port: int, seconds: float) -> None:
+    """Plays QGroundControl on udpin 127.0.0.1:``port`` for ``seconds``: counts what it is
+    sent by type, and sends a heartbeat, a PARAM_REQUEST_LIST once and a mode change a
+    second (dropped while the vehicle is flown)."""
+    from gcs.vehicles import _mav
+
+    conn = _mav.mavutil().mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254)
+    counts: dict[str, int] = {}
+    start = time.monotonic()
+    next_beat = start
+    asked = False
+    for _ in range(100_000_000):
+        now = time.monotonic()
+        if now - start >= seconds:
+            break
+        if now >= next_beat and conn.clients:  # udpin answers whoever sent to it
+            next_beat = now + 1.0
+            conn.mav.heartbeat_send(6, 8, 0, 0, 4)
+            conn.mav.command_long_send(1, 1, _mav.MAV_CMD_DO_SET_MODE, 0, 1, 3, 0, 0, 0, 0, 0)
+            if not asked:
+                asked = True
+                conn.mav.param_request_list_send(1, 1)
+        msg = conn.recv_match(blocking=True, timeout=0.05)
+        if msg is not None:
+            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    print(json.dumps({"counts": counts, "seconds": time.monotonic() - start}), flush=True)
+
+
+def _forward_phase(node: Any, port: int, seconds: float) -> dict[str, Any]:
+    """Hovers ``seconds`` with the forward paused and ``seconds`` relaying to a QGC process,
+    in alternate 1 s slices (so that both halves see the same machine load); returns the
+    slices (wall ns) and what QGC received."""
+    fwd = node.hardware.link.forwarder
+    load_before = os.getloadavg()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.bench.mavlink", "--qgc", str(port), str(2 * seconds + 2)],
+        env=dict(os.environ, PYTHONPATH=REPO),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    windows: dict[str, list[tuple[int, int]]] = {"paused": [], "forward": []}
+    relayed = busy = 0
+    try:
+        time.sleep(0.5)  # its interpreter starts; the relay waits for nobody
+        for k in range(2 * max(1, round(seconds))):
+            on = k % 2 == 1
+            before = fwd.counts
+            fwd.paused = not on
+            t0 = time.time_ns()
+            time.sleep(1.0)
+            windows["forward" if on else "paused"].append((t0, time.time_ns()))
+            after = fwd.counts
+            if on:
+                relayed += after.get("to_gcs", 0) - before.get("to_gcs", 0)
+                busy += after.get("busy_us", 0) - before.get("busy_us", 0)
+        fwd.paused = True
+        counts = fwd.counts
+        out, _ = proc.communicate(timeout=2 * seconds + 60.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    report = json.loads(out.strip().splitlines()[-1])
+    on_s = len(windows["forward"])
+    return {
+        "windows_ns": windows,
+        "qgc_received": report["counts"],
+        "relayed_per_s": relayed / on_s,
+        "forwarder_cpu": busy / 1e6 / on_s,
+        "dropped_from_qgc": counts.get("dropped", 0),
+        "passed_from_qgc": counts.get("to_vehicle", 0),
+        "load_avg": [load_before[0], os.getloadavg()[0]],
+    }
+
+
+def _window_figures(
+    ticks: list[tuple[int, int]], lat: tuple[Any, Any], windows: list[tuple[int, int]]
+) -> dict[str, Any]:
+    def inside(t: int) -> bool:
+        return any(lo <= t < hi for lo, hi in windows)
+
+    dur = np.array([(e - s) / 1e6 for s, e in ticks if inside(s)])
+    starts, lat_ms = lat
+    sel = np.array([v for t, v in zip(starts, lat_ms, strict=True) if inside(int(t))])
+    return {
+        "ticks": len(dur),
+        "tick_ms": {"p50": float(np.percentile(dur, 50)), "p99": float(np.percentile(dur, 99))},
+        "wire_ms": {"p50": float(np.percentile(sel, 50)), "p99": float(np.percentile(sel, 99))},
+    }
+
+
 def _wait(predicate: Any, timeout: float, what: str, node: Any = None) -> None:
     deadline = time.monotonic() + timeout
     for _ in range(int(timeout / 0.02) + 2):
@@ -179,7 +276,14 @@ def _flood_phase(node: Any, pps: int, seconds: float) -> dict[str, Any]:
 
 
 def _fly_circle(
-    node: Any, laps: int, *, hardware: bool, flood_pps: int = 0, flood_s: float = 0.0
+    node: Any,
+    laps: int,
+    *,
+    hardware: bool,
+    flood_pps: int = 0,
+    flood_s: float = 0.0,
+    forward_port: int = 0,
+    forward_s: float = 0.0,
 ) -> dict[str, Any]:
     """Arms, takes off, (floods the link while hovering,) flies the circle; returns its RMSE
     (estimate vs reference, mm, over the last 80 % of the trajectory)."""
@@ -220,6 +324,9 @@ def _fly_circle(
                 "baseline": _flood_phase(node, 0, flood_s),
                 "flood": _flood_phase(node, flood_pps, flood_s),
             }
+        forward = None
+        if hardware and forward_port:
+            forward = _forward_phase(node, forward_port, forward_s)
         ok("trajectory", {"name": "circle", "params": {"laps": laps}})
         ok("start")
         duration = 10.0 * laps + 15.0
@@ -248,6 +355,7 @@ def _fly_circle(
         "overruns": node.loop.stats().overruns,
         "tick_duration_ms": vars(node.loop.stats().tick_duration_ms),
         "flood": flood,
+        "forward": forward,
     }
 
 
@@ -259,6 +367,7 @@ def bench_mavlink(
     controller: ControllerName = "smc",
     flood_pps: int = 10_000,
     flood_s: float = 10.0,
+    forward_s: float = 10.0,
 ) -> dict[str, Any]:
     """Runs the benchmark; returns its figures.
 
@@ -268,6 +377,7 @@ def bench_mavlink(
         flood_pps: Garbage datagrams a second sent to the link's socket while hovering
             (0: no flood).
         flood_s: How long the flood lasts, s.
+        forward_s: How long each half of the forward comparison lasts, s (0: none).
         mocap_hold_s: The mocap-stale failsafe's threshold (a test on a loaded machine may
             widen it: a 50 ms stall of any of the three processes trips it).
         controller: The built-in law flown on both plants.
@@ -278,7 +388,7 @@ def bench_mavlink(
 
     sys.setswitchinterval(0.001)  # as gcs controller does
     env = dict(os.environ, PYTHONPATH=REPO)
-    emu_port, relay_port = _free_udp_port(), _free_udp_port()
+    emu_port, relay_port, qgc_port = _free_udp_port(), _free_udp_port(), _free_udp_port()
     stamps_path = Path(f"/tmp/gcs-bench-mavlink-{os.getpid()}.json")
     emulator = subprocess.Popen(
         [
@@ -308,6 +418,7 @@ def bench_mavlink(
         env=env,
     )
     tick_ns: list[int] = []
+    ticks: list[tuple[int, int]] = []
     try:
         # Both bind their ports (a loaded machine takes seconds to start a Python): a
         # setpoint sent before the relay listens is lost and shifts the tick matching.
@@ -317,12 +428,18 @@ def bench_mavlink(
             vehicle_id="bench",
             controller=controller,
             plant="mavlink",
-            mavlink=MavlinkConfig(url=f"udpout:127.0.0.1:{relay_port}", autopilot=autopilot),
+            mavlink=MavlinkConfig(
+                url=f"udpout:127.0.0.1:{relay_port}",
+                autopilot=autopilot,
+                forward=(f"udpout:127.0.0.1:{qgc_port}",) if forward_s > 0 else (),
+            ),
             operator_timeout_s=0.0,
             loop_stats_window=120 * (10 * laps + 60),
             failsafe=FailsafeConfig(mocap_hold_s=mocap_hold_s),
         )
         node = ControllerNode(config)
+        if node.hardware is not None and node.hardware.link.forwarder is not None:
+            node.hardware.link.forwarder.paused = True  # on only for its own phase
         inner = node.loop._tick
 
         def stamped(k: int, t: float) -> None:
@@ -331,13 +448,20 @@ def bench_mavlink(
             hw = node.hardware
             before = -1 if hw is None else hw.link.sent
             inner(k, t)
+            ticks.append((start, time.time_ns()))
             if hw is not None and hw.link.sent != before:
                 tick_ns.append(start)
 
         node.loop._tick = stamped
         try:
             over_mavlink = _fly_circle(
-                node, laps, hardware=True, flood_pps=flood_pps, flood_s=flood_s
+                node,
+                laps,
+                hardware=True,
+                flood_pps=flood_pps,
+                flood_s=flood_s,
+                forward_port=qgc_port if forward_s > 0 else 0,
+                forward_s=forward_s,
             )
             jitter = node.loop.stats().period_jitter_ms.p99
         finally:
@@ -360,6 +484,11 @@ def bench_mavlink(
         sim_node.close()
     ratio = over_mavlink["rmse_xy_mm"] / on_sim["rmse_xy_mm"]
     flood = over_mavlink.pop("flood")
+    forward = over_mavlink.pop("forward")
+    if forward is not None:
+        lat = (np.array(tick_ns[:n]), lat_ms)
+        for name, slices in forward.pop("windows_ns").items():
+            forward[name] = _window_figures(ticks, lat, slices)
     for phase in (flood or {}).values():
         lo, hi = phase.pop("window_ns")
         lo += 1_000_000_000  # the flooder's own start-up, then whole seconds
@@ -385,6 +514,7 @@ def bench_mavlink(
         "sim": on_sim,
         "rmse_ratio": float(ratio),
         "flood": flood,
+        "forward": forward,
     }
 
 
@@ -410,8 +540,37 @@ def format_mavlink(f: dict[str, Any]) -> str:
                 else []
             ),
             *_flood_lines(f.get("flood")),
+            *_forward_lines(f.get("forward")),
         ]
     )
+
+
+def _forward_lines(fw: dict[str, Any] | None) -> list[str]:
+    if fw is None:
+        return []
+    q = fw["qgc_received"]
+    out = [
+        f"  --mavlink-forward to a QGC process, hovering ({fw['relayed_per_s']:.0f} frames/s "
+        f"relayed; QGC got HEARTBEAT {q.get('HEARTBEAT', 0)}, ATTITUDE {q.get('ATTITUDE', 0)}, "
+        f"SYS_STATUS {q.get('SYS_STATUS', 0)}; from QGC dropped {fw['dropped_from_qgc']}, "
+        f"passed {fw['passed_from_qgc']}; the forwarder thread's CPU "
+        f"{100 * fw['forwarder_cpu']:.1f} % of a core), against the relay paused (alternate "
+        "1 s slices of one hover):"
+    ]
+    for name in ("paused", "forward"):
+        w = fw[name]
+        out.append(
+            f"    {name:8s}  tick p50 {w['tick_ms']['p50']:.3f} p99 {w['tick_ms']['p99']:.3f} ms"
+            f"   tick → wire p50 {w['wire_ms']['p50']:.3f} p99 {w['wire_ms']['p99']:.3f} ms"
+            f"   ({w['ticks']} ticks)"
+        )
+    cost = fw["forward"]["tick_ms"]["p99"] - fw["paused"]["tick_ms"]["p99"]
+    load = fw["load_avg"]
+    out.append(
+        f"    forward's cost to the tick p99 {cost:+.3f} ms (target ≤ 0.1)   load "
+        f"{load[0]:.1f}→{load[1]:.1f} on {os.cpu_count()} cores"
+    )
+    return out
 
 
 def _flood_lines(fl: dict[str, Any] | None) -> list[str]:
@@ -439,5 +598,7 @@ def _flood_lines(fl: dict[str, Any] | None) -> list[str]:
 if __name__ == "__main__":
     if len(sys.argv) == 5 and sys.argv[1] == "--relay":
         _relay(int(sys.argv[2]), int(sys.argv[3]), sys.argv[4])
+    elif len(sys.argv) == 4 and sys.argv[1] == "--qgc":
+        _qgc(int(sys.argv[2]), float(sys.argv[3]))
     elif len(sys.argv) == 5 and sys.argv[1] == "--flood":
         _flood(int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]))

@@ -192,6 +192,22 @@ def _add_mavlink_arguments(p: Parser) -> None:
         help="MAVLink 2 signing key shared with the vehicle (64 hex digits or a passphrase)",
     )
     p.add_argument(
+        "--mavlink-forward",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="relay the vehicle to another ground station (QGroundControl: "
+        "udpout:127.0.0.1:14550), repeatable; its commands are filtered while we fly",
+    )
+    p.add_argument(
+        "--mavlink-forward-allow",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a message type (PARAM_SET) or command (MAV_CMD_DO_SET_MODE) from the "
+        "forwarded ground stations that passes even while we fly, repeatable",
+    )
+    p.add_argument(
         "--forward-mocap",
         choices=("none", "att_pos_mocap", "vision"),
         default="none",
@@ -229,6 +245,8 @@ def _mavlink_config(args: Any) -> Any:
     flag_range("--thrust-exponent", args.thrust_exponent, 0.5, 3.0, "")
     flag_range("--heartbeat-timeout", args.heartbeat_timeout, 0.1, 60.0, "s")
     if not args.mavlink:
+        if args.mavlink_forward or args.mavlink_forward_allow:
+            raise UsageError("--mavlink-forward relays a MAVLink vehicle: needs --mavlink URL")
         return None
     url = args.mavlink
     if not url.startswith(("udpout:", "udpin:", "udp:", "tcp:", "tcpin:", "/dev/", "COM")):
@@ -249,6 +267,14 @@ def _mavlink_config(args: Any) -> Any:
             key = load_signing_key(args.mavlink_key_file)
         except ValueError as exc:
             raise UsageError(f"--mavlink-key-file: {exc}") from None
+    from gcs.vehicles.forward import check_allow, check_forward_url
+
+    try:
+        for forward in args.mavlink_forward:
+            check_forward_url(forward)
+        allow = check_allow(args.mavlink_forward_allow)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     return MavlinkConfig(
         url=url,
         signing_key=key,
@@ -262,6 +288,8 @@ def _mavlink_config(args: Any) -> Any:
         thrust_exponent=args.thrust_exponent,
         attitude_sign=args.attitude_sign,
         forward_mocap=args.forward_mocap,
+        forward=tuple(args.mavlink_forward),
+        forward_allow=tuple(sorted(allow)),
     )
 
 

@@ -15,6 +15,8 @@ the SET_ATTITUDE_TARGET stream, the receiver), :mod:`~gcs.vehicles._frames` (the
 map and the attitude target; the ENU↔NED/FRD math itself is :mod:`gcs.core.frames`),
 :mod:`~gcs.vehicles.failsafe` (the controller's failsafe states),
 :mod:`~gcs.vehicles.calibration` (hover throttle from a hover),
-:mod:`~gcs.vehicles.emulator` and :mod:`~gcs.vehicles.cli` (``gcs vehicle-emulator``).
+:mod:`~gcs.vehicles.emulator` and :mod:`~gcs.vehicles.cli` (``gcs vehicle-emulator``),
+:mod:`~gcs.vehicles.forward` (QGroundControl alongside: ``--mavlink-forward``),
+:mod:`~gcs.vehicles.paramfile` (``gcs vehicle params``: the parameter files).
 pymavlink is imported only by the link and the emulator (:mod:`~gcs.vehicles._mav`).
 """

@@ -62,6 +62,7 @@ from gcs.vehicles._streams import (
     StreamRequests,
     wants_for,
 )
+from gcs.vehicles.forward import MavlinkForwarder, check_forward_url
 
 __all__ = ["HEARTBEAT_TIMEOUT_S", "LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
 
@@ -102,6 +103,9 @@ class MavlinkConfig:
         signing_key: The 32-byte MAVLink 2 signing key shared with the vehicle, or None
             (unsigned). With a key, every message out is signed and an unsigned or
             wrongly signed message in is dropped and counted (``bad_signature``).
+        forward: Other ground stations (QGroundControl, MAVProxy) to relay the vehicle
+            to, as pymavlink URLs (:mod:`gcs.vehicles.forward`).
+        forward_allow: Message types or MAV_CMD names from them that always pass.
     """
 
     url: str
@@ -116,9 +120,13 @@ class MavlinkConfig:
     attitude_sign: Literal["normal", "mirrored"] = "normal"
     forward_mocap: ForwardMocap = "none"
     signing_key: bytes | None = dataclasses.field(default=None, repr=False)
+    forward: tuple[str, ...] = ()
+    forward_allow: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         _mav.profile(self.autopilot)
+        for url in self.forward:
+            check_forward_url(url)
         for name in ("system_id", "target_system"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 255:
@@ -267,6 +275,21 @@ class MavlinkLink:
         self._period_ns = 0
         self._rx_busy_ns = 0
         self._rx_window_ns = time.monotonic_ns()
+        self.forwarder: MavlinkForwarder | None = None
+        if config.forward:
+            try:
+                self.forwarder = MavlinkForwarder(
+                    config.forward,
+                    to_vehicle=self._write_frame,
+                    in_control=self.in_control,
+                    events=self.events,
+                    allow=frozenset(config.forward_allow),
+                    before_tick=self._wait_out_tick,
+                    system_id=config.system_id,
+                )
+            except BaseException:
+                self.conn.close()
+                raise
         self._thread = threading.Thread(target=self._receive, name="gcs-mavlink-rx", daemon=True)
         self._thread.start()
 
@@ -472,6 +495,8 @@ class MavlinkLink:
                 self.foreign[msg.get_srcSystem()] += 1
                 self.counts["foreign_system"] += 1
             return 0
+        if self.forwarder is not None:  # every message of the vehicle's, read here or not
+            self.forwarder.from_vehicle(msg.get_msgbuf())
         handler = HANDLERS.get(kind)
         if handler is None:
             with self._lock:
@@ -573,6 +598,22 @@ class MavlinkLink:
         """Arming and the mode acknowledged, link fresh: take-off may begin."""
         return self.phase == "armed" and self.link_ok()
 
+    def in_control(self) -> bool:
+        """Whether the controller is flying the vehicle (arming, armed, or streaming to it
+        armed in its attitude mode): other ground stations' commands are filtered then."""
+        if self.sequence.phase != "idle":
+            return True
+        with self._lock:
+            armed, mode = self._view.armed, self._view.custom_mode
+        return self.setpoints_enabled and armed and mode == self.profile.attitude_mode
+
+    def _write_frame(self, frame: bytes) -> None:
+        """A frame another ground station sent, to the vehicle as it came (forwarder thread)."""
+        try:
+            self.conn.write(frame)
+        except Exception:
+            self._count("send_errors")
+
     def params_ok(self) -> bool:
         """Whether every required parameter was confirmed by a PARAM_VALUE."""
         return self.params.ok()
@@ -590,6 +631,8 @@ class MavlinkLink:
             out.update({f"unread_{k}": n for k, n in self.unread.items()})
             out.update({f"foreign_sysid_{k}": n for k, n in self.foreign.items()})
         out["sent_attitude_targets"] = self.sent
+        if self.forwarder is not None:
+            out.update({f"forward_{k}": n for k, n in self.forwarder.counts.items()})
         return out
 
     def message_rates(self) -> dict[str, float]:
@@ -889,9 +932,11 @@ class MavlinkLink:
             )
 
     def close(self) -> None:
-        """Stops the receiver and closes the link."""
+        """Stops the receiver (and the forwarder) and closes the link."""
         self._stop.set()
         self._thread.join(timeout=1.0)
+        if self.forwarder is not None:
+            self.forwarder.close()
         try:
             self.conn.close()
         except Exception:

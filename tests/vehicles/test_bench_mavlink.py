@@ -9,7 +9,8 @@ from gcs.bench.mavlink import bench_mavlink, format_mavlink
 
 @pytest.mark.slow
 def test_bench_mavlink_one_lap() -> None:
-    f = bench_mavlink(laps=1, mocap_hold_s=0.25, flood_s=4.0)  # slack for a loaded machine
+    # slack for a loaded machine
+    f = bench_mavlink(laps=1, mocap_hold_s=0.25, flood_s=4.0, forward_s=3.0)
     assert f["ticks_matched"] > 1000
     lat = f["latency_ms"]
     assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"]
@@ -26,6 +27,15 @@ def test_bench_mavlink_one_lap() -> None:
     if flood["state_before"] == "HOVER" and not base["faults"]:  # a quiet enough machine
         assert flood["state_after"] == "HOVER", flood
     assert flood["setpoints_per_s"]["median"] > 60  # 120 on a quiet machine; here, alive
+    fw = f["forward"]
+    assert fw["qgc_received"].get("HEARTBEAT", 0) >= 2  # relayed only while not paused
+    assert fw["qgc_received"].get("ATTITUDE", 0) > 100 and fw["relayed_per_s"] > 100
+    assert fw["dropped_from_qgc"] >= 2  # its mode changes, while we fly
+    for name in ("paused", "forward"):
+        assert (
+            fw[name]["ticks"] > 100 and 0 < fw[name]["tick_ms"]["p50"] <= fw[name]["tick_ms"]["p99"]
+        )
     text = format_mavlink(f)
     assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
     assert "garbage datagrams/s" in text and "load" in text
+    assert "forward's cost to the tick p99" in text
