@@ -33,6 +33,7 @@ class _Qgc:
         )
         self.arrivals: dict[str, list[float]] = collections.defaultdict(list)
         self.last: dict[str, Any] = {}
+        self.param_ids: set[str] = set()
 
     def pump(self, seconds: float) -> None:
         """Reads (and stamps) what the controller relays, for ``seconds``."""
@@ -46,6 +47,8 @@ class _Qgc:
                 continue
             self.arrivals[msg.get_type()].append(now)
             self.last[msg.get_type()] = msg
+            if msg.get_type() == "PARAM_VALUE":
+                self.param_ids.add(str(msg.param_id))
 
     def rate(self, kind: str, since: float) -> float:
         stamps = [t for t in self.arrivals[kind] if t >= since]
@@ -64,7 +67,7 @@ def _armed(qgc: _Qgc) -> bool:
     return bool(hb.base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
-@pytest.mark.parametrize("autopilot", ["px4"])
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_qgc_sees_the_vehicle_and_only_its_disarm_passes_while_we_fly(
     tmp_path: Path, autopilot: str
 ) -> None:
@@ -83,16 +86,18 @@ def test_qgc_sees_the_vehicle_and_only_its_disarm_passes_while_we_fly(
             assert qgc.rate("SYS_STATUS", start) == pytest.approx(2.0, rel=0.5)
             assert qgc.last["HEARTBEAT"].get_srcSystem() == 1
             # A read-only parameter read reaches the vehicle, and its answer comes back.
-            qgc.conn.mav.param_request_read_send(1, 1, b"COM_OF_LOSS_T", -1)
+            name = _mav.profile(autopilot).params[1].name  # COM_OF_LOSS_T, GUID_TIMEOUT
+            qgc.param_ids.clear()
+            qgc.conn.mav.param_request_read_send(1, 1, name.encode(), -1)
             qgc.pump(1.0)
-            assert "PARAM_VALUE" in qgc.last
+            assert name in qgc.param_ids
 
             _hover(bus)
             bus.ok("trajectory", {"name": "circle", "params": {"laps": 2}})
             bus.ok("start")
             bus.wait_state("TRACKING", 5.0)
             n = len(bus.events)
-            # QGC asks for POSCTL and re-arms: dropped while we track, each logged.
+            # QGC asks for another mode and re-arms: dropped while we track, each logged.
             qgc.command(_mav.MAV_CMD_DO_SET_MODE, 1.0, 3.0)
             qgc.command(_mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             t0 = time.monotonic()
@@ -106,8 +111,8 @@ def test_qgc_sees_the_vehicle_and_only_its_disarm_passes_while_we_fly(
             assert "MAV_CMD_DO_SET_MODE" in names and "MAV_CMD_COMPONENT_ARM_DISARM" in names
             st = bus.latest_status()
             assert st is not None and st.flight_state == "TRACKING"
-            assert _armed(qgc)  # and the vehicle never left OFFBOARD
-            assert qgc.last["HEARTBEAT"].custom_mode == _mav.PX4.attitude_mode
+            assert _armed(qgc)  # and the vehicle never left OFFBOARD / GUIDED_NOGPS
+            assert qgc.last["HEARTBEAT"].custom_mode == _mav.profile(autopilot).attitude_mode
             # Our stream kept its rate meanwhile (SET_ATTITUDE_TARGETs seen on the wire).
             targets = [t for t, _ in relays[0].targets if t >= t0]
             assert len(targets) / (targets[-1] - targets[0]) > 80.0
