@@ -87,6 +87,11 @@ def test_qgc_sees_the_vehicle_and_only_its_disarm_passes_while_we_fly(
             assert qgc.last["HEARTBEAT"].get_srcSystem() == 1
             # A read-only parameter read reaches the vehicle, and its answer comes back.
             name = _mav.profile(autopilot).params[1].name  # COM_OF_LOSS_T, GUID_TIMEOUT
+            # Once the controller's own parameter sync is done, it reads nothing more.
+            assert bus.wait_for(
+                lambda: sum(e.name == "param_ok" for e in list(bus.events)) >= 2, 15.0
+            )
+            qgc.pump(0.5)
             qgc.param_ids.clear()
             qgc.conn.mav.param_request_read_send(1, 1, name.encode(), -1)
             qgc.pump(1.0)
