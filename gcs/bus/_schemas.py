@@ -224,6 +224,9 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
             ``foreign_system`` and ``foreign_sysid_N``, ``foreign_address``, ``bad_data``,
             ``bad_signature``, ``rx_dropped``, ``send_errors``, ``link_errors``,
             ``sent_attitude_targets``.
+        battery_v: The vehicle's pack voltage (SYS_STATUS), V (None: the sim plant, or
+            not reported).
+        battery_cell_v: The same a cell (``--battery-cells``), V.
     """
 
     schema: int = SCHEMA
@@ -245,6 +248,8 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     rmse_mm: RmseMsg
     plant_options: list[str] = []
     link_counts: dict[str, int] = {}
+    battery_v: float | None = None
+    battery_cell_v: float | None = None
 
 
 class Event(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):

@@ -191,6 +191,21 @@ def _add_mavlink_arguments(p: Parser) -> None:
         metavar="FILE",
         help="MAVLink 2 signing key shared with the vehicle (64 hex digits or a passphrase)",
     )
+    p.add_argument("--battery-cells", type=whole(1, 14), default=3, help="cells of the pack")
+    p.add_argument(
+        "--battery-warn",
+        type=finite_float,
+        default=3.5,
+        metavar="V",
+        help="below this a cell (for 2 s): the fault battery_low, no arming, V",
+    )
+    p.add_argument(
+        "--battery-critical",
+        type=finite_float,
+        default=3.3,
+        metavar="V",
+        help="below this a cell (for 2 s): the fault battery_critical, and land, V",
+    )
     p.add_argument(
         "--mavlink-forward",
         action="append",
@@ -275,6 +290,13 @@ def _mavlink_config(args: Any) -> Any:
         allow = check_allow(args.mavlink_forward_allow)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    from gcs.vehicles.battery import BatteryConfig
+
+    flag_range("--battery-critical", args.battery_critical, 2.5, 4.2, "V")
+    flag_range("--battery-warn", args.battery_warn, args.battery_critical, 4.35, "V")
+    battery = BatteryConfig(
+        cells=args.battery_cells, warn_v=args.battery_warn, critical_v=args.battery_critical
+    )
     return MavlinkConfig(
         url=url,
         signing_key=key,
@@ -290,6 +312,7 @@ def _mavlink_config(args: Any) -> Any:
         forward_mocap=args.forward_mocap,
         forward=tuple(args.mavlink_forward),
         forward_allow=tuple(sorted(allow)),
+        battery=battery,
     )
 
 

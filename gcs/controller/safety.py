@@ -279,6 +279,12 @@ class SafetyMonitor:
             node.flight.estop(node.t)  # the motors are off whatever we ask: say so
         elif name == "vehicle_mode" and state in (FlightState.HOVER, FlightState.TRACKING):
             node.flight.land(node.t)  # its own failsafe flies now; if it hands back, land
+        elif name == "battery_critical" and state in (
+            FlightState.TAKEOFF,
+            FlightState.HOVER,
+            FlightState.TRACKING,
+        ):
+            node.flight.land(node.t)  # the pack is nearly empty: down while it can
         if node.flight.state != before:
             node.state_event(before)
 

@@ -64,6 +64,8 @@ def status(node: ControllerNode) -> Status:
         rmse_mm=RmseMsg(x=rmse[0], y=rmse[1], z=rmse[2]),
         plant_options=[o.plugin for _, o in node.plant_options if not o.fault],
         link_counts={} if hw is None else hw.link.snapshot_counts(),
+        battery_v=None if hw is None else hw.link.battery.voltage_v,
+        battery_cell_v=None if hw is None else hw.link.battery.cell_v,
     )
 
 

@@ -85,6 +85,21 @@ def _parser() -> Parser:
         metavar="MS",
         help="delay each pose message by a random 0..MS ms on its way out (a busy machine)",
     )
+    p.add_argument("--battery-cells", type=whole(1, 14), default=3, help="cells of its pack")
+    p.add_argument(
+        "--battery-start",
+        type=finite_float,
+        default=4.2,
+        metavar="V",
+        help="cell voltage at start, V (4.2: full)",
+    )
+    p.add_argument(
+        "--battery-drain",
+        type=finite_float,
+        default=0.0,
+        metavar="V_PER_MIN",
+        help="a cell drains this fast while armed, V/min (0: never)",
+    )
     p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
     return p
 
@@ -103,6 +118,8 @@ def main(argv: Sequence[str]) -> int:
     if args.pose_max_hz is not None:
         flag_range("--pose-max-hz", args.pose_max_hz, 1.0, 1000.0, "Hz")
     flag_range("--pose-jitter-ms", args.pose_jitter_ms, 0.0, 500.0, "ms")
+    flag_range("--battery-start", args.battery_start, 3.0, 4.35, "V")
+    flag_range("--battery-drain", args.battery_drain, 0.0, 60.0, "V/min")
     if args.duration is not None:
         flag_range("--duration", args.duration, 0.1, 86400.0, "s")
     from gcs.vehicles._mav import load_signing_key
@@ -132,6 +149,9 @@ def main(argv: Sequence[str]) -> int:
         pose_max_hz=args.pose_max_hz,
         pose_jitter_ms=args.pose_jitter_ms,
         signing_key=key,
+        battery_cells=args.battery_cells,
+        battery_start_v=args.battery_start,
+        battery_drain_v_per_min=args.battery_drain,
     )
     try:
         emulator = VehicleEmulator(config)

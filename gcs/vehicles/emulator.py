@@ -119,6 +119,9 @@ class EmulatorConfig:
             physics tick), its stamp unchanged: a machine that delays some messages.
         signing_key: The 32-byte MAVLink 2 signing key, or None: with one, only messages
             signed with it are taken, and everything sent is signed.
+        battery_cells: Cells of its pack (SYS_STATUS voltage = cells x the cell voltage).
+        battery_start_v: The cell voltage at start, V (4.2: full).
+        battery_drain_v_per_min: How fast a cell drains while armed, V/min (0: never).
     """
 
     listen: str
@@ -140,6 +143,13 @@ class EmulatorConfig:
     pose_max_hz: float | None = None
     pose_jitter_ms: float = 0.0
     signing_key: bytes | None = dataclasses.field(default=None, repr=False)
+    battery_cells: int = 3
+    battery_start_v: float = 4.2
+    battery_drain_v_per_min: float = 0.0
+
+
+BATTERY_EMPTY_V = 3.0  # a cell's voltage never drains below this
+BATTERY_REMAINING = (3.3, 4.2)  # cell voltage at 0 % and at 100 % remaining
 
 
 class VehicleEmulator:
@@ -196,6 +206,8 @@ class VehicleEmulator:
         self.cmd = np.zeros(CMD_SIZE)
         self.rng = np.random.default_rng(config.seed)
         self.armed = False
+        self._armed_s = 0.0  # time armed, s (the battery drains over it)
+        self._battery_t: float | None = None
         self.mode = PX4_POSCTL if self.px4 else AP_STABILIZE
         self.params: dict[str, tuple[float, int]] = (
             {
@@ -613,8 +625,23 @@ class VehicleEmulator:
         s = self.plant.state
         if SYS_STATUS in due:
             sensors = 0x1 | 0x2 | 0x20  # gyro, accelerometer, absolute pressure
+            cell = self.cell_v(now)
+            lo, hi = BATTERY_REMAINING
+            remaining = round(100 * min(1.0, max(0.0, (cell - lo) / (hi - lo))))
             self.mav.sys_status_send(
-                sensors, sensors, sensors, 200, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+                sensors,
+                sensors,
+                sensors,
+                200,
+                round(1000 * cell * self.config.battery_cells),
+                -1,
+                remaining,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
             )
         if EXTENDED_SYS_STATE in due:
             self.mav.extended_sys_state_send(0, self._landed_state())
@@ -633,6 +660,15 @@ class VehicleEmulator:
             self.mav.system_time_send(time.time_ns() // 1000, boot)
         if VFR_HUD in due:
             self.mav.vfr_hud_send(0.0, 0.0, 0, 0, float(s[Z]), float(s[VZ]))
+
+    def cell_v(self, now: float) -> float:
+        """The pack's cell voltage now, V: it drains while armed."""
+        last = self._battery_t
+        self._battery_t = now
+        if self.armed and last is not None:
+            self._armed_s += now - last
+        drained = self.config.battery_drain_v_per_min * self._armed_s / 60.0
+        return max(BATTERY_EMPTY_V, self.config.battery_start_v - drained)
 
     def _release_held(self, now: float) -> None:
         if not self._held:

@@ -62,6 +62,7 @@ from gcs.vehicles._streams import (
     StreamRequests,
     wants_for,
 )
+from gcs.vehicles.battery import BatteryConfig, BatteryMonitor
 from gcs.vehicles.forward import MavlinkForwarder, check_forward_url
 
 __all__ = ["HEARTBEAT_TIMEOUT_S", "LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
@@ -106,6 +107,7 @@ class MavlinkConfig:
         forward: Other ground stations (QGroundControl, MAVProxy) to relay the vehicle
             to, as pymavlink URLs (:mod:`gcs.vehicles.forward`).
         forward_allow: Message types or MAV_CMD names from them that always pass.
+        battery: The pack and its low-battery thresholds (:mod:`gcs.vehicles.battery`).
     """
 
     url: str
@@ -122,6 +124,7 @@ class MavlinkConfig:
     signing_key: bytes | None = dataclasses.field(default=None, repr=False)
     forward: tuple[str, ...] = ()
     forward_allow: tuple[str, ...] = ()
+    battery: BatteryConfig = dataclasses.field(default_factory=BatteryConfig)
 
     def __post_init__(self) -> None:
         _mav.profile(self.autopilot)
@@ -268,6 +271,7 @@ class MavlinkLink:
             wants_for(config.autopilot, pose=pose_slot is not None), kind=config.autopilot
         )
         self.rates = RateMeter()
+        self.battery = BatteryMonitor(config.battery)
         self._seen_armed = False
         self._announced: set[str] = set()
         self._bad_baseline: int | None = None
@@ -598,6 +602,10 @@ class MavlinkLink:
         """Arming and the mode acknowledged, link fresh: take-off may begin."""
         return self.phase == "armed" and self.link_ok()
 
+    def battery_v(self) -> float | None:
+        """The pack voltage the vehicle last reported (SYS_STATUS), V; None: not reported."""
+        return self.battery.voltage_v
+
     def in_control(self) -> bool:
         """Whether the controller is flying the vehicle (arming, armed, or streaming to it
         armed in its attitude mode): other ground stations' commands are filtered then."""
@@ -653,6 +661,9 @@ class MavlinkLink:
         short = self.streams.arm_shortfall(self.rates.rates, pose=self.pose_slot is not None)
         if short is not None:
             raise ValueError(f"arm: {short}")
+        low = self.battery.arm_refusal()
+        if low is not None:
+            raise ValueError(low)
 
     def request_arm(self) -> None:
         """Starts the sequence: (stream), attitude mode, arm; each step waits for its ack."""
@@ -900,6 +911,14 @@ class MavlinkLink:
                     "bytes the MAVLink parser could not take (noise on the link?); counted",
                     {"count": bad},
                 )
+        with self._lock:
+            battery_mv = self._view.sys_status.get("battery_mv")
+        for ev in self.battery.update(now, battery_mv):
+            if ev.kind == "fault":
+                self._faults.add(ev.name)
+            else:
+                self._faults.discard(ev.name)
+            self.events.append(ev)
         if "disarm_failed" in self._faults and self.link_ok() and not self.vehicle_armed():
             # The heartbeat says disarmed (PX4 "Disarmed by landing" after refusing ours):
             # what the disarm was for has happened.
