@@ -129,6 +129,8 @@ def summarize(log: FlightLog) -> dict[str, Any]:
     samples = 0
     controller = log.config.get("controller")
     options: list[str] = []
+    battery: list[tuple[float, float | None]] = []  # (V, V a cell) from each status
+    battery_faults: list[dict[str, Any]] = []
 
     def close_run() -> None:
         nonlocal run, run_errors
@@ -163,11 +165,16 @@ def summarize(log: FlightLog) -> dict[str, Any]:
             elif run is not None:
                 close_run()
         elif topic == EVENTS:
+            if msg.kind == "fault" and msg.name.startswith("battery_"):
+                battery_faults.append({"t": msg.t, "name": msg.name, "detail": msg.detail})
             if msg.kind == "command" and msg.name == "start" and msg.ok:
                 walk.window.clear()
                 close_run()
         elif topic == STATUS:
             last_status = msg
+            volts = getattr(msg, "battery_v", None)
+            if volts is not None:
+                battery.append((volts, getattr(msg, "battery_cell_v", None)))
             controller, options = msg.controller, list(msg.plant_options)
             if run is not None:
                 seen = run["plant_options"]
@@ -212,6 +219,15 @@ def summarize(log: FlightLog) -> dict[str, Any]:
             msgspec.to_builtins(last_status.rmse_mm) if last_status is not None else None
         ),
         "gain_changes": gains,
+        "battery": None
+        if not battery
+        else {
+            "first_v": battery[0][0],
+            "last_v": battery[-1][0],
+            "min_v": min(v for v, _ in battery),
+            "min_cell_v": min((c for _, c in battery if c is not None), default=None),
+            "faults": battery_faults,
+        },
         "messages": dict(counts),
         "telemetry_samples": samples,
         "complete": log.complete,
@@ -237,6 +253,17 @@ def _num(v: Any) -> str:
     return "-" if v is None else f"{v:g}"
 
 
+def _battery_lines(b: dict[str, Any] | None) -> list[str]:
+    if b is None:
+        return []
+    cell = "" if b["min_cell_v"] is None else f" ({b['min_cell_v']:.2f} V a cell)"
+    faults = "; ".join(f"{f['name']} at t={f['t']:.1f} s" for f in b["faults"])
+    return [
+        f"  battery {b['first_v']:.2f} → {b['last_v']:.2f} V, lowest {b['min_v']:.2f} V{cell}"
+        + (f"; {faults}" if faults else "")
+    ]
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """A summary as text: the file, the RMSE table and the gain history."""
     lines = [
@@ -247,6 +274,7 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  {s['telemetry_samples']} telemetry samples"
         + ("" if s["complete"] else "  (file ends early: recorder killed or still writing)")
         + (f"  {s['dropped']} records dropped" if s["dropped"] else ""),
+        *_battery_lines(s.get("battery")),
         "",
         "RMSE of the estimate against the reference, mm:",
         f"  {'run':<4} {'trajectory':<12} {'t start':>8} {'length':>7}   "

@@ -3,10 +3,12 @@ and ``gcs controller`` warns, lands, and then refuses to arm (real processes ove
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
+from tests.e2e.conftest import run_gcs
 from tests.e2e.test_mavlink import _flight, _hover, _wait_event
 
 pytestmark = pytest.mark.slow
@@ -17,7 +19,9 @@ def test_a_draining_battery_warns_then_lands_and_then_refuses_to_arm(tmp_path: P
     3.5 (battery_low) about 2.4 s after arming, below 3.3 (battery_critical: land) 6.4 s
     after; each counts after 2 s below."""
     emulator = ("--battery-start", "3.62", "--battery-drain", "3.0")
-    with _flight(tmp_path, "px4", emulator=emulator) as (vehicle, _):
+    logs = tmp_path / "flight-logs"
+    controller = ("--log-dir", str(logs))
+    with _flight(tmp_path, "px4", emulator=emulator, controller=controller) as (vehicle, _):
         bus = vehicle.bus
         st = bus.wait_status(lambda s: s.battery_v is not None, 10.0)
         assert st is not None and st.battery_cell_v == pytest.approx(3.62, abs=0.01)
@@ -35,3 +39,11 @@ def test_a_draining_battery_warns_then_lands_and_then_refuses_to_arm(tmp_path: P
         assert st.battery_cell_v < 3.3
         reply = bus.command("arm")
         assert not reply.ok and "battery" in (reply.error or ""), reply
+    # The flight log holds it: gcs logs summary gives the voltage's course and the faults.
+    flight = [f for f in sorted(logs.glob("*-flight.mcap"))]
+    assert flight, sorted(logs.iterdir())
+    summary = json.loads(run_gcs("logs", "summary", "--json", str(flight[-1])).stdout)
+    battery = summary["battery"]
+    assert battery["first_v"] == pytest.approx(3 * 3.62, abs=0.03)
+    assert battery["min_cell_v"] < 3.3
+    assert [f["name"] for f in battery["faults"]][:2] == ["battery_low", "battery_critical"]
