@@ -55,6 +55,7 @@ LIFTOFF_CLIMB_MS = 0.1  # or a climb rate, m/s
 LIFTOFF_TIMEOUT_S = 4.0  # the climb starts anyway (ArduPilot spools in ~2.5 s from arming)
 TOUCHDOWN_S = 0.5  # low and still this long: touched down
 UNSEEN_GROUND_TOL_M = 0.15  # "low" when the ground was assumed, not seen at arming
+RESTING_GAP_M = 0.15  # that far above the landing's reference and still: resting on it
 
 
 class FlightState(enum.StrEnum):
@@ -615,6 +616,13 @@ class Flight:
             # sees the low thrust its landing detector needs (stuck in LANDING for 40 s).
             tolerance = self.limits.landed_height if self.ground_seen else UNSEEN_GROUND_TOL_M
             low = estimate[2] < self.ground_z + tolerance
+            if not self.ground_seen:
+                # The assumed ground may be far below the real one (PX4 SIH after a
+                # restart: the ground at z 0.5 m of its frame). A vehicle that stays still
+                # well above a reference sinking below it rests on something: down. Seen:
+                # sitting there at 70 % of hover thrust for 40 s, its landed state never
+                # tripping, while its estimate drifted up 1.4 m.
+                low = low or estimate[2] - self.reference(t)[2] > RESTING_GAP_M
             if (low and still) or (vehicle is not None and vehicle.landed is True):
                 if self._landed_since is None:
                     self._landed_since = t

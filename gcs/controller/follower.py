@@ -7,7 +7,9 @@ the node's flight, its faults and the vehicle link, once a tick:
 * at start the link sends no setpoint until :class:`~gcs.controller.vehicle_sync.Takeover`
   has decided: a disarmed vehicle is released to the normal flow; one found armed and
   airborne in its attitude mode is adopted in HOVER at its pose (event ``adopted``), or, with
-  no fresh pose, gets nothing and the fault ``adopt_failed``;
+  no fresh pose, gets nothing and the fault ``adopt_failed``; one found in its autopilot's
+  setpoint-loss failsafe (PX4's offboard-loss Hold) is adopted too, and the mode asked for
+  again;
 * once a landing has touched down, a normal disarm is asked for every second until the
   vehicle's heartbeat says disarmed (ArduPilot refuses it until its landing detector trips);
 * ``armed_mismatch`` is a fault while our state and the heartbeat disagree for over 3 s;
@@ -157,22 +159,30 @@ class VehicleFollower:
         )
         if decision == Start.RELEASE:
             link.setpoints_enabled = True
-        elif decision == Start.ADOPT and node.flight.state == FlightState.DISARMED:
+        elif decision in (Start.ADOPT, Start.RECLAIM) and node.flight.state == FlightState.DISARMED:
             before = node.flight.state
             node.flight.adopt(t, node.estimate)
             node.law.reset()
             link.yaw_sp = float(node.estimate[PSI])
-            link.sequence.phase = "armed"  # armed in its attitude mode: watch it as our own
+            mode = link.profile.attitude_mode_name
+            if decision == Start.ADOPT:
+                link.sequence.phase = "armed"  # armed in its attitude mode: watch it as ours
+                found = f"found armed and flying in {mode}"
+            else:
+                # Hover setpoints from this tick on; PX4 takes OFFBOARD after > 1 s of them.
+                link.request_mode()
+                found = f"found armed and flying in its own loss failsafe; asking for {mode}"
             link.setpoints_enabled = True
             node.faults.clear("adopt_failed")
             node.event(
                 "info",
                 "adopted",
-                detail=(
-                    f"found armed and flying in {link.profile.attitude_mode_name} at "
-                    f"z {node.estimate[Z]:.2f} m: holding there"
-                ),
-                data={"z": float(node.estimate[Z]), "hover_throttle": self.hover_throttle()},
+                detail=f"{found} at z {node.estimate[Z]:.2f} m: holding there",
+                data={
+                    "z": float(node.estimate[Z]),
+                    "hover_throttle": self.hover_throttle(),
+                    "reclaimed": decision == Start.RECLAIM,
+                },
             )
             node.state_event(before)
         elif decision == Start.DISARM:

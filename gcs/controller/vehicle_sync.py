@@ -7,8 +7,11 @@ once a tick with what the link last heard, decide what to do about it:
 
 * :class:`Takeover`: at start, before any setpoint goes out. A vehicle found armed and
   airborne in its attitude mode is adopted (HOVER where it is) once its pose is fresh; if
-  no fresh pose comes within ``pose_wait_s``, nothing is sent and a fault says so. A
-  disarmed vehicle is released to the normal flow; one armed on the ground is disarmed.
+  no fresh pose comes within ``pose_wait_s``, nothing is sent and a fault says so. One
+  found in its autopilot's own setpoint-loss failsafe (PX4's offboard-loss Hold: the last
+  controller's stream stopped) is adopted the same way and the attitude mode asked for
+  again. A disarmed vehicle is released to the normal flow; one armed on the ground is
+  disarmed.
 * :class:`ArmedWatch`: our armed state against the vehicle's heartbeat. A mismatch that
   outlasts ``grace_s`` (an arm or disarm in flight takes an ack and a 1 Hz heartbeat) is a
   fault until it clears.
@@ -56,6 +59,8 @@ class VehicleSnapshot(Protocol):
     def in_attitude_mode(self) -> bool: ...
     @property
     def landed_state(self) -> int | None: ...
+    @property
+    def in_loss_failsafe(self) -> bool: ...
 
 
 def landed(vehicle: VehicleSnapshot) -> bool | None:
@@ -72,6 +77,7 @@ class Start(enum.StrEnum):
     WAIT = "wait"  # send nothing yet
     RELEASE = "release"  # the vehicle is disarmed: normal flow, setpoints on
     ADOPT = "adopt"  # armed and flying in our mode, pose fresh: take over in HOVER
+    RECLAIM = "reclaim"  # the same, but in its own setpoint-loss failsafe: also ask the mode
     DISARM = "disarm"  # armed on the ground: disarm it, then the normal flow
     FAIL = "fail"  # armed and flying, but no fresh pose in time: send nothing, fault (once)
     FOREIGN = "foreign"  # armed in another mode: someone else flies it, send nothing (once)
@@ -110,7 +116,10 @@ class Takeover:
         if not vehicle.armed:
             self.done = True
             return Start.RELEASE
-        if not vehicle.in_attitude_mode:
+        # PX4 leaves OFFBOARD when our stream stops (COM_OF_LOSS_T, then Hold): a vehicle
+        # in that failsafe was ours, and PX4 hands it back once setpoints stream again.
+        reclaim = not vehicle.in_attitude_mode and vehicle.in_loss_failsafe
+        if not vehicle.in_attitude_mode and not reclaim:
             return self._once(Start.FOREIGN)
         on_ground = landed(vehicle)
         flying = (not on_ground) if on_ground is not None else height_m > AIRBORNE_HEIGHT_M
@@ -121,7 +130,7 @@ class Takeover:
             self._armed_since = now_s
         if pose_fresh and math.isfinite(height_m):
             self.done = True
-            return Start.ADOPT
+            return Start.RECLAIM if reclaim else Start.ADOPT
         if now_s - self._armed_since >= self.pose_wait_s:
             return self._once(Start.FAIL)
         return Start.WAIT

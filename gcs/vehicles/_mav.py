@@ -134,6 +134,11 @@ class AutopilotProfile:
         stream_before_mode_s: Setpoints streamed before asking for the mode, s.
         bytewise_params: PX4 sends integer parameters byte-wise in the float field;
             ArduPilot casts them.
+        loss_modes: custom_modes the autopilot's own setpoint-loss failsafe flies (PX4's
+            offboard-loss Hold or Land); armed in one of them with its failsafe on (HEARTBEAT
+            MAV_STATE_CRITICAL), the vehicle was ours when its stream stopped, and a
+            restarted controller takes it back (empty: the firmware keeps its attitude
+            mode, as ArduPilot's GUID_TIMEOUT does).
     """
 
     kind: AutopilotKind
@@ -144,7 +149,11 @@ class AutopilotProfile:
     params: tuple[ParamRequirement, ...]
     stream_before_mode_s: float
     bytewise_params: bool
+    loss_modes: tuple[int, ...] = ()
 
+
+PX4_OBL_LAND = 4.0  # COM_OBL_RC_ACT: Land mode
+PX4_OBL_HOLD = 5.0  # COM_OBL_RC_ACT: Hold mode
 
 PX4 = AutopilotProfile(
     kind="px4",
@@ -165,11 +174,21 @@ PX4 = AutopilotProfile(
             value=1.0,
             lo=0.1,
             hi=2.0,
-            why="offboard-loss timeout, s: short, so a dead link lands the vehicle soon",
+            why="offboard-loss timeout, s: short, so PX4's own failsafe takes over soon",
+        ),
+        ParamRequirement(
+            "COM_OBL_RC_ACT",
+            "float",  # an INT32 on PX4: compared and set as a value (4 or 5)
+            value=PX4_OBL_HOLD,
+            lo=PX4_OBL_LAND,
+            hi=PX4_OBL_HOLD,
+            why="offboard-loss action: Hold (or Land), not the stock Position mode, which "
+            "without RC falls back to Return and climbs to RTL_DESCEND_ALT (10 m) indoors",
         ),
     ),
     stream_before_mode_s=1.2,  # PX4 accepts OFFBOARD after > 1 s of setpoints at > 2 Hz
     bytewise_params=True,
+    loss_modes=(px4_custom_mode(4, 3), px4_custom_mode(4, 6)),  # AUTO.LOITER, AUTO.LAND
 )
 
 ARDUPILOT = AutopilotProfile(

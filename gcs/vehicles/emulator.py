@@ -8,7 +8,8 @@ PARAM_REQUEST_READ and PARAM_SET, STATUSTEXT for what an operator should read, a
 SET_ATTITUDE_TARGET as each firmware reads it (ArduPilot: type mask 7 or 0 only, thrust a
 climb-rate demand unless GUID_OPTIONS bit 3 is set). It streams ATTITUDE,
 LOCAL_POSITION_NED and ODOMETRY at its rate, and does the firmware's own thing when the
-setpoints stop: PX4 lands after COM_OF_LOSS_T, ArduPilot levels and holds altitude after
+setpoints stop: PX4 after COM_OF_LOSS_T holds (AUTO.LOITER, when COM_OBL_RC_ACT is 5 as
+the controller sets it) or else lands, ArduPilot levels and holds altitude after
 GUID_TIMEOUT.
 
 Test hooks (real signals, no back door in the protocol): SIGUSR1 stops the pose stream
@@ -49,6 +50,7 @@ _log = logging.getLogger(__name__)
 # PX4 main/sub modes the emulator shows (px4_custom_mode.h).
 PX4_POSCTL = _mav.px4_custom_mode(3)
 PX4_AUTO_LAND = _mav.px4_custom_mode(4, 6)
+PX4_AUTO_LOITER = _mav.px4_custom_mode(4, 3)
 # ArduCopter mode numbers.
 AP_STABILIZE = 0
 AP_LAND = 9
@@ -411,6 +413,7 @@ class VehicleEmulator:
             self.profile.attitude_mode,
             PX4_POSCTL,
             PX4_AUTO_LAND,
+            PX4_AUTO_LOITER,
             AP_STABILIZE,
             AP_LAND,
         ):
@@ -425,6 +428,7 @@ class VehicleEmulator:
             self.profile.attitude_mode: self.profile.attitude_mode_name,
             PX4_POSCTL if self.px4 else AP_STABILIZE: "POSCTL" if self.px4 else "STABILIZE",
             PX4_AUTO_LAND if self.px4 else AP_LAND: "AUTO.LAND" if self.px4 else "LAND",
+            PX4_AUTO_LOITER: "AUTO.LOITER",
         }
         return names.get(self.mode, str(self.mode))
 
@@ -499,7 +503,10 @@ class VehicleEmulator:
         stale = self.last_setpoint is None or now - self.last_setpoint > timeout
         if in_attitude_mode and stale and not self.failsafe:
             self.failsafe = True
-            if self.px4:
+            if self.px4 and int(self._param("COM_OBL_RC_ACT")) == int(_mav.PX4_OBL_HOLD):
+                self.mode = PX4_AUTO_LOITER
+                self._text(2, "Failsafe: offboard lost, holding")
+            elif self.px4:  # Land, or a fallback that ends in a landing here
                 self.mode = PX4_AUTO_LAND
                 self._text(2, "Failsafe: offboard lost, landing")
             else:

@@ -170,6 +170,9 @@ class VehicleState:
         system_status: The HEARTBEAT's MAV_STATE (3 standby, 4 active, 5 critical).
         landed_state: EXTENDED_SYS_STATE's MAV_LANDED_STATE (1 on ground, 2 in air,
             3 taking off, 4 landing), or None when the vehicle has not sent one.
+        in_loss_failsafe: Armed in the autopilot's own setpoint-loss failsafe (PX4: its
+            offboard-loss Hold or Land, failsafe flagged), which a stream that comes back
+            hands over to again.
     """
 
     heartbeat_age_s: float | None
@@ -178,6 +181,7 @@ class VehicleState:
     in_attitude_mode: bool
     system_status: int
     landed_state: int | None
+    in_loss_failsafe: bool = False
 
 
 class MavlinkLink:
@@ -585,6 +589,10 @@ class MavlinkLink:
                 in_attitude_mode=heard and v.custom_mode == self.profile.attitude_mode,
                 system_status=v.system_status,
                 landed_state=v.landed_state,
+                in_loss_failsafe=heard
+                and v.armed
+                and v.custom_mode in self.profile.loss_modes
+                and v.system_status == _mav.MAV_STATE_CRITICAL,
             )
 
     def vehicle_armed(self) -> bool:
@@ -677,6 +685,22 @@ class MavlinkLink:
                     (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
                 ),
                 CommandStep("arm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0)),
+            ],
+        )
+        self._seen_armed = False
+
+    def request_mode(self) -> None:
+        """Asks for the attitude mode again, the vehicle being armed already (taking back a
+        vehicle from its setpoint-loss failsafe); once acknowledged the phase is armed."""
+        mode_p2, mode_p3 = self.profile.set_mode_params
+        self.sequence.start(
+            "arming",
+            [
+                CommandStep(
+                    "mode",
+                    _mav.MAV_CMD_DO_SET_MODE,
+                    (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
+                )
             ],
         )
         self._seen_armed = False

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused
+from gcs.controller.flight import Flight, FlightLimits, FlightState, Refused, VehicleReport
 from gcs.core.trajectories import Circle
 
 
@@ -69,3 +69,27 @@ def test_trajectories_and_the_geofence_use_the_ground() -> None:
     with pytest.raises(Refused, match="leaves the fence"):
         low.check_trajectory(Circle(center=(0.0, 0.0, 2.5)))  # 3.06 m above the ground
     low.check_trajectory(Circle(center=(0.0, 0.0, 0.4)))
+
+
+def test_an_adopted_vehicle_resting_on_a_ground_above_the_assumed_one_is_down() -> None:
+    """After a restart the ground was not seen (assumed at z 0); PX4 SIH's real ground was
+    at 0.5 m: the landing's reference sinks below a vehicle that sits still there."""
+    f = Flight()
+    f.adopt(0.0, _at(1.5))
+    f.land(0.0)
+    end = 30.0
+    assert f.reference(end)[2] == pytest.approx(-0.05)
+    t = 10.0
+    for _ in range(200):  # resting at 0.5 m, still, with no landed state
+        f.update(t, _at(0.5), vehicle=VehicleReport(armed=True, landed=None))
+        t += 0.01
+    assert f.touched_down and not f.motors_on
+    # On the way down (moving), no touchdown however far the reference is below.
+    g = Flight()
+    g.adopt(0.0, _at(1.5))
+    g.land(0.0)
+    moving = _at(1.0)
+    moving[5] = -0.4  # vz, m/s
+    for k in range(200):
+        g.update(2.0 + k * 0.01, moving, vehicle=VehicleReport(armed=True, landed=None))
+    assert not g.touched_down

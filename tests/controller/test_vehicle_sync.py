@@ -17,6 +17,7 @@ class Seen:
     armed: bool | None = True
     in_attitude_mode: bool = True
     landed_state: int | None = 2  # MAV_LANDED_STATE_IN_AIR
+    in_loss_failsafe: bool = False
 
 
 def test_a_vehicle_never_heard_gets_nothing() -> None:
@@ -114,3 +115,16 @@ def test_learner_learns_only_while_flying_clear_of_the_ground() -> None:
     assert learner.hover_throttle == before
     learner.restart(0.37)
     assert learner.hover_throttle == 0.37
+
+
+def test_flying_in_its_own_loss_failsafe_is_taken_back() -> None:
+    """PX4 left OFFBOARD for its offboard-loss Hold when the last controller stopped: that
+    vehicle was ours; it is adopted and the mode asked for again (RECLAIM)."""
+    t = Takeover(pose_wait_s=2.0)
+    held = Seen(in_attitude_mode=False, in_loss_failsafe=True)
+    assert t.decide(0.0, held, pose_fresh=False, height_m=1.0) == Start.WAIT
+    assert t.decide(0.5, held, pose_fresh=True, height_m=1.0) == Start.RECLAIM
+    assert t.done
+    # On the ground in it (its Land finished, not yet disarmed): disarm, as any other.
+    down = Seen(in_attitude_mode=False, in_loss_failsafe=True, landed_state=1)
+    assert Takeover().decide(0.0, down, pose_fresh=True, height_m=0.0) == Start.DISARM

@@ -609,8 +609,9 @@ def test_zenoh_mocap_arms_and_is_forwarded_to_the_vehicle(
 
 def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: Path) -> None:
     """The controller process freezes for 1.6 s (SIGSTOP): PX4 (the emulator) sees its
-    setpoints stop for more than COM_OF_LOSS_T and lands on its own; the controller, when it
-    wakes, reports the mode change and follows with a landing."""
+    setpoints stop for more than COM_OF_LOSS_T and holds on its own (COM_OBL_RC_ACT Hold, as
+    the controller set it); the controller, when it wakes, reports the mode change and
+    follows with a landing."""
     flight_logs = tmp_path / "flight-logs"
     with (
         _flight(log_dir, "px4", controller=("--log-dir", str(flight_logs))) as (v, _),
@@ -649,9 +650,10 @@ def test_a_stalled_controller_meets_px4s_offboard_loss(log_dir: Path, tmp_path: 
     logged = [e for f in sorted(flight_logs.glob("*-flight.mcap")) for e in read_log(f).events()]
     logged.sort(key=lambda e: e.t)
     summary = [(e.name, e.detail) for e in logged]
-    auto_land = (4 << 16) | (6 << 24)  # PX4 main mode AUTO, sub mode LAND
+    # COM_OBL_RC_ACT is Hold, as the controller set it: AUTO.LOITER
+    auto_loiter = (4 << 16) | (3 << 24)  # PX4 main mode AUTO, sub mode LOITER
     mode = [e for e in logged if e.name == "vehicle_mode"]
-    assert mode and f"left OFFBOARD (custom mode {auto_land})" in mode[0].detail, summary
+    assert mode and f"left OFFBOARD (custom mode {auto_loiter})" in mode[0].detail, summary
     # Its own words, queued while we were frozen (the link's receive buffer holds ~3 s).
     texts = [e.detail for e in logged if e.name == "statustext"]
     assert any("offboard lost" in t for t in texts), texts

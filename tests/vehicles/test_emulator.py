@@ -13,7 +13,12 @@ import pytest
 
 from gcs.core.frames import euler_to_quat
 from gcs.vehicles import _mav
-from gcs.vehicles.emulator import PX4_AUTO_LAND, EmulatorConfig, VehicleEmulator
+from gcs.vehicles.emulator import (
+    PX4_AUTO_LAND,
+    PX4_AUTO_LOITER,
+    EmulatorConfig,
+    VehicleEmulator,
+)
 
 
 def _port() -> int:
@@ -202,6 +207,27 @@ def test_thrust_climbs_and_setpoint_loss_is_the_firmwares(
         assert any("timed out" in t for t in c.texts())
         c.pump(1.5)
         assert abs(emu.plant.state[5]) < 0.2  # level, holding altitude
+
+
+def test_px4_offboard_loss_holds_when_told_to(pair: tuple[VehicleEmulator, Client]) -> None:
+    """COM_OBL_RC_ACT 5 (what the controller sets): PX4 holds (AUTO.LOITER) and flags its
+    failsafe in the heartbeat, where a restarted controller finds it."""
+    emu, c = pair
+    if not emu.px4:
+        pytest.skip("PX4's offboard-loss action")
+    emu.params["COM_OBL_RC_ACT"] = (_mav.PX4_OBL_HOLD, _mav.MAV_PARAM_TYPE_INT32)
+    _arm(emu, c)
+    c.stream(1.5, thrust=0.6)
+    up = float(emu.plant.state[2])
+    assert up > 0.3
+    c.got.clear()
+    c.pump(emu._param("COM_OF_LOSS_T") + 1.5)
+    assert emu.failsafe and emu.mode == PX4_AUTO_LOITER and emu.armed
+    assert "Failsafe: offboard lost, holding" in c.texts()
+    beat = [m for m in c.got if m.get_type() == "HEARTBEAT"][-1]
+    assert beat.custom_mode == PX4_AUTO_LOITER
+    assert beat.system_status == _mav.MAV_STATE_CRITICAL
+    assert emu.plant.state[2] > up - 0.3  # holding, not landing at 0.7 m/s
 
 
 def test_targets_for_another_system_and_garbage_are_counted(
