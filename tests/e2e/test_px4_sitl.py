@@ -97,6 +97,7 @@ class Observer:
         )
         self.truth: list[tuple[float, float, float, float]] = []  # (s, north, east, up), m
         self.z: list[tuple[float, float]] = []  # (monotonic s, height up in its frame, m)
+        self.enu: list[tuple[float, float, float, float]] = []  # (s, east, north, up), m
         self.beats: list[tuple[float, bool, int]] = []  # (monotonic s, armed, custom mode)
         self.landed: list[tuple[float, int]] = []  # (monotonic s, MAV_LANDED_STATE)
         self.texts: list[tuple[float, str]] = []
@@ -127,6 +128,7 @@ class Observer:
             now, kind = time.monotonic(), msg.get_type()
             if kind == "LOCAL_POSITION_NED":
                 self.z.append((now, -float(msg.z)))
+                self.enu.append((now, float(msg.y), float(msg.x), -float(msg.z)))
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 self.beats.append((now, bool(msg.base_mode & 128), int(msg.custom_mode)))
             elif kind == "EXTENDED_SYS_STATE":
@@ -299,6 +301,16 @@ def _true_rmse_mm(
     return np.asarray(rmse * 1e3), np.asarray(offset * 1e3)
 
 
+def _estimate_error_mm(obs: Observer, since: float, until: float) -> np.ndarray:
+    """PX4's own estimate against SIH's truth, RMS per axis (east, north, up) about its
+    mean offset, mm: what the controller cannot see and so cannot correct."""
+    est = np.array([r for r in list(obs.enu) if since <= r[0] <= until])
+    truth = np.array(obs.truth)
+    true = np.column_stack([np.interp(est[:, 0], truth[:, 0], truth[:, k]) for k in (2, 1, 3)])
+    err = est[:, 1:] - true
+    return np.asarray(np.sqrt(((err - err.mean(axis=0)) ** 2).mean(axis=0)) * 1e3)
+
+
 def _sim_circle_rmse() -> list[float]:
     import json
 
@@ -320,6 +332,7 @@ def _keep(log_dir: Path, obs: Observer, bus: BusClient, **marks: float) -> None:
     np.savez(
         log_dir / "px4-flight.npz",
         z=np.array(obs.z),
+        enu=np.array(obs.enu),
         truth=np.array(obs.truth),
         beats=np.array(obs.beats, dtype=float),
         tel=np.array(tel),
@@ -346,6 +359,7 @@ def test_stock_px4_arm_takeoff_hover_circle_restart_land(px4: Observer, log_dir:
         takeoff_s = rise[0][0] - sent if rise else float("inf")
         hover = _rmse_mm(bus, 10.0, "HOVER")
         hover_true, _ = _true_rmse_mm(bus, obs, 10.0, "HOVER")
+        hover_est = _estimate_error_mm(obs, time.monotonic() - 10.0, time.monotonic())
         top = float(np.mean(obs.heights(time.monotonic() - 5.0)))
         true_top = float(np.mean(obs.true_heights(time.monotonic() - 5.0)))
         assert top - ground0 == pytest.approx(1.0, abs=0.1), (ground0, top)
@@ -361,6 +375,7 @@ def test_stock_px4_arm_takeoff_hover_circle_restart_land(px4: Observer, log_dir:
         assert done.trajectory is None or done.trajectory.progress >= 0.99, _events(bus)
         circle = _rmse_mm(bus, 28.0, "TRACKING")
         circle_true, circle_offset = _true_rmse_mm(bus, obs, 28.0, "TRACKING")
+        circle_est = _estimate_error_mm(obs, time.monotonic() - 28.0, time.monotonic())
         time.sleep(4.0)
         # Restart mid-hover: SIGKILL, a new controller on the same port takes it back.
         before = float(np.mean(obs.heights(time.monotonic() - 1.0)))
@@ -406,7 +421,9 @@ def test_stock_px4_arm_takeoff_hover_circle_restart_land(px4: Observer, log_dir:
             f"{(top - ground0) * 100:.1f} cm above it ({true_top * 100:.1f} cm true); "
             f"hover RMSE {hover.round(1).tolist()} mm (true {hover_true.round(1).tolist()}); "
             f"circle RMSE {circle.round(1).tolist()} mm (true {circle_true.round(1).tolist()}, "
-            f"PX4's frame off by {circle_offset.round(0).tolist()} mm; gcs sim "
+            f"PX4's frame off by {circle_offset.round(0).tolist()} mm; PX4's estimate against "
+            f"the truth: hover {hover_est.round(1).tolist()}, circle "
+            f"{circle_est.round(1).tolist()} mm RMS; gcs sim "
             f"{np.round(sim, 1).tolist()}); restart: adopted {adopted_s:.1f} s after the "
             f"kill, height lost {lost * 100:.1f} cm ({true_lost * 100:.1f} cm true); "
             f"touchdown to disarmed {disarmed - touchdown:.2f} s "
