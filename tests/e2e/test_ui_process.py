@@ -6,9 +6,10 @@ from __future__ import annotations
 import signal
 import socket
 import subprocess
+import threading
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -139,11 +140,8 @@ def test_demo_starts_controllers_and_ctrl_c_stops_everything() -> None:
         cwd=REPO, env=child_env(), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     try:
-        assert proc.stderr is not None
-        deadline = time.monotonic() + 60
-        seen = ""
-        while "open http://" not in seen and time.monotonic() < deadline:
-            seen += proc.stderr.readline()
+        lines = _StderrLines(proc)
+        seen = lines.wait_for(lambda line: "open http://" in line, 60.0)
         assert f"open http://127.0.0.1:{port}" in seen, seen
         wait_until(lambda: len(descendants(proc.pid)) >= 2, 20.0, "two controller processes")
         children = descendants(proc.pid)
@@ -172,16 +170,14 @@ def test_demo_mavlink_flies_an_emulated_vehicle_through_the_ui_bus(tmp_path: Pat
     session = None
     bus = None
     try:
-        assert proc.stderr is not None
-        seen = ""
-        deadline = time.monotonic() + 60
-        while "open http://" not in seen and time.monotonic() < deadline:
-            seen += proc.stderr.readline()
+        lines = _StderrLines(proc)
+        seen = lines.wait_for(lambda line: "open http://" in line, 60.0)
         assert "MAVLink (px4 emulator)" in seen and "mav1" in seen, seen
+        # The controller's line may come before the page's or after it.
+        mav1 = "gcs controller: vehicle mav1 on "
+        seen = lines.wait_for(lambda line: line.startswith(mav1), 30.0)
         hub = next(
-            line.split(" on ")[-1].strip()
-            for line in [*seen.splitlines(), *_more(proc, 30.0)]
-            if line.startswith("gcs controller: vehicle mav1 on ")
+            line.split(" on ")[-1].strip() for line in seen.splitlines() if line.startswith(mav1)
         )
         # The demo's hub is a router: a client session reaches every vehicle through it.
         session = open_session(default_config(connect=[hub], mode="client"))
@@ -219,14 +215,29 @@ def test_demo_mavlink_flies_an_emulated_vehicle_through_the_ui_bus(tmp_path: Pat
                 proc.wait()
 
 
-def _more(proc: subprocess.Popen[str], timeout: float) -> Iterator[str]:
-    """Further stderr lines of ``proc`` until one names the controller's endpoint."""
-    assert proc.stderr is not None
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            return
-        yield line
-        if line.startswith("gcs controller: vehicle"):
-            return
+class _StderrLines:
+    """A child's stderr, read on a thread: a blocking readline can never hold a test (the
+    child may have printed everything it will print before the test looks)."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        assert proc.stderr is not None
+        self._stream = proc.stderr
+        self._lines: list[str] = []
+        self._lock = threading.Lock()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self._stream:
+            with self._lock:
+                self._lines.append(line)
+
+    def wait_for(self, wanted: Callable[[str], bool], timeout: float) -> str:
+        """Everything read so far, once a line matches ``wanted`` (bounded in time)."""
+
+        def matched() -> str | None:
+            with self._lock:
+                text = "".join(self._lines)
+                return text if any(wanted(line) for line in self._lines) else None
+
+        found = wait_until(matched, timeout, "a line of the child's stderr")
+        return str(found)
