@@ -5,7 +5,6 @@ the controller flies (real processes: the controller and ``gcs vehicle-emulator`
 from __future__ import annotations
 
 import collections
-import socket
 import time
 from pathlib import Path
 from typing import Any
@@ -13,15 +12,9 @@ from typing import Any
 import pytest
 
 from gcs.vehicles import _mav
-from tests.e2e.test_mavlink import _flight, _hover, _Relay, _wait_event
+from tests.e2e.test_mavlink import _flight, _free_udp_port, _hover, _Relay, _wait_event
 
 pytestmark = pytest.mark.slow
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class _Qgc:

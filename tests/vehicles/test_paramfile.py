@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -19,6 +18,7 @@ from gcs.vehicles import _mav
 from gcs.vehicles._params import ParamSync
 from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
 from gcs.vehicles.paramfile import format_qgc_params, parameter_set
+from tests.vehicles.test_link import _port
 
 
 def _read_qgc(text: str) -> list[tuple[int, int, str, float, int]]:
@@ -96,12 +96,6 @@ def test_bad_arguments_are_one_line(
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and word in err, err
-
-
-def _port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager
