@@ -12,9 +12,11 @@ the controller reads: a ground station asking for ATTITUDE at 4 Hz would starve 
 Every command (COMMAND_LONG/INT, SET_MODE, PARAM_SET) is an event with its origin and the
 verdict.
 
-All of it runs on the forwarder's own thread, which keeps off the GIL before each tick as
-the receiver does (:meth:`~gcs.vehicles.mavlink.MavlinkLink._wait_out_tick`): the loop
-thread only drains the event deque it already drains.
+All of it runs on the forwarder's own thread, and only between the loop's ticks (from
+1.5 ms after a tick's setpoint went out to 0.4 ms before the next:
+:meth:`~gcs.vehicles.mavlink.MavlinkLink._wait_between_ticks`), so that it takes the GIL
+from neither a tick's send nor the rest of its work; the loop thread only drains the event
+deque it already drains.
 """
 
 from __future__ import annotations
@@ -142,7 +144,7 @@ class MavlinkForwarder:
         in_control: Whether the controller flies the vehicle now (any thread).
         events: Where command events go (the link's deque, drained by the loop).
         allow: Message types or MAV_CMD names that always pass.
-        before_tick: Returns when the loop's next tick is not about to start.
+        before_tick: Returns when the loop is between ticks (the link's guard).
         system_id: Our system id (the connections' own, for pymavlink).
     """
 

@@ -76,6 +76,7 @@ POLL_BUDGET_S = 0.002  # and at most this long before checking the tick guard ag
 RX_DUTY = 0.3  # the receiver parses at most this fraction of the time; the rest is dropped
 RECEIVE_BUFFER_BYTES = 1 << 20
 TICK_GUARD_NS = 400_000  # the receiver keeps off the GIL this long before a tick
+TICK_WORK_NS = 1_500_000  # a tick's work after its setpoint (publish, record): p99 ~2 ms
 RECONNECT_S = 1.0  # a dead TCP link is dialled again this often, on the receiver thread
 BAD_DATA_GRACE_S = 2.0  # bad bytes this soon after the first heartbeat are the connect's
 
@@ -292,7 +293,7 @@ class MavlinkLink:
                     in_control=self.in_control,
                     events=self.events,
                     allow=frozenset(config.forward_allow),
-                    before_tick=self._wait_out_tick,
+                    before_tick=self._wait_between_ticks,
                     system_id=config.system_id,
                 )
             except BaseException:
@@ -334,6 +335,24 @@ class MavlinkLink:
             return getattr(self.conn, "fd", None)
         port = getattr(self.conn, "port", None)
         return port.fileno() if isinstance(port, socket.socket) and port.fileno() >= 0 else None
+
+    def _wait_between_ticks(self) -> None:
+        """Sleeps (GIL released) until the loop is between ticks: TICK_WORK_NS after a
+        tick's setpoint went out (the rest of its work) and not within TICK_GUARD_NS of the
+        next. Work that can wait a few ms (the forwarder's) runs there."""
+        for _ in range(3):
+            period, last = self._period_ns, self.last_send_ns
+            if period <= 0 or last <= 0:
+                return
+            since = time.monotonic_ns() - last
+            if since > 2 * period:
+                return  # no tick is sending (setpoints off, loop stalled)
+            if since < TICK_WORK_NS:
+                time.sleep((TICK_WORK_NS - since) / 1e9)
+                continue
+            if since < period - TICK_GUARD_NS:
+                return
+            self._wait_out_tick()
 
     def _wait_out_tick(self) -> None:
         """Sleeps (GIL released) from TICK_GUARD_NS before the next tick until its setpoint
