@@ -12,9 +12,9 @@ import dataclasses
 import math
 
 from gcs.core._validate import check_range
-from gcs.core.frames import Quat, euler_enu_to_ned, euler_to_quat
+from gcs.core.frames import Quat, euler_enu_to_ned, euler_to_quat, wrap_angle
 
-__all__ = ["AttitudeSigns", "ThrustMap", "attitude_target"]
+__all__ = ["YAW_LEAD_MAX", "AttitudeSigns", "ThrustMap", "attitude_target", "yaw_setpoint"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -142,3 +142,32 @@ def attitude_target(
     roll, pitch, yaw = euler_enu_to_ned(signs.roll * phi, signs.pitch * theta, psi)
     q = euler_to_quat(roll, pitch, yaw)
     return q, thrust_map.to_throttle(thrust), fixed
+
+
+YAW_LEAD_MAX = 0.35  # rad: how far the yaw setpoint may run ahead of the measured yaw
+
+
+def yaw_setpoint(
+    yaw_sp: float, rate: float, dt: float, psi: float, *, lead_max: float = YAW_LEAD_MAX
+) -> float:
+    """The next yaw setpoint: the controller's yaw-rate command integrated, but never more
+    than ``lead_max`` (rad) from the measured yaw ``psi``.
+
+    The paper's autopilot takes a yaw rate; PX4 and ArduPilot take a yaw angle, so the rate
+    is integrated here. Unbounded, that integral winds up while the autopilot's yaw loop
+    lags (PX4 SIH, a 90 degree turn at the circle's start: the yaw then swung +-0.8 rad for
+    the whole circle, and the roll and pitch commands with it). The bound caps the
+    autopilot's yaw rate at its yaw gain times ``lead_max`` (PX4's MC_YAW_P 2.8: ~1 rad/s).
+
+    Args:
+        yaw_sp: The last yaw setpoint, rad (ENU).
+        rate: The yaw-rate command, rad/s (a non-finite one holds the setpoint).
+        dt: The tick, s.
+        psi: The measured yaw, rad (ENU); non-finite: no bound.
+        lead_max: Largest |setpoint - psi|, rad.
+    """
+    nxt = yaw_sp + rate * dt if math.isfinite(rate) else yaw_sp
+    if not math.isfinite(psi):
+        return wrap_angle(nxt)
+    lead = min(max(wrap_angle(nxt - psi), -lead_max), lead_max)
+    return wrap_angle(psi + lead)

@@ -19,7 +19,8 @@ command exists, then HEARTBEAT at 1 Hz, stream requests, parameter checks and th
 sequence.
 
 What goes on the wire is what the paper's autopilot takes: desired roll and pitch, a yaw
-setpoint (the controller's yaw-rate command integrated) and thrust, as a quaternion with
+setpoint (the controller's yaw-rate command integrated, at most 0.35 rad ahead of the
+measured yaw: :func:`~gcs.vehicles._frames.yaw_setpoint`) and thrust, as a quaternion with
 all three body rates ignored (type mask 7) and a normalised thrust (:class:`ThrustMap`).
 Frames are converted here only (:mod:`gcs.core.frames`, :mod:`gcs.vehicles._frames`).
 """
@@ -46,12 +47,11 @@ from gcs.core.frames import (
     euler_ned_to_enu,
     euler_to_quat,
     ned_to_enu,
-    wrap_angle,
 )
 from gcs.mocap.gating import PoseSlot
 from gcs.vehicles import _mav
 from gcs.vehicles._events import LinkEvent
-from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
+from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target, yaw_setpoint
 from gcs.vehicles._handlers import HANDLERS, PoseFix, VehicleView
 from gcs.vehicles._params import ParamRead, ParamSync
 from gcs.vehicles._sequence import CommandSequence, CommandStep
@@ -759,9 +759,7 @@ class MavlinkLink:
         if self._stream_since_ns is None:
             self._stream_since_ns = now
         if motors_on:
-            rate = command[2]
-            if math.isfinite(rate):
-                self.yaw_sp = wrap_angle(self.yaw_sp + rate * dt)
+            self.yaw_sp = yaw_setpoint(self.yaw_sp, float(command[2]), dt, psi_estimate)
             q, thrust, fixed = attitude_target(
                 command[0],
                 command[1],

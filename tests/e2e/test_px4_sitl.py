@@ -15,7 +15,9 @@ Ports are PX4's own, fixed: the controller listens on ``udpin:127.0.0.1:14540`` 
 offboard link sends there, and locks onto the first sender until it restarts, so a
 restarted controller must come back on the same port). The test's own observer listens
 on 14550, where PX4's GCS link sends: the vehicle's height, heartbeat and status texts
-from the vehicle's side, also while no controller runs. Every figure is printed (``-s``).
+from the vehicle's side, also while no controller runs; and on SIH's display link (19410),
+the true state, against which every figure is also measured, and which the last test
+flies on as its mocap (the paper's Vicon). Every figure is printed (``-s``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+import zenoh
 
+from gcs.bus import keys
+from gcs.bus.messages import Pose, encode
+from gcs.bus.session import default_config
+from gcs.core.frames import euler_ned_to_enu, euler_to_quat, quat_to_euler
 from gcs.vehicles import _mav
 from tests.e2e.conftest import BusClient, run_gcs, start_vehicle
 
@@ -42,6 +49,8 @@ OFFBOARD_PORT = 14540  # PX4's offboard link sends here (it listens on 14580)
 GCS_PORT = 14550  # its GCS link sends here (it listens on 18570)
 TRUTH_PORT = 19410  # with SIH, its display link sends the true state here
 EARTH_RADIUS_M = 6_371_000.0
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+HIL_STATE_QUATERNION = 115
 PX4_PORTS = (14580, 18570, 14280, 13030, 19450)  # what PX4 instance 0 listens on
 HOVER_THROTTLE = "0.49"  # SIH's quad: 1 kg, 4 x 5 N (`gcs logs calibrate`: 0.492)
 OFFBOARD = _mav.px4_custom_mode(6)
@@ -96,6 +105,7 @@ class Observer:
             f"udpin:127.0.0.1:{TRUTH_PORT}", source_system=250, source_component=191
         )
         self.truth: list[tuple[float, float, float, float]] = []  # (s, north, east, up), m
+        self.truth_q: list[tuple[float, float, float, float, float]] = []  # (s, ENU/FLU quat)
         self.z: list[tuple[float, float]] = []  # (monotonic s, height up in its frame, m)
         self.enu: list[tuple[float, float, float, float]] = []  # (s, east, north, up), m
         self.beats: list[tuple[float, bool, int]] = []  # (monotonic s, armed, custom mode)
@@ -150,7 +160,18 @@ class Observer:
             lat0, lon0, alt0 = self._truth0
             north = (lat - lat0) * EARTH_RADIUS_M
             east = (lon - lon0) * EARTH_RADIUS_M * math.cos(lat0)
-            self.truth.append((time.monotonic(), north, east, msg.alt * 1e-3 - alt0))
+            now = time.monotonic()
+            self.truth.append((now, north, east, msg.alt * 1e-3 - alt0))
+            roll, pitch, yaw = quat_to_euler(*msg.attitude_quaternion)
+            self.truth_q.append((now, *euler_to_quat(*euler_ned_to_enu(roll, pitch, yaw))))
+
+    def ask_truth_hz(self, hz: float) -> None:
+        """Asks SIH's display link for the true state at ``hz`` (it sends 25 Hz)."""
+        with contextlib.suppress(Exception):  # udpin: answers where its stream comes from
+            self.truth_conn.mav.command_long_send(
+                1, 1, MAV_CMD_SET_MESSAGE_INTERVAL, 0, HIL_STATE_QUATERNION, 1e6 / hz,
+                0, 0, 0, 0, 0,
+            )  # fmt: skip
 
     def true_heights(self, since: float, until: float | None = None) -> np.ndarray:
         """SIH's true height above where it started (on the ground), m."""
@@ -244,10 +265,10 @@ def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Observer]:
             _stop(proc)
 
 
-def _controller(log_dir: Path) -> Iterator[Any]:
+def _controller(log_dir: Path, mocap: str = "mavlink") -> Iterator[Any]:
     args = [
         "--plant", "mavlink", "--mavlink", f"udpin:127.0.0.1:{OFFBOARD_PORT}",
-        "--autopilot", "px4", "--mocap", "mavlink", "--hover-throttle", HOVER_THROTTLE,
+        "--autopilot", "px4", "--mocap", mocap, "--hover-throttle", HOVER_THROTTLE,
         "--operator-timeout", "0", "--mocap-hold", "0.25",
         "--log-dir", str(log_dir / "flight-logs"),
     ]  # fmt: skip
@@ -464,5 +485,82 @@ def test_estop_on_px4_disarms_at_once(px4: Observer, log_dir: Path) -> None:
         assert disarmed is not None and disarmed - sent <= 1.5
         print(f"\nPX4 E-STOP: disarmed (heartbeat) {disarmed - sent:.2f} s after the command")
     finally:
+        with contextlib.suppress(StopIteration):
+            next(gen)
+
+
+class TruthBridge:
+    """A mocap bridge that publishes SIH's true pose on ``gcs/ID/mocap``, as a Vicon would
+    (the paper's setup): the controller flies on it, PX4 keeps its own estimate."""
+
+    def __init__(self, obs: Observer, endpoint: str, vehicle: str) -> None:
+        self.obs = obs
+        self.sent = 0
+        self.session = zenoh.open(default_config(connect=[endpoint]))
+        self.key = keys.mocap(vehicle)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        done = len(self.obs.truth)
+        for _ in range(100_000_000):
+            if self._stop.wait(0.002):
+                return
+            truth, quats = self.obs.truth, self.obs.truth_q
+            for k in range(done, min(len(truth), len(quats))):
+                _, north, east, up = truth[k]
+                pose = Pose(
+                    stamp_ns=time.time_ns(), pos=(east, north, up), quat=quats[k][1:],
+                    source="sih-truth",
+                )  # fmt: skip
+                with contextlib.suppress(Exception):
+                    self.session.put(self.key, encode(pose))
+                    self.sent += 1
+                done = k + 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        with contextlib.suppress(Exception):
+            self.session.close()
+
+
+def test_px4_flown_on_sihs_truth_as_the_mocap(px4: Observer, log_dir: Path) -> None:
+    """Where the tracking error comes from: the same flight with SIH's truth as the mocap
+    (120 Hz), instead of PX4's own estimate."""
+    obs = px4
+    obs.ask_truth_hz(120.0)
+    gen = _controller(log_dir, mocap="zenoh")
+    v = next(gen)
+    bus = v.bus
+    bridge = TruthBridge(obs, v.proc.endpoint, v.vehicle)
+    try:
+        t0, n0 = time.monotonic(), len(obs.truth)
+        time.sleep(2.0)
+        truth_hz = (len(obs.truth) - n0) / (time.monotonic() - t0)
+        _arm(bus, obs, 60.0)
+        bus.ok("takeoff", {"height": 1.0})
+        bus.wait_state("HOVER", 20.0)
+        time.sleep(12.0)
+        hover = _rmse_mm(bus, 10.0, "HOVER")
+        centre = [float(c) for c in bus.snapshot_telemetry()[-1][1].ref.pos]
+        circle_params = {"radius": 0.5, "period": 10.0, "laps": 3, "center": centre}
+        bus.ok("trajectory", {"name": "circle", "params": circle_params})
+        bus.ok("start")
+        bus.wait_state("TRACKING", 3.0)
+        bus.wait_state("HOVER", 60.0)
+        circle = _rmse_mm(bus, 28.0, "TRACKING")
+        circle_est = _estimate_error_mm(obs, time.monotonic() - 28.0, time.monotonic())
+        bus.ok("land")
+        bus.wait_state("DISARMED", 40.0)
+        print(
+            f"\nPX4 SIH on its truth as the mocap ({truth_hz:.0f} Hz): hover RMSE "
+            f"{hover.round(1).tolist()} mm, circle RMSE {circle.round(1).tolist()} mm; PX4's "
+            f"own estimate meanwhile {circle_est.round(1).tolist()} mm RMS off the truth"
+        )
+        assert np.all(hover < 60.0) and np.all(circle[:2] < 150.0)
+    finally:
+        bridge.close()
         with contextlib.suppress(StopIteration):
             next(gen)

@@ -21,7 +21,13 @@ from gcs.core.frames import (
     wrap_angle,
 )
 from gcs.core.models import rotation_matrix
-from gcs.vehicles._frames import AttitudeSigns, ThrustMap, attitude_target
+from gcs.vehicles._frames import (
+    YAW_LEAD_MAX,
+    AttitudeSigns,
+    ThrustMap,
+    attitude_target,
+    yaw_setpoint,
+)
 
 T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # ENU -> NED
 D = np.diag([1.0, -1.0, -1.0])  # FLU -> FRD
@@ -186,3 +192,28 @@ def test_wrap_angle_lands_in_the_half_open_circle_and_keeps_the_direction(a: flo
     assert -math.pi <= w < math.pi
     assert math.cos(w) == pytest.approx(math.cos(a), abs=1e-9)
     assert math.sin(w) == pytest.approx(math.sin(a), abs=1e-9)
+
+
+@given(
+    yaw_sp=st.floats(-3.2, 3.2),
+    rate=st.floats(-5.0, 5.0),
+    psi=st.floats(-3.2, 3.2),
+)
+def test_the_yaw_setpoint_never_runs_further_than_its_lead_from_the_yaw(
+    yaw_sp: float, rate: float, psi: float
+) -> None:
+    out = yaw_setpoint(yaw_sp, rate, 1 / 120, psi)
+    assert abs(wrap_angle(out - psi)) <= YAW_LEAD_MAX + 1e-9
+    assert -math.pi <= out <= math.pi
+
+
+def test_the_yaw_setpoint_integrates_the_rate_within_its_lead() -> None:
+    # Hand-derived: 0.1 + 1.2 rad/s x 0.1 s = 0.22 rad, 0.22 from psi 0: inside the lead.
+    assert yaw_setpoint(0.1, 1.2, 0.1, 0.0) == pytest.approx(0.22)
+    # A setpoint 0.5 rad ahead of the vehicle (wound up) is brought back to the lead.
+    assert yaw_setpoint(0.5, 1.0, 0.01, 0.0) == pytest.approx(YAW_LEAD_MAX)
+    # Across the wrap: psi 3.1, setpoint -3.1 is 0.083 rad ahead, kept.
+    assert yaw_setpoint(-3.1, 0.0, 0.01, 3.1) == pytest.approx(-3.1)
+    # A non-finite rate holds; a non-finite yaw bounds nothing.
+    assert yaw_setpoint(0.2, math.nan, 0.01, 0.0) == pytest.approx(0.2)
+    assert yaw_setpoint(1.0, 0.0, 0.01, math.nan) == pytest.approx(1.0)
