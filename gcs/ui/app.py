@@ -231,8 +231,7 @@ class GroundStation:
             self.plots = LivePlots(gui)
             with tune_slot:
                 self.tune = TuneView(gui, gains=self.gains, rmse=self.rmse, all_plots=self.plots)
-            with fleet_slot:
-                self.fleet = FleetPlot(gui)
+            self.fleet = FleetPlot(gui, container=fleet_slot)  # it builds in the folder
             self._fleet_slot, self._fleet_shown = fleet_slot, False
         panel.dock_left()
         panel.set_width(420)
@@ -421,7 +420,7 @@ class GroundStation:
 
     def _sync_vehicles(self, feeds: list[VehicleFeed]) -> None:
         names = sorted(f.vehicle for f in feeds)
-        for feed in feeds:
+        for feed in sorted(feeds, key=lambda f: f.vehicle):  # colours by name at start
             if feed.vehicle not in self.views:
                 self.views[feed.vehicle] = VehicleView(
                     self.server, feed.vehicle, self._parts,

@@ -56,25 +56,35 @@ class FleetPlot:
     """The overlay plot of every vehicle's tracking error, shown with two or more.
 
     Args:
-        gui: Where to build.
+        gui: The GUI API.
+        container: The folder it lives in (a plot made again later, from the render
+            thread, must go back there).
         window_s: Time shown, s.
     """
 
-    def __init__(self, gui: Any, *, window_s: float = 15.0) -> None:
+    def __init__(self, gui: Any, *, container: Any, window_s: float = 15.0) -> None:
         self.window_s = window_s
         self.ago = np.linspace(-window_s, 0.0, POINTS)
         self.vehicles: tuple[str, ...] = ()
         self._order: dict[str, int] = {}  # first seen, first coloured: colours never move
-        # Always MAX_VEHICLES series (unused ones NaN, labelled "–"): the series and the data
-        # reach the page as two updates, and their counts must agree in between.
-        self.handle = gui.add_uplot(
-            (self.ago, *(np.full(POINTS, np.nan) for _ in range(MAX_VEHICLES))),
-            self._series(()),
-            title="tracking error |e| (mm), every vehicle",
-            scales={"x": {"time": False, "range": [-window_s, 0.0]}},
-            aspect=2.2,
-            visible=False,
-        )
+        self._gui = gui
+        self._container = container
+        self.handle = self._new_plot(())
+
+    def _new_plot(self, names: tuple[str, ...], order: float | None = None) -> Any:
+        # One series per vehicle; a new vehicle makes a new plot in the old one's place,
+        # since its series and its data must reach the page in one message.
+        empty = np.full(POINTS, np.nan)
+        with self._container:
+            return self._gui.add_uplot(
+                (self.ago, *(empty for _ in range(max(1, len(names))))),
+                self._series(names),
+                title="tracking error |e| (mm), every vehicle",
+                scales={"x": {"time": False, "range": [-self.window_s, 0.0]}},
+                aspect=2.2,
+                visible=len(names) >= 2,
+                order=order,
+            )
 
     def colour_of(self, vehicle: str) -> tuple[int, int, int]:
         """The vehicle's colour: the next free one the first time it is asked for."""
@@ -87,30 +97,23 @@ class FleetPlot:
             self.colour_of(v)
         names = tuple(sorted(rings, key=self._order.__getitem__))[:MAX_VEHICLES]
         shown = len(names) >= 2
-        if self.handle.visible != shown:
-            self.handle.visible = shown
         if not shown:
+            if self.handle.visible:
+                self.handle.visible = False
             return False
+        traces = [tracking_error_mm(rings[v], self.ago) for v in names]
         if names != self.vehicles:
             self.vehicles = names
-            self.handle.series = self._series(names)
-        empty = np.full(POINTS, np.nan)
-        traces = [tracking_error_mm(rings[v], self.ago) for v in names]
-        traces += [empty] * (MAX_VEHICLES - len(traces))
+            order = self.handle.order
+            self.handle.remove()
+            self.handle = self._new_plot(names, order)
         self.handle.data = (self.ago, *traces)
         return True
 
     def _series(self, names: tuple[str, ...]) -> tuple[dict[str, Any], ...]:
-        colours = [self.colour_of(v) for v in names]
+        if not names:
+            return ({"label": "s ago"}, {"label": "–", "stroke": "#888888", "width": 1.5})
         return (
             {"label": "s ago"},
-            *(
-                {
-                    "label": names[i] if i < len(names) else "–",
-                    "stroke": _hex(colours[i] if i < len(names) else fleet_colour(i)),
-                    "width": 2.0,
-                    "show": i < len(names),
-                }
-                for i in range(MAX_VEHICLES)
-            ),
+            *({"label": v, "stroke": _hex(self.colour_of(v)), "width": 2.0} for v in names),
         )

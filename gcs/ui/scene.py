@@ -164,7 +164,7 @@ class VehicleView:
         if tag_colour is not None:
             # The vehicle's colour in the overlay plot of every vehicle (gcs.ui.fleet).
             self.scene.add_icosphere(
-                root + "/body/tag", radius=0.03, color=tag_colour, position=(0.0, 0.0, 0.09),
+                root + "/body/tag", radius=0.05, color=tag_colour, position=(0.0, 0.0, 0.1),
                 cast_shadow=False, receive_shadow=False,
             )  # fmt: skip
         self.setpoint = self.scene.add_icosphere(

@@ -11,7 +11,7 @@ import viser
 
 from gcs.bus.session import free_tcp_port
 from gcs.ui._buffer import COL, COLUMNS
-from gcs.ui.fleet import FLEET_COLOURS, MAX_VEHICLES, POINTS, FleetPlot, tracking_error_mm
+from gcs.ui.fleet import FLEET_COLOURS, POINTS, FleetPlot, tracking_error_mm
 
 
 def _rows(seconds: float, error: tuple[float, float, float], t0: float = 0.0) -> np.ndarray:
@@ -38,7 +38,7 @@ def test_tracking_error_is_the_distance_in_mm_and_nan_before_the_rows() -> None:
 def plot() -> Iterator[FleetPlot]:
     server = viser.ViserServer(host="127.0.0.1", port=free_tcp_port(), verbose=False)
     try:
-        yield FleetPlot(server.gui)
+        yield FleetPlot(server.gui, container=server.gui.add_folder("Every vehicle"))
     finally:
         server.stop()
 
@@ -49,9 +49,9 @@ def test_shown_only_with_two_vehicles_each_in_its_own_lasting_colour(plot: Fleet
     assert plot.update({"qd2": _rows(3.0, (0.01, 0, 0)), "qd3": _rows(3.0, (0, 0.02, 0))})
     assert plot.handle.visible
     labels = [s["label"] for s in plot.handle.series]
-    assert labels[:3] == ["s ago", "qd2", "qd3"] and len(labels) == 1 + MAX_VEHICLES
+    assert labels == ["s ago", "qd2", "qd3"]
     data = plot.handle.data
-    assert len(data) == 1 + MAX_VEHICLES and all(len(a) == POINTS for a in data)
+    assert len(data) == 3 and all(len(a) == POINTS for a in data)
     np.testing.assert_allclose(data[1][-1], 10.0)
     np.testing.assert_allclose(data[2][-1], 20.0)
     # A vehicle that appears later, whatever its name, takes the next colour: none moves.
@@ -59,5 +59,7 @@ def test_shown_only_with_two_vehicles_each_in_its_own_lasting_colour(plot: Fleet
     plot.update({v: _rows(3.0, (0, 0, 0.001)) for v in ("qd1", "qd2", "qd3")})
     assert {v: plot.colour_of(v) for v in ("qd2", "qd3")} == before
     assert plot.colour_of("qd1") == FLEET_COLOURS[2]
+    # Made again (three series now) in its folder, not wherever the caller's thread builds.
+    assert plot.handle._impl.parent_container_id == plot._container._impl.uuid
     strokes = {s["label"]: s["stroke"] for s in plot.handle.series[1:4]}
     assert strokes["qd1"] == "#{:02x}{:02x}{:02x}".format(*FLEET_COLOURS[2])
