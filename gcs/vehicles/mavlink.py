@@ -692,36 +692,25 @@ class MavlinkLink:
         if low is not None:
             raise ValueError(low)
 
+    def _mode_step(self) -> CommandStep:
+        """DO_SET_MODE to the profile's attitude mode (OFFBOARD, GUIDED_NOGPS)."""
+        mode_p2, mode_p3 = self.profile.set_mode_params
+        return CommandStep(
+            "mode",
+            _mav.MAV_CMD_DO_SET_MODE,
+            (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
+        )
+
     def request_arm(self) -> None:
         """Starts the sequence: (stream), attitude mode, arm; each step waits for its ack."""
-        mode_p2, mode_p3 = self.profile.set_mode_params
-        self.sequence.start(
-            "arming",
-            [
-                CommandStep(
-                    "mode",
-                    _mav.MAV_CMD_DO_SET_MODE,
-                    (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
-                ),
-                CommandStep("arm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0)),
-            ],
-        )
+        arm = CommandStep("arm", _mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, 0.0))
+        self.sequence.start("arming", [self._mode_step(), arm])
         self._seen_armed = False
 
     def request_mode(self) -> None:
         """Asks for the attitude mode again, the vehicle being armed already (taking back a
         vehicle from its setpoint-loss failsafe); once acknowledged the phase is armed."""
-        mode_p2, mode_p3 = self.profile.set_mode_params
-        self.sequence.start(
-            "arming",
-            [
-                CommandStep(
-                    "mode",
-                    _mav.MAV_CMD_DO_SET_MODE,
-                    (_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode_p2, mode_p3),
-                )
-            ],
-        )
+        self.sequence.start("arming", [self._mode_step()])
         self._seen_armed = False
 
     def request_disarm(self, *, force: bool = False) -> None:
