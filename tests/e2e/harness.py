@@ -24,7 +24,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from gcs.bus import keys
+from gcs.bus import declare_event_subscriber, keys
 from gcs.bus.messages import (
     Event,
     Heartbeat,
@@ -187,7 +187,11 @@ class BusClient:
                 self.session.declare_subscriber(keys.telemetry(v), self._on_telemetry)
             )
             self._entities.append(self.session.declare_subscriber(keys.status(v), self._on_status))
-            self._entities.append(self.session.declare_subscriber(keys.events(v), self._on_event))
+            # As the UI does: a controller's events published before this client joined
+            # (its parameter sync, say, on a loaded machine) still arrive, from its cache.
+            self._entities.append(
+                declare_event_subscriber(self.session, keys.events(v), self._on_event)
+            )
             self._entities.append(
                 self.session.liveliness().declare_subscriber(
                     keys.ALIVE_ANY, self._on_alive, history=True
