@@ -132,6 +132,7 @@ def bench_core(*, quick: bool = False, interpreted: bool = True) -> dict[str, An
             "python_loop": _sim_speed("python", 1 if quick else 3),
         },
     }
+    figures["batch_kernel"] = _batch_kernel_speed(quick)
     figures["sweep"] = _sweep_speed(quick)
     if interpreted:
         figures["interpreted"] = _interpreted(quick)
@@ -142,24 +143,95 @@ ROTORPY_BATCHED_VS_PER_S = 178.0
 """rotorpy's batched simulator, vehicle-seconds per wall second, measured on these machines."""
 
 
-def _sweep_speed(quick: bool) -> dict[str, float]:
-    """``gcs tune sweep`` over the default circle: vehicle-seconds per wall second, pool
-    start included (each worker loads the compiled kernels)."""
-    from gcs.tune.sweep import parse_axis, run_sweep
-
-    n = 2 if quick else 4
-    result = run_sweep(
-        x=parse_axis("--x", f"lambda_x:1:6:{n}"),
-        y=parse_axis("--y", f"sigma_x:0.5:4:{n}"),
-        scenario="circle",
-    )
+def _sweep_figures(results: list[Any]) -> dict[str, float]:
+    rates = [r.vehicle_seconds_per_second for r in results]
     return {
-        "cells": float(len(result.rows)),
-        "workers": float(result.workers),
-        "vehicle_seconds": result.sim_seconds,
-        "wall_seconds": result.wall_seconds,
-        "vehicle_seconds_per_second": result.vehicle_seconds_per_second,
+        "median": float(np.median(rates)),
+        "min": float(np.min(rates)),
+        "max": float(np.max(rates)),
+        "repeats": float(len(rates)),
+        "cells": float(len(results[0].rows)),
+        "vehicle_seconds": float(results[0].sim_seconds),
+        "batch_size": float(results[0].batch_size),
+    }
+
+
+def _batch_kernel_speed(quick: bool) -> dict[str, float]:
+    """The batched kernel alone in this process (one core): vehicle-s per wall second of
+    its compiled call, beside the per-run compiled loop's figure of the same runs."""
+    from gcs.core.trajectories import Circle
+    from gcs.sim.batch import simulate_batch
+    from gcs.sim.runner import Scenario, simulate
+
+    n = 4 if quick else 16
+    cells = [Scenario(name="circle", trajectory=Circle(), seed=i) for i in range(n)]
+    simulate_batch(cells[:1])
+    batched, single = [], []
+    for _ in range(3 if quick else 5):
+        b = simulate_batch(cells)
+        batched.append(b.sim_seconds / b.wall_seconds)
+        walls = [simulate(c).wall_seconds for c in cells]
+        single.append(b.sim_seconds / sum(walls))
+    return {
+        "runs": float(n),
+        "batched_median": float(np.median(batched)),
+        "batched_min": float(np.min(batched)),
+        "batched_max": float(np.max(batched)),
+        "per_run_median": float(np.median(single)),
+        "per_run_min": float(np.min(single)),
+        "per_run_max": float(np.max(single)),
+    }
+
+
+def _sweep_speed(quick: bool) -> dict[str, Any]:
+    """``gcs tune sweep`` over the default circle (30 s a run), batched and one run per
+    cell, in the same run: vehicle-seconds per wall second on one warm process pool of
+    every core (each worker has loaded the compiled kernels), and once from a cold pool
+    (process start and kernel loading included, as a one-off ``gcs tune sweep`` pays)."""
+    import concurrent.futures
+
+    from gcs.tune.sweep import SweepEngine, parse_axis, run_sweep
+
+    workers = os.cpu_count() or 1
+    repeats = 3 if quick else 5
+
+    def grid(n: int, engine: SweepEngine, pool: concurrent.futures.Executor | None) -> Any:
+        return run_sweep(
+            x=parse_axis("--x", f"lambda_x:1:6:{n}"),
+            y=parse_axis("--y", f"sigma_x:0.5:4:{n}"),
+            scenario="circle",
+            engine=engine,
+            workers=workers,
+            executor=pool,
+        )
+
+    start = time.perf_counter()
+    cold = grid(4 if quick else 8, "batch", None)
+    cold_wall = time.perf_counter() - start
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        for engine in ("batch", "cell"):  # load both paths' kernels in every worker
+            run_sweep(
+                x=parse_axis("--x", f"lambda_x:1:2:{2 * workers}"),
+                y=parse_axis("--y", "sigma_x:1:1:1"),
+                scenario="hover",
+                engine=engine,
+                workers=workers,
+                batch_size=1,
+                executor=pool,
+            )
+        batched = [grid(4 if quick else 8, "batch", pool) for _ in range(repeats)]
+        per_cell = [grid(2 if quick else 4, "cell", pool) for _ in range(repeats)]
+    return {
+        "workers": float(workers),
+        "batched": _sweep_figures(batched),
+        "per_cell": _sweep_figures(per_cell),
+        "cold_batched": {
+            "vehicle_seconds_per_second": cold.sim_seconds / cold_wall,
+            "cells": float(len(cold.rows)),
+            "batch_size": float(cold.batch_size),
+        },
         "rotorpy_batched": ROTORPY_BATCHED_VS_PER_S,
+        "target": 20000.0,
     }
 
 
@@ -181,12 +253,37 @@ def format_core(f: dict[str, Any]) -> str:
             f"  {name:<14} median {v['median_x_real_time']:8.0f}x  min "
             f"{v['min_x_real_time']:8.0f}x  over {v['repeats']} runs{target}"
         )
+    bk = f.get("batch_kernel")
+    if bk:
+        lines.append(
+            f"{bk['runs']:.0f} circle runs in one process (one core), vehicle-s per wall s: "
+            "median [min, max]"
+        )
+        for key, label in (("batched", "one batched call"), ("per_run", "one loop per run")):
+            lines.append(
+                f"  {label:<17} {bk[key + '_median']:8.0f}  [{bk[key + '_min']:.0f}, "
+                f"{bk[key + '_max']:.0f}]"
+            )
     sw = f.get("sweep")
     if sw:
         lines.append(
-            f"gcs tune sweep, circle, {sw['cells']:.0f} cells on {sw['workers']:.0f} processes: "
-            f"{sw['vehicle_seconds_per_second']:.0f} vehicle-s per wall s "
-            f"(rotorpy batched: {sw['rotorpy_batched']:.0f}; the issue's target 20000)"
+            f"gcs tune sweep, circle (30 s a run), vehicle-s per wall s on "
+            f"{sw['workers']:.0f} processes: median [min, max] over repeats"
+        )
+        for name, label in (("batched", "batched"), ("per_cell", "one run per cell")):
+            v = sw[name]
+            lines.append(
+                f"  {label:<17} {v['median']:8.0f}  [{v['min']:.0f}, {v['max']:.0f}]  "
+                f"{v['cells']:.0f} cells x {v['repeats']:.0f}, {v['batch_size']:.0f} runs "
+                "per compiled call"
+            )
+        c = sw["cold_batched"]
+        lines.append(
+            f"  {'batched, cold pool':<17} {c['vehicle_seconds_per_second']:8.0f}  "
+            f"(one sweep of {c['cells']:.0f} cells, process start and kernel loading included)"
+        )
+        lines.append(
+            f"  rotorpy batched: {sw['rotorpy_batched']:.0f}; the issue's target {sw['target']:.0f}"
         )
     interp = f.get("interpreted")
     if interp:

@@ -110,6 +110,8 @@ def sweep_main(argv: Sequence[str]) -> int:
         workers=args.workers,
         progress=progress_printer(),
     )
+    if result.note:
+        print(f"gcs: note: {result.note}", file=sys.stderr)
     if args.csv:
         try:
             write_csv(result, Path(args.csv))
@@ -131,6 +133,8 @@ def sweep_main(argv: Sequence[str]) -> int:
                     "sim_seconds": result.sim_seconds,
                     "wall_seconds": result.wall_seconds,
                     "workers": result.workers,
+                    "engine": result.engine,
+                    "batch_size": result.batch_size,
                     "vehicle_seconds_per_second": result.vehicle_seconds_per_second,
                 },
                 allow_nan=False,

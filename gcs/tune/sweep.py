@@ -3,6 +3,10 @@
 A cell is exactly the scenario ``gcs sim NAME --set X=… --set Y=… --seed S`` would fly
 (same defaults, same trajectory, same noise), so a cell's figures equal that command's.
 With several seeds a cell holds the mean over seeds ``S … S+K−1``.
+
+The cells fly in batches (:func:`gcs.sim.batch.simulate_batch`: many gain sets and seeds
+per compiled call), a few batches per process, on every core. A scenario the batched
+kernel cannot fly falls back to one ``simulate`` per cell (engine ``cell``).
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Final
+from typing import Any, Final, Literal
 
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import GAIN_LIMITS, ControllerSettings
 from gcs.core.vehicle_model import VehicleModel
+from gcs.sim.batch import batch_refusal, simulate_batch
 from gcs.sim.runner import Scenario, simulate
 from gcs.sim.scenarios import SCENARIO_NAMES, TrajectoryArgs, build_trajectory
 
@@ -27,8 +32,10 @@ __all__ = [
     "METRICS",
     "SWEEP_SCENARIOS",
     "GridAxis",
+    "SweepEngine",
     "SweepResult",
     "cell_scenario",
+    "fly_batch",
     "fly_cell",
     "parse_axis",
     "run_sweep",
@@ -39,6 +46,10 @@ __all__ = [
 SWEEP_SCENARIOS: Final = tuple(n for n in SCENARIO_NAMES if n != "waypoints")
 METRICS: Final = ("rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "chatter_deg_per_tick", "max_tilt_deg")
 MAX_CELLS: Final = 10_000
+MAX_BATCH: Final = 256
+"""Most runs per compiled call: 256 runs of a 30 s circle hold 37 MB of positions and
+commands; more buys nothing (each run is its own loop inside the call)."""
+SweepEngine = Literal["batch", "cell"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,13 +148,7 @@ def fly_cell(job: CellJob) -> tuple[dict[str, float], float]:
                 seed=seed,
             )
         ).summary()
-        row = {
-            "rmse_x_mm": s["rmse_mm"]["x"],
-            "rmse_y_mm": s["rmse_mm"]["y"],
-            "rmse_z_mm": s["rmse_mm"]["z"],
-            "chatter_deg_per_tick": s["chatter_deg_per_tick"],
-            "max_tilt_deg": s["max_tilt_cmd_deg"],
-        }
+        row = _figures(s)
         for k in METRICS:
             sums[k] += row[k]
         sim_s += s["sim_seconds"]
@@ -151,6 +156,49 @@ def fly_cell(job: CellJob) -> tuple[dict[str, float], float]:
     if count == 1:
         return sums, sim_s
     return {name: v / count for name, v in sums.items()}, sim_s
+
+
+def _figures(s: dict[str, Any]) -> dict[str, float]:
+    return {
+        "rmse_x_mm": s["rmse_mm"]["x"],
+        "rmse_y_mm": s["rmse_mm"]["y"],
+        "rmse_z_mm": s["rmse_mm"]["z"],
+        "chatter_deg_per_tick": s["chatter_deg_per_tick"],
+        "max_tilt_deg": s["max_tilt_cmd_deg"],
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchJob:
+    """What one worker flies in one compiled call: (gains, seed) runs of one scenario."""
+
+    scenario: str
+    runs: tuple[tuple[dict[str, float], int], ...]
+    model: VehicleModel | None
+    base: ControllerSettings
+    mocap: MocapNoise
+
+
+def fly_batch(job: BatchJob) -> list[tuple[dict[str, float], float]]:
+    """Flies every run of ``job`` in one batch; returns each run's figures and simulated
+    seconds, in order (each equal to :func:`fly_cell` of that run alone)."""
+    scenarios = [
+        cell_scenario(
+            scenario=job.scenario,
+            gains=gains,
+            base=job.base,
+            model=job.model,
+            mocap=job.mocap,
+            seed=seed,
+        )
+        for gains, seed in job.runs
+    ]
+    flown = simulate_batch(scenarios)
+    out = []
+    for i in range(len(scenarios)):
+        s = flown.summary(i)
+        out.append((_figures(s), float(s["sim_seconds"])))
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,6 +211,9 @@ class SweepResult:
     sim_seconds: float
     wall_seconds: float
     workers: int
+    engine: SweepEngine = "cell"
+    batch_size: int = 1
+    note: str | None = None
 
     @property
     def vehicle_seconds_per_second(self) -> float:
@@ -188,9 +239,18 @@ def run_sweep(
     workers: int | None = None,
     executor: concurrent.futures.Executor | None = None,
     progress: Callable[[float], None] | None = None,
+    engine: SweepEngine | None = None,
+    batch_size: int | None = None,
 ) -> SweepResult:
     """Flies every cell of the grid ``x`` × ``y`` (on ``executor``, default a local
-    process pool of ``workers`` processes, default all cores)."""
+    process pool of ``workers`` processes, default all cores).
+
+    Args:
+        engine: ``batch`` flies many runs per compiled call (the default when the
+            scenario allows it), ``cell`` one ``simulate`` per cell.
+        batch_size: Runs per compiled call (default: four batches per worker, of at
+            least 16 runs when there are enough, at most :data:`MAX_BATCH`).
+    """
     if x.name == y.name:
         raise ValueError(f"--x and --y must sweep two different gains, got {x.name} twice")
     if x.n * y.n > MAX_CELLS:
@@ -198,31 +258,39 @@ def run_sweep(
     if scenario not in SWEEP_SCENARIOS:
         names = ", ".join(SWEEP_SCENARIOS)
         raise ValueError(f"--scenario must be one of {names}, got {scenario!r}")
+    if batch_size is not None and not 1 <= batch_size <= MAX_BATCH:
+        raise ValueError(f"batch size must be in [1, {MAX_BATCH}], got {batch_size}")
     base = base or ControllerSettings()
+    mocap = mocap or MocapNoise()
+    seed_list = tuple(range(seed, seed + seeds))
     jobs = [
-        CellJob(
-            scenario,
-            {x.name: xv, y.name: yv},
-            tuple(range(seed, seed + seeds)),
-            model,
-            base,
-            mocap or MocapNoise(),
-        )
+        CellJob(scenario, {x.name: xv, y.name: yv}, seed_list, model, base, mocap)
         for xv in x.values
         for yv in y.values
     ]
     for job in jobs:  # a bad combination fails here, in one line, not in a worker
         job.base.apply(job.gains)
+    note = None
+    refusal = batch_refusal(
+        cell_scenario(
+            scenario=scenario, gains=jobs[0].gains, base=base, model=model, mocap=mocap, seed=seed
+        )
+    )
+    if engine is None:
+        engine = "cell" if refusal else "batch"
+        if refusal:
+            note = f"one run per cell, not batched: {refusal}"
+    elif engine == "batch" and refusal:
+        raise ValueError(f"engine batch: {refusal}")
     n_workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
     own = executor is None
     pool = executor or concurrent.futures.ProcessPoolExecutor(max_workers=n_workers)
     try:
-        futures = [pool.submit(fly_cell, job) for job in jobs]
-        for done, _ in enumerate(concurrent.futures.as_completed(futures), 1):
-            if progress is not None:
-                progress(done / len(futures))
-        results = [f.result() for f in futures]
+        if engine == "batch":
+            results, size = _fly_batched(pool, jobs, n_workers, batch_size, progress)
+        else:
+            results, size = _fly_cells(pool, jobs, progress), 1
     finally:
         if own:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -231,7 +299,60 @@ def run_sweep(
         {x.name: job.gains[x.name], y.name: job.gains[y.name], **figures}
         for job, (figures, _) in zip(jobs, results, strict=True)
     ]
-    return SweepResult(x, y, rows, sum(s for _, s in results), wall, n_workers)
+    sim_s = sum(s for _, s in results)
+    return SweepResult(x, y, rows, sim_s, wall, n_workers, engine, size, note)
+
+
+def _fly_cells(
+    pool: concurrent.futures.Executor,
+    jobs: list[CellJob],
+    progress: Callable[[float], None] | None,
+) -> list[tuple[dict[str, float], float]]:
+    futures = [pool.submit(fly_cell, job) for job in jobs]
+    for done, _ in enumerate(concurrent.futures.as_completed(futures), 1):
+        if progress is not None:
+            progress(done / len(futures))
+    return [f.result() for f in futures]
+
+
+def _fly_batched(
+    pool: concurrent.futures.Executor,
+    jobs: list[CellJob],
+    workers: int,
+    batch_size: int | None,
+    progress: Callable[[float], None] | None,
+) -> tuple[list[tuple[dict[str, float], float]], int]:
+    """Every (cell, seed) run in batches; each cell's figures summed over its seeds in
+    seed order, then averaged, as :func:`fly_cell` does."""
+    runs = [(job.gains, s) for job in jobs for s in job.seeds]
+    # Four batches a worker keep the progress bar moving and the cores even; at least 16
+    # runs a batch (when there are enough to keep every worker busy) keep the per-batch
+    # cost (the reference, the pool's round trip) small.
+    share = math.ceil(len(runs) / workers)
+    size = batch_size or min(MAX_BATCH, max(math.ceil(share / 4), min(16, share)))
+    j0 = jobs[0]
+    batches = [
+        BatchJob(j0.scenario, tuple(runs[i : i + size]), j0.model, j0.base, j0.mocap)
+        for i in range(0, len(runs), size)
+    ]
+    futures = [pool.submit(fly_batch, b) for b in batches]
+    flown = 0
+    for future in concurrent.futures.as_completed(futures):
+        flown += len(future.result())
+        if progress is not None:
+            progress(flown / len(runs))
+    per_run = [r for f in futures for r in f.result()]
+    out = []
+    for c, job in enumerate(jobs):
+        count = len(job.seeds)
+        sums = dict.fromkeys(METRICS, 0.0)
+        sim_s = 0.0
+        for figures, seconds in per_run[c * count : (c + 1) * count]:
+            for k in METRICS:
+                sums[k] += figures[k]
+            sim_s += seconds
+        out.append((sums if count == 1 else {k: v / count for k, v in sums.items()}, sim_s))
+    return out, size
 
 
 def write_csv(result: SweepResult, path: Path) -> None:
@@ -283,7 +404,12 @@ def format_sweep(result: SweepResult) -> str:
             f"{len(result.rows)} cells ({result.x.n} x {result.y.n}), "
             f"{result.sim_seconds:.0f} vehicle-s in {result.wall_seconds:.1f} s on "
             f"{result.workers} processes: {result.vehicle_seconds_per_second:.0f} "
-            "vehicle-seconds per wall second",
+            "vehicle-seconds per wall second "
+            + (
+                f"(batched, {result.batch_size} runs per compiled call)"
+                if result.engine == "batch"
+                else "(one run per cell)"
+            ),
             f"best (least RMSE x,y with chatter <= 1 deg/tick): {x} {best[x]:g}, {y} {best[y]:g}: "
             f"RMSE x/y/z {best['rmse_x_mm']:.2f} / {best['rmse_y_mm']:.2f} / "
             f"{best['rmse_z_mm']:.2f} mm, chatter {best['chatter_deg_per_tick']:.3f} deg/tick, "
