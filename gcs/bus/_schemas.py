@@ -227,6 +227,19 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
         battery_v: The vehicle's pack voltage (SYS_STATUS), V (None: the sim plant, or
             not reported).
         battery_cell_v: The same a cell (``--battery-cells``), V.
+        battery_current_a: The pack's current (BATTERY_STATUS, else SYS_STATUS), A.
+        battery_remaining_pct: The charge left as the autopilot estimates it, %.
+        estimator: The autopilot's estimator (ArduPilot EKF_STATUS_REPORT, PX4
+            ESTIMATOR_STATUS): ``"ok"``, ``"degraded"`` or ``"bad"`` (no arming).
+        estimator_reason: The flag or field behind that level, one line.
+        rc: The RC receiver (SYS_STATUS): ``"ok"`` or ``"lost"`` (None: none fitted).
+        rc_rssi_pct: RC signal strength (RC_CHANNELS), %.
+        gps_fix: GPS_RAW_INT's fix (``"no GPS"``, ``"no fix"``, ``"3D"``, ``"RTK fixed"`` …).
+        gps_satellites: Satellites the GPS sees.
+        vision: External vision, i.e. mocap fed to the autopilot (SYS_STATUS):
+            ``"fused"`` or ``"unhealthy"`` (None: not used, or not reported).
+
+        Each health field is None for the sim plant and when the vehicle does not send it.
     """
 
     schema: int = SCHEMA
@@ -250,6 +263,15 @@ class Status(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=Tr
     link_counts: dict[str, int] = {}
     battery_v: float | None = None
     battery_cell_v: float | None = None
+    battery_current_a: float | None = None
+    battery_remaining_pct: int | None = None
+    estimator: str | None = None
+    estimator_reason: str = ""
+    rc: str | None = None
+    rc_rssi_pct: int | None = None
+    gps_fix: str | None = None
+    gps_satellites: int | None = None
+    vision: str | None = None
 
 
 class Event(msgspec.Struct, kw_only=True, frozen=True, forbid_unknown_fields=True):

@@ -41,6 +41,7 @@ def status(node: ControllerNode) -> Status:
     rmse = node.rmse.mm()
     hw = node.hardware
     jitter = stats.period_jitter_ms.p99
+    health = None if hw is None else hw.link.health()
     return Status(
         vehicle=node.vehicle,
         stamp_ns=time.time_ns(),
@@ -66,6 +67,7 @@ def status(node: ControllerNode) -> Status:
         link_counts={} if hw is None else hw.link.snapshot_counts(),
         battery_v=None if hw is None else hw.link.battery.voltage_v,
         battery_cell_v=None if hw is None else hw.link.battery.cell_v,
+        **({} if health is None else dataclasses.asdict(health)),
     )
 
 

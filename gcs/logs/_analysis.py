@@ -131,6 +131,7 @@ def summarize(log: FlightLog) -> dict[str, Any]:
     options: list[str] = []
     battery: list[tuple[float, float | None]] = []  # (V, V a cell) from each status
     battery_faults: list[dict[str, Any]] = []
+    health = _Health()
 
     def close_run() -> None:
         nonlocal run, run_errors
@@ -167,6 +168,7 @@ def summarize(log: FlightLog) -> dict[str, Any]:
         elif topic == EVENTS:
             if msg.kind == "fault" and msg.name.startswith("battery_"):
                 battery_faults.append({"t": msg.t, "name": msg.name, "detail": msg.detail})
+            health.event(msg)
             if msg.kind == "command" and msg.name == "start" and msg.ok:
                 walk.window.clear()
                 close_run()
@@ -175,6 +177,7 @@ def summarize(log: FlightLog) -> dict[str, Any]:
             volts = getattr(msg, "battery_v", None)
             if volts is not None:
                 battery.append((volts, getattr(msg, "battery_cell_v", None)))
+            health.status(msg)
             controller, options = msg.controller, list(msg.plant_options)
             if run is not None:
                 seen = run["plant_options"]
@@ -228,12 +231,96 @@ def summarize(log: FlightLog) -> dict[str, Any]:
             "min_cell_v": min((c for _, c in battery if c is not None), default=None),
             "faults": battery_faults,
         },
+        "health": health.summary(),
         "messages": dict(counts),
         "telemetry_samples": samples,
         "complete": log.complete,
         "dropped": int((log.end or {}).get("dropped_so_far", "0") or 0),
         "warning": log.warning,
     }
+
+
+WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: this and the more severe are worth reading
+
+
+class _Health:
+    """The vehicle's health over a log: the battery's extremes, each change of the
+    estimator away from ok, and the autopilot's STATUSTEXT warnings."""
+
+    def __init__(self) -> None:
+        self.remaining: list[int] = []
+        self.current: list[float] = []
+        self.levels: list[str] = []
+        self.estimator: list[dict[str, Any]] = []
+        self.texts: list[dict[str, Any]] = []
+
+    def status(self, msg: Any) -> None:
+        remaining = getattr(msg, "battery_remaining_pct", None)
+        current = getattr(msg, "battery_current_a", None)
+        level = getattr(msg, "estimator", None)
+        if remaining is not None:
+            self.remaining.append(remaining)
+        if current is not None:
+            self.current.append(current)
+        if level is not None:
+            self.levels.append(level)
+
+    def event(self, msg: Any) -> None:
+        data = msg.data or {}
+        if msg.name in ("estimator", "estimator_bad") and msg.kind in ("fault", "info"):
+            if data.get("level", "ok") != "ok":
+                self.estimator.append(
+                    {"t": msg.t, "level": data.get("level"), "reason": data.get("reason", "")}
+                )
+        elif msg.name == "statustext" and _severe(data.get("severity")):
+            self.texts.append(
+                {
+                    "t": msg.t,
+                    "severity": data["severity"],
+                    "severity_name": data.get("severity_name", str(data["severity"])),
+                    "text": msg.detail,
+                }
+            )
+
+    def summary(self) -> dict[str, Any] | None:
+        if not (self.remaining or self.current or self.levels or self.estimator or self.texts):
+            return None
+        return {
+            "min_battery_remaining_pct": min(self.remaining, default=None),
+            "max_current_a": max(self.current, default=None),
+            "estimator_last": self.levels[-1] if self.levels else None,
+            "estimator_problems": self.estimator,
+            "statustext_warnings": self.texts,
+        }
+
+
+def _severe(severity: Any) -> bool:
+    return isinstance(severity, int) and severity <= WARNING_SEVERITY
+
+
+def _health_lines(h: dict[str, Any] | None) -> list[str]:
+    if h is None:
+        return []
+    parts = []
+    if h["min_battery_remaining_pct"] is not None:
+        parts.append(f"battery lowest {h['min_battery_remaining_pct']} %")
+    if h["max_current_a"] is not None:
+        parts.append(f"current up to {h['max_current_a']:.1f} A")
+    if h["estimator_last"] is not None:
+        problems = len(h["estimator_problems"])
+        parts.append(
+            f"estimator {h['estimator_last']} at the end"
+            + (f", {problems} problem{'s' if problems != 1 else ''}" if problems else "")
+        )
+    lines = ["  health: " + ", ".join(parts)] if parts else []
+    for p in h["estimator_problems"][:10]:
+        lines.append(f"    t={p['t']:.1f} s estimator {p['level']}: {p['reason']}")
+    for w in h["statustext_warnings"][:10]:
+        lines.append(f"    t={w['t']:.1f} s {w['severity_name']}: {w['text']}")
+    more = len(h["estimator_problems"][10:]) + len(h["statustext_warnings"][10:])
+    if more:
+        lines.append(f"    … and {more} more (--json lists them all)")
+    return lines
 
 
 def _iso(ns: int) -> str:
@@ -275,6 +362,7 @@ def format_summary(s: dict[str, Any]) -> str:
         + ("" if s["complete"] else "  (file ends early: recorder killed or still writing)")
         + (f"  {s['dropped']} records dropped" if s["dropped"] else ""),
         *_battery_lines(s.get("battery")),
+        *_health_lines(s.get("health")),
         "",
         "RMSE of the estimate against the reference, mm:",
         f"  {'run':<4} {'trajectory':<12} {'t start':>8} {'length':>7}   "

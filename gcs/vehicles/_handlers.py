@@ -15,6 +15,12 @@ from gcs.core.frames import quat_to_euler
 from gcs.vehicles import _mav
 from gcs.vehicles._events import LinkEvent
 from gcs.vehicles._sequence import command_name
+from gcs.vehicles.health import (
+    EstimatorHealth,
+    ekf_status_health,
+    estimator_status_health,
+    severity_name,
+)
 
 __all__ = ["HANDLERS", "PoseFix", "VehicleView"]
 
@@ -37,6 +43,13 @@ class VehicleView:
         landed_state: EXTENDED_SYS_STATE's MAV_LANDED_STATE, or None.
         arrivals: Messages read, by name (the rate meter differences them).
         sys_status: The last SYS_STATUS fields the health view uses.
+        battery_status: The last BATTERY_STATUS of battery 0: ``current_ca`` (cA, -1
+            unknown), ``remaining`` (%, -1 unknown), and ``ns``, its arrival.
+        estimator: EKF_STATUS_REPORT or ESTIMATOR_STATUS, reduced (None: none yet).
+        needs_position: The controller flies on the vehicle's own pose (an estimator
+            without horizontal position is then bad).
+        rc_rssi: RC_CHANNELS ``rssi`` (0-254, 255 unknown), or None.
+        gps: GPS_RAW_INT ``fix_type`` and ``satellites_visible``, or None.
     """
 
     bytewise_params: bool = False
@@ -54,6 +67,11 @@ class VehicleView:
     landed_state: int | None = None
     arrivals: dict[str, int] = dataclasses.field(default_factory=dict)
     sys_status: dict[str, int] = dataclasses.field(default_factory=dict)
+    battery_status: dict[str, int] = dataclasses.field(default_factory=dict)
+    estimator: EstimatorHealth | None = None
+    needs_position: bool = False
+    rc_rssi: int | None = None
+    gps: tuple[int, int] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +119,13 @@ def _command_ack(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
 
 
 def _statustext(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
-    return LinkEvent("info", "statustext", str(msg.text), {"severity": int(msg.severity)})
+    severity = int(msg.severity)
+    return LinkEvent(
+        "info",
+        "statustext",
+        str(msg.text),
+        {"severity": severity, "severity_name": severity_name(severity)},
+    )
 
 
 def _named_value_int(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
@@ -120,7 +144,54 @@ def _sys_status(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
         "enabled": int(msg.onboard_control_sensors_enabled),
         "health": int(msg.onboard_control_sensors_health),
         "battery_mv": int(msg.voltage_battery),
+        "current_ca": int(msg.current_battery),
+        "remaining": int(msg.battery_remaining),
     }
+    return None
+
+
+def _battery_status(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
+    if int(msg.id) != 0:
+        return None  # a second pack (or a smart battery's other cells): not the main one
+    view.battery_status = {
+        "current_ca": int(msg.current_battery),
+        "remaining": int(msg.battery_remaining),
+        "ns": now_ns,
+    }
+    return None
+
+
+def _ekf_status_report(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
+    view.estimator = ekf_status_health(
+        int(msg.flags),
+        float(msg.velocity_variance),
+        float(msg.pos_horiz_variance),
+        float(msg.pos_vert_variance),
+        float(msg.compass_variance),
+        needs_position=view.needs_position,
+    )
+    return None
+
+
+def _estimator_status(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
+    view.estimator = estimator_status_health(
+        int(msg.flags),
+        float(msg.vel_ratio),
+        float(msg.pos_horiz_ratio),
+        float(msg.pos_vert_ratio),
+        float(msg.mag_ratio),
+        needs_position=view.needs_position,
+    )
+    return None
+
+
+def _rc_channels(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
+    view.rc_rssi = int(msg.rssi)
+    return None
+
+
+def _gps_raw_int(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
+    view.gps = (int(msg.fix_type), int(msg.satellites_visible))
     return None
 
 
@@ -157,8 +228,11 @@ HANDLERS: dict[str, Handler] = {
     "ATTITUDE": _attitude,
     "LOCAL_POSITION_NED": _local_position,
     "ODOMETRY": _odometry,
-    "EKF_STATUS_REPORT": _ignore,
-    "ESTIMATOR_STATUS": _ignore,
+    "BATTERY_STATUS": _battery_status,
+    "EKF_STATUS_REPORT": _ekf_status_report,
+    "ESTIMATOR_STATUS": _estimator_status,
+    "RC_CHANNELS": _rc_channels,
+    "GPS_RAW_INT": _gps_raw_int,
     "ATTITUDE_TARGET": _ignore,
     "TIMESYNC": _ignore,
 }

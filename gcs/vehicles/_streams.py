@@ -43,6 +43,8 @@ class StreamWant:
         stream: REQUEST_DATA_STREAM stream id (MAV_DATA_STREAM) that carries it, or None.
         ardupilot_group: ArduPilot's stream-rate parameter group that carries it
             (``EXTRA1`` → ``SRn_EXTRA1`` up to 4.6, ``MAVn_EXTRA1`` from 4.7), or "".
+        optional: Asked for at link-up only, never again when short (a vehicle without
+            GPS or RC sends no GPS_RAW_INT or RC_CHANNELS, and that is no fault).
     """
 
     name: str
@@ -50,10 +52,12 @@ class StreamWant:
     hz: float
     stream: int | None = None
     ardupilot_group: str = ""
+    optional: bool = False
 
 
 # MAV_DATA_STREAM ids (common.xml): the groups ArduPilot maps its SRn_/MAVn_ rates to.
 STREAM_EXTENDED_STATUS = 2
+STREAM_RC_CHANNELS = 3
 STREAM_POSITION = 6
 STREAM_EXTRA1 = 10
 STREAM_EXTRA3 = 12
@@ -61,6 +65,7 @@ STREAM_EXTRA3 = 12
 POSE_HZ = 120.0  # one pose per control tick
 POSE_MIN_HZ = 25.0  # below this the estimator predicts more than it measures: no arming
 HEALTH_HZ = 2.0
+OPTIONAL_HZ = 1.0
 
 
 def wants_for(kind: _mav.AutopilotKind, *, pose: bool) -> tuple[StreamWant, ...]:
@@ -68,6 +73,12 @@ def wants_for(kind: _mav.AutopilotKind, *, pose: bool) -> tuple[StreamWant, ...]
     health = (
         StreamWant("SYS_STATUS", 1, HEALTH_HZ, STREAM_EXTENDED_STATUS, "EXT_STAT"),
         StreamWant("EXTENDED_SYS_STATE", 245, HEALTH_HZ),
+        # ArduPilot sends BATTERY_STATUS in its EXTRA3 group, GPS_RAW_INT in EXT_STAT.
+        StreamWant("BATTERY_STATUS", 147, OPTIONAL_HZ, STREAM_EXTRA3, "EXTRA3", optional=True),
+        StreamWant("RC_CHANNELS", 65, OPTIONAL_HZ, STREAM_RC_CHANNELS, "RC_CHAN", optional=True),
+        StreamWant(
+            "GPS_RAW_INT", 24, OPTIONAL_HZ, STREAM_EXTENDED_STATUS, "EXT_STAT", optional=True
+        ),
     )
     poses: tuple[StreamWant, ...]
     estimator: tuple[StreamWant, ...]
@@ -161,8 +172,9 @@ class StreamRequests:
                 self.refused.add(msg_id)
 
     def short(self, rates: Mapping[str, float]) -> list[StreamWant]:
-        """The wants whose measured rate is below half the rate asked for."""
-        return [w for w in self.wants if rates.get(w.name, 0.0) < SHORT * w.hz]
+        """The wants whose measured rate is below half the rate asked for (optional ones
+        aside)."""
+        return [w for w in self.wants if not w.optional and rates.get(w.name, 0.0) < SHORT * w.hz]
 
     def step(
         self, now_ns: int, *, link_up: bool, rates: Mapping[str, float]

@@ -100,6 +100,18 @@ def _parser() -> Parser:
         metavar="V_PER_MIN",
         help="a cell drains this fast while armed, V/min (0: never)",
     )
+    p.add_argument(
+        "--estimator-fault",
+        choices=("none", "attitude", "velocity", "compass", "position", "uninitialised"),
+        default="none",
+        help="break its EKF report: attitude (flag lost: bad), velocity (test ratio 1.3: "
+        "bad), compass (ratio 0.6: degraded), position (no vision: constant-position mode), "
+        "uninitialised (bad)",
+    )
+    p.add_argument(
+        "--gps", action="store_true", help="a GPS is fitted (GPS_RAW_INT, 3D fix, 12 satellites)"
+    )
+    p.add_argument("--rc", action="store_true", help="an RC receiver is fitted (RC_CHANNELS)")
     p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
     return p
 
@@ -152,6 +164,9 @@ def main(argv: Sequence[str]) -> int:
         battery_cells=args.battery_cells,
         battery_start_v=args.battery_start,
         battery_drain_v_per_min=args.battery_drain,
+        estimator_fault=args.estimator_fault,
+        gps=args.gps,
+        rc=args.rc,
     )
     try:
         emulator = VehicleEmulator(config)

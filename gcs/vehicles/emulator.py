@@ -70,6 +70,7 @@ ATTITUDE, LOCAL_POSITION_NED, ODOMETRY = 30, 32, 331
 POSE_IDS = frozenset({ATTITUDE, LOCAL_POSITION_NED, ODOMETRY})
 SYS_STATUS, EXTENDED_SYS_STATE, EKF_STATUS_REPORT, ESTIMATOR_STATUS = 1, 245, 193, 230
 GLOBAL_POSITION_INT, AHRS2, SYSTEM_TIME, VFR_HUD = 33, 178, 2, 74
+BATTERY_STATUS, RC_CHANNELS, GPS_RAW_INT = 147, 65, 24
 PX4_DEFAULT_HZ = {
     ODOMETRY: 30.0,
     ATTITUDE: 50.0,
@@ -77,15 +78,32 @@ PX4_DEFAULT_HZ = {
     SYS_STATUS: 1.0,
     EXTENDED_SYS_STATE: 1.0,
     ESTIMATOR_STATUS: 1.0,
+    BATTERY_STATUS: 0.5,
+    RC_CHANNELS: 5.0,  # sent only with an RC receiver (PX4 streams what it has)
+    GPS_RAW_INT: 1.0,  # sent only with a GPS
     VFR_HUD: 4.0,  # not read by the controller
 }
 # ArduPilot's REQUEST_DATA_STREAM groups (MAV_DATA_STREAM id: messages), as its SRn_ rates.
 AP_STREAMS = {
-    2: (SYS_STATUS, EXTENDED_SYS_STATE),  # EXTENDED_STATUS
+    2: (SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT),  # EXTENDED_STATUS
+    3: (RC_CHANNELS,),  # RC_CHANNELS
     6: (LOCAL_POSITION_NED, GLOBAL_POSITION_INT),  # POSITION
     10: (ATTITUDE, AHRS2),  # EXTRA1
-    12: (EKF_STATUS_REPORT, SYSTEM_TIME),  # EXTRA3
+    12: (EKF_STATUS_REPORT, SYSTEM_TIME, BATTERY_STATUS),  # EXTRA3
 }
+# EKF_STATUS_FLAGS / ESTIMATOR_STATUS_FLAGS bits (the same low bits in both firmwares).
+EKF_ATTITUDE, EKF_VEL_HORIZ, EKF_VEL_VERT, EKF_POS_HORIZ_REL = 1, 2, 4, 8
+EKF_POS_HORIZ_ABS, EKF_POS_VERT_ABS, EKF_CONST_POS_MODE = 16, 32, 128
+EKF_PRED_POS_HORIZ_REL, EKF_PRED_POS_HORIZ_ABS, EKF_UNINITIALIZED = 256, 512, 1024
+SENSOR_VISION_POSITION, SENSOR_GPS, SENSOR_RC_RECEIVER = 128, 32, 65536
+ESTIMATOR_FAULTS = ("none", "attitude", "velocity", "compass", "position", "uninitialised")
+"""What ``estimator_fault`` can break: the attitude flag (bad), velocity rejected (bad), a
+compass test ratio of 0.6 (degraded), horizontal position lost (constant-position mode: bad
+only for a controller that flies on the vehicle's own pose), an EKF not started (bad)."""
+PREARM_REPORT_S = 30.0  # ArduPilot repeats a failing pre-arm check's text this often
+HEALTHY_RATIO = 0.1  # the test ratios (and ArduPilot's roots of them) of a settled EKF
+IDLE_CURRENT_A = 0.4  # the flight controller and receiver alone
+HOVER_CURRENT_A = 6.0  # a 3S quadrotor of the Hummingbird's size hovering
 AP_STREAM_MAX_HZ = 50.0
 
 
@@ -124,6 +142,14 @@ class EmulatorConfig:
         battery_cells: Cells of its pack (SYS_STATUS voltage = cells x the cell voltage).
         battery_start_v: The cell voltage at start, V (4.2: full).
         battery_drain_v_per_min: How fast a cell drains while armed, V/min (0: never).
+        estimator_fault: Break the estimator's report (:data:`ESTIMATOR_FAULTS`), as a
+            real EKF that lost its attitude or rejects its velocity would send it.
+            Unbroken, the emulated EKF fuses external vision (the poses it streams are
+            that good), as a lab's autopilot fed mocap by a companion computer does.
+        gps: A GPS is fitted (3D fix, 12 satellites): GPS_RAW_INT, and the EKF also has
+            an absolute position.
+        rc: An RC receiver is fitted: RC_CHANNELS (rssi 203 of 254) and SYS_STATUS's RC
+            bit.
     """
 
     listen: str
@@ -148,6 +174,16 @@ class EmulatorConfig:
     battery_cells: int = 3
     battery_start_v: float = 4.2
     battery_drain_v_per_min: float = 0.0
+    estimator_fault: str = "none"
+    gps: bool = False
+    rc: bool = False
+
+    def __post_init__(self) -> None:
+        if self.estimator_fault not in ESTIMATOR_FAULTS:
+            raise ValueError(
+                f"emulator estimator_fault must be one of {', '.join(ESTIMATOR_FAULTS)}, "
+                f"got {self.estimator_fault!r}"
+            )
 
 
 BATTERY_EMPTY_V = 3.0  # a cell's voltage never drains below this
@@ -230,6 +266,7 @@ class VehicleEmulator:
         self.failsafe = False
         self.pose_on = True
         self.mocap_rx = 0
+        self.estimator_fault = config.estimator_fault  # a test may change it while running
         self.bad_rx = 0
         self.foreign_rx = 0
         self.landed_since: float | None = None
@@ -237,6 +274,7 @@ class VehicleEmulator:
         self._t_phys = 0.0
         self._next_heartbeat = 0.0
         self._next_report = 1.0
+        self._next_prearm = math.inf  # 2 s after a ground station is first heard
         self._stop = threading.Event()
 
     # ---- clock ----------------------------------------------------------------------
@@ -276,6 +314,7 @@ class VehicleEmulator:
         if kind == "HEARTBEAT":
             if self.gcs_system is None:
                 self.gcs_system = msg.get_srcSystem()
+                self._next_prearm = self.now() + 2.0
             elif not self.px4 and msg.get_srcSystem() not in (
                 self.gcs_system,
                 self.config.system_id,
@@ -358,6 +397,8 @@ class VehicleEmulator:
         if not self.config.message_interval:
             return _mav.MAV_RESULT_UNSUPPORTED
         m, interval_us = int(msg.param1), float(msg.param2)
+        # Both firmwares take an interval for a stream they have no data for (GPS_RAW_INT
+        # without a GPS): accepted, and it stays quiet.
         known = {*PX4_DEFAULT_HZ, *(i for ids in AP_STREAMS.values() for i in ids), ODOMETRY}
         if m not in known or (m == ODOMETRY and not self.config.odometry):
             return _mav.MAV_RESULT_DENIED
@@ -437,6 +478,9 @@ class VehicleEmulator:
             return _mav.MAV_RESULT_ACCEPTED
         if self.px4 and self.mode == self.profile.attitude_mode and not self._streaming(now):
             self._text(4, "Arming denied: offboard setpoints not streaming")
+            return _mav.MAV_RESULT_DENIED
+        if self.estimator_fault in ("attitude", "velocity", "uninitialised"):
+            self._prearm_report()  # both firmwares refuse to arm on a failing EKF
             return _mav.MAV_RESULT_DENIED
         self.armed = True
         self.armed_at = now
@@ -589,6 +633,25 @@ class VehicleEmulator:
             boot = self._boot_ms()
             self.mav.named_value_int_send(boot, b"mocap_rx", self.mocap_rx)
             self.mav.named_value_int_send(boot, b"bad_rx", self.bad_rx)
+        if now >= self._next_prearm:
+            self._next_prearm = now + PREARM_REPORT_S
+            self._prearm_report()
+
+    def _prearm_report(self) -> None:
+        """What a firmware repeats while disarmed with a failing pre-arm check: ArduPilot's
+        "PreArm: ..." (CRITICAL), PX4's "Preflight Fail: ..." (the wording approximated)."""
+        fault = self.estimator_fault
+        if self.armed or fault in ("none", "compass", "position"):
+            return
+        what = {
+            "attitude": "attitude is bad",
+            "velocity": "velocity variance",
+            "uninitialised": "not started",
+        }[fault]
+        if self.px4:
+            self._text(2, f"Preflight Fail: ekf2 {what}")
+        else:
+            self._text(2, f"PreArm: EKF {what}")
 
     def _landed_state(self) -> int:
         """MAV_LANDED_STATE: 1 on the ground (the landing detector's word), 2 in the air."""
@@ -630,34 +693,62 @@ class VehicleEmulator:
             self._send_pose(due)
         boot = self._boot_ms()
         s = self.plant.state
+        vision = self.estimator_fault not in ("position", "uninitialised")
         if SYS_STATUS in due:
-            sensors = 0x1 | 0x2 | 0x20  # gyro, accelerometer, absolute pressure
+            sensors = 0x1 | 0x2 | 0x8  # gyro, accelerometer, absolute pressure
+            if self.config.gps:
+                sensors |= SENSOR_GPS
+            if self.config.rc:
+                sensors |= SENSOR_RC_RECEIVER
+            if vision:  # both firmwares flag the vision sensor while they fuse it
+                sensors |= SENSOR_VISION_POSITION
             cell = self.cell_v(now)
-            lo, hi = BATTERY_REMAINING
-            remaining = round(100 * min(1.0, max(0.0, (cell - lo) / (hi - lo))))
             self.mav.sys_status_send(
                 sensors,
                 sensors,
                 sensors,
                 200,
                 round(1000 * cell * self.config.battery_cells),
+                round(100 * self.current_a()),
+                self.remaining_pct(cell),
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        if BATTERY_STATUS in due:
+            # As PX4's stream and ArduPilot's without per-cell sensing send it: the pack's
+            # voltage in the first cell's field, the others unused (UINT16_MAX).
+            cell = self.cell_v(now)
+            pack_mv = round(1000 * cell * self.config.battery_cells)
+            self.mav.battery_status_send(
+                0,
+                0,  # MAV_BATTERY_FUNCTION_UNKNOWN (PX4: ALL, also 0)
+                1,  # MAV_BATTERY_TYPE_LIPO
+                32767,  # temperature unknown (INT16_MAX)
+                [pack_mv] + [65535] * 9,
+                round(100 * self.current_a()),
                 -1,
-                remaining,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
+                -1,
+                self.remaining_pct(cell),
             )
         if EXTENDED_SYS_STATE in due:
             self.mav.extended_sys_state_send(0, self._landed_state())
-        if EKF_STATUS_REPORT in due:
-            self.mav.ekf_status_report_send(0x1FF, 0.1, 0.1, 0.1, 0.1, 0.0)
-        if ESTIMATOR_STATUS in due:
-            self.mav.estimator_status_send(
-                int(now * 1e6), 0x7FF, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0
-            )
+        if EKF_STATUS_REPORT in due or ESTIMATOR_STATUS in due:
+            flags, ratios = self._estimator(vision=vision)
+            if EKF_STATUS_REPORT in due:
+                self.mav.ekf_status_report_send(flags, *ratios, 0.0)
+            if ESTIMATOR_STATUS in due:
+                px4_flags = flags & ~EKF_UNINITIALIZED  # PX4: 1024 is GPS_GLITCH
+                self.mav.estimator_status_send(
+                    int(now * 1e6), px4_flags, *ratios, 0.0, 0.0, 0.02, 0.02
+                )
+        if RC_CHANNELS in due and self.config.rc:
+            self.mav.rc_channels_send(boot, 8, *([1500] * 8), *([65535] * 10), 203)
+        if GPS_RAW_INT in due and self.config.gps:
+            self.mav.gps_raw_int_send(int(now * 1e6), 3, 0, 0, 0, 80, 120, 0, 0, 12)
         if GLOBAL_POSITION_INT in due:
             alt = int(s[Z] * 1000)
             self.mav.global_position_int_send(boot, 0, 0, alt, alt, 0, 0, 0, 0)
@@ -667,6 +758,43 @@ class VehicleEmulator:
             self.mav.system_time_send(time.time_ns() // 1000, boot)
         if VFR_HUD in due:
             self.mav.vfr_hud_send(0.0, 0.0, 0, 0, float(s[Z]), float(s[VZ]))
+
+    def _estimator(self, *, vision: bool) -> tuple[int, tuple[float, float, float, float]]:
+        """The EKF's flags and its velocity, horizontal, vertical and compass test ratios
+        (ArduPilot sends their roots, PX4 the ratios: both 1.0 at rejection)."""
+        flags = EKF_ATTITUDE | EKF_VEL_VERT | EKF_POS_VERT_ABS
+        if vision or self.config.gps:
+            flags |= EKF_VEL_HORIZ | EKF_POS_HORIZ_REL | EKF_PRED_POS_HORIZ_REL
+        if self.config.gps:
+            flags |= EKF_POS_HORIZ_ABS | EKF_PRED_POS_HORIZ_ABS
+        if not (vision or self.config.gps):
+            flags |= EKF_CONST_POS_MODE  # no horizontal aiding: it holds its last position
+        r = HEALTHY_RATIO
+        vel, horiz, vert, compass = r, r, r, r
+        fault = self.estimator_fault
+        if fault == "attitude":
+            flags &= ~EKF_ATTITUDE
+        elif fault == "velocity":
+            vel = 1.3
+        elif fault == "compass":
+            compass = 0.6
+        elif fault == "uninitialised":
+            flags = EKF_UNINITIALIZED if not self.px4 else 0
+            vel = horiz = vert = compass = 0.0
+        return flags, (vel, horiz, vert, compass)
+
+    def current_a(self) -> float:
+        """The pack's current now, A: the electronics, plus the motors' share of a hover
+        current in proportion to the thrust commanded."""
+        if not self.armed:
+            return IDLE_CURRENT_A
+        return IDLE_CURRENT_A + HOVER_CURRENT_A * max(0.0, float(self.cmd[3])) / self.weight
+
+    @staticmethod
+    def remaining_pct(cell: float) -> int:
+        """Charge left from the cell voltage, % (linear between 3.3 and 4.2 V)."""
+        lo, hi = BATTERY_REMAINING
+        return round(100 * min(1.0, max(0.0, (cell - lo) / (hi - lo))))
 
     def cell_v(self, now: float) -> float:
         """The pack's cell voltage now, V: it drains while armed."""

@@ -64,6 +64,7 @@ from gcs.vehicles._streams import (
 )
 from gcs.vehicles.battery import BatteryConfig, BatteryMonitor
 from gcs.vehicles.forward import MavlinkForwarder, check_forward_url
+from gcs.vehicles.health import EstimatorWatch, VehicleHealth, vehicle_health
 
 __all__ = ["HEARTBEAT_TIMEOUT_S", "LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
 
@@ -223,6 +224,7 @@ class MavlinkLink:
         self._view = VehicleView(
             bytewise_params=self.profile.bytewise_params,
             autopilot_component=config.target_component,
+            needs_position=pose_slot is not None,
         )
         mavutil = _mav.mavutil()
         self._mavlink = mavutil.mavlink
@@ -277,6 +279,7 @@ class MavlinkLink:
         )
         self.rates = RateMeter()
         self.battery = BatteryMonitor(config.battery)
+        self.estimator = EstimatorWatch()
         self._seen_armed = False
         self._announced: set[str] = set()
         self._bad_baseline: int | None = None
@@ -633,6 +636,21 @@ class MavlinkLink:
         """The pack voltage the vehicle last reported (SYS_STATUS), V; None: not reported."""
         return self.battery.voltage_v
 
+    def health(self) -> VehicleHealth:
+        """The vehicle's health as it last reported it (battery current and charge, the
+        estimator's level, RC, GPS, vision): :mod:`gcs.vehicles.health`."""
+        now = time.monotonic_ns()
+        with self._lock:
+            v = self._view
+            return vehicle_health(
+                now_ns=now,
+                sys_status=dict(v.sys_status),
+                battery_status=dict(v.battery_status),
+                estimator=v.estimator,
+                rc_rssi=v.rc_rssi,
+                gps=v.gps,
+            )
+
     def in_control(self) -> bool:
         """Whether the controller is flying the vehicle (arming, armed, or streaming to it
         armed in its attitude mode): other ground stations' commands are filtered then."""
@@ -691,6 +709,9 @@ class MavlinkLink:
         low = self.battery.arm_refusal()
         if low is not None:
             raise ValueError(low)
+        estimator = self.estimator.arm_refusal()
+        if estimator is not None:
+            raise ValueError(estimator)
 
     def _mode_step(self) -> CommandStep:
         """DO_SET_MODE to the profile's attitude mode (OFFBOARD, GUIDED_NOGPS)."""
@@ -943,7 +964,8 @@ class MavlinkLink:
                 )
         with self._lock:
             battery_mv = self._view.sys_status.get("battery_mv")
-        for ev in self.battery.update(now, battery_mv):
+            estimator = self._view.estimator
+        for ev in [*self.battery.update(now, battery_mv), *self.estimator.update(estimator)]:
             if ev.kind == "fault":
                 self._faults.add(ev.name)
             else:
