@@ -48,3 +48,10 @@ def kernel(fn: F) -> F:
     """Compiles ``fn`` to machine code (no Python objects, no GIL, cached on disk)."""
     _configure_cache()
     return cast(F, njit(cache=True, nogil=True)(fn))
+
+
+def inline_kernel(fn: F) -> F:
+    """A :func:`kernel` that numba copies into each caller: for a small helper called
+    many times a tick, where passing its arguments costs more than its arithmetic."""
+    _configure_cache()
+    return cast(F, njit(cache=True, nogil=True, inline="always")(fn))

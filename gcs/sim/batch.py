@@ -7,10 +7,11 @@ one machine-code loop with no Python between ticks.
 
 Each cell computes exactly what :func:`gcs.sim.runner.simulate` computes, in the same
 order: the estimator and the controller are the core's own kernels, called per cell, and
-the plant's RK4 is written out on scalars (no arrays passed between the 40 derivative
-evaluations of a tick, which is where the per-run loop spends most of its time) with the
-same operations in the same order as :func:`gcs.sim._integrator.rk4_tick`. The figures
-are bit-equal to ``gcs sim``'s; the tests hold that.
+the plant's RK4 is written out on scalars and inlined (no arrays and no calls between the
+40 derivative evaluations of a tick, which is where the per-run loop spends most of its
+time) with the same operations in the same order as
+:func:`gcs.sim._integrator.rk4_tick`. The figures are bit-equal to ``gcs sim``'s; the
+tests hold that.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.core import metrics
-from gcs.core._jit import kernel
+from gcs.core._jit import inline_kernel, kernel
 from gcs.core.angles import wrap_angle
 from gcs.core.controller import CONTROLLER_KINDS, controller_step
 from gcs.core.estimator import ESTIMATOR_SIZE, estimator_init, estimator_update, lowpass_alpha
@@ -163,6 +164,12 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
             f"trajectory {first.name}: sample(t) must return finite values of shape "
             f"(N, {REF_SIZE}), got shape {refs.shape}"
         )
+    lowest = int(np.argmin(refs[:, 2]))
+    if refs[lowest, 2] < 0.0:
+        raise ValueError(
+            f"trajectory {first.name}: z must stay >= 0 m (the ground), reaches "
+            f"{refs[lowest, 2]:.2f} m at t = {t[lowest]:.2f} s"
+        )
     state0 = np.ascontiguousarray(first.trajectory.initial_state(), dtype=np.float64)
     n = len(scenarios)
     noise = np.empty((n, ticks, 6))
@@ -195,7 +202,7 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
     return BatchResult(tuple(scenarios), t, refs, position, tilt, wall)
 
 
-@kernel
+@inline_kernel
 def _derivative(
     model: int,
     s: State,
@@ -237,7 +244,7 @@ def _derivative(
     return (vx, vy, vz, ax, ay, az, s[9], s[10], s[11], p_dd, t_dd, y_dd)
 
 
-@kernel
+@inline_kernel
 def _step(s: State, a: float, d: State) -> State:
     """s + a·d, component by component (``state[i] + 0.5 * h * k1[i]`` of rk4_tick)."""
     return (
@@ -256,7 +263,7 @@ def _step(s: State, a: float, d: State) -> State:
     )
 
 
-@kernel
+@inline_kernel
 def _combine(s: State, c: float, k1: State, k2: State, k3: State, k4: State) -> State:
     """s + h/6·(k1 + 2·k2 + 2·k3 + k4), component by component, in rk4_tick's order."""
     return (

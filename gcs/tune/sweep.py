@@ -47,8 +47,8 @@ SWEEP_SCENARIOS: Final = tuple(n for n in SCENARIO_NAMES if n != "waypoints")
 METRICS: Final = ("rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "chatter_deg_per_tick", "max_tilt_deg")
 MAX_CELLS: Final = 10_000
 MAX_BATCH: Final = 256
-"""Most runs per compiled call: 256 runs of a 30 s circle hold 37 MB of positions and
-commands; more buys nothing (each run is its own loop inside the call)."""
+"""Most runs per compiled call: 256 runs of a 30 s circle hold about 80 MB (noise,
+positions, commands); more buys nothing (each run is its own loop inside the call)."""
 SweepEngine = Literal["batch", "cell"]
 
 

@@ -84,8 +84,10 @@ def test_the_vehicles_own_state_comes_from_its_heartbeat(bench: Bench) -> None:
     # EXTENDED_SYS_STATE can come before the first HEARTBEAT: wait for both.
     assert bench.run(
         3.0,
-        until=lambda: bench.link.vehicle_state().landed_state is not None
-        and bench.link.vehicle_state().armed is not None,
+        until=lambda: (
+            bench.link.vehicle_state().landed_state is not None
+            and bench.link.vehicle_state().armed is not None
+        ),
     )
     state = bench.link.vehicle_state()
     assert state.armed is False and state.landed_state == 1  # MAV_LANDED_STATE_ON_GROUND
