@@ -15,8 +15,11 @@ measurement rejected. Both reduce to ``ok``, ``degraded`` (worth a look, flyable
 ``bad`` (no arming), with a one-line reason that names the flag or the field.
 
 A mocap lab flies without GPS: an estimator with attitude and height but no horizontal
-position (``*_CONST_POS_MODE``) is ``ok`` for the attitude setpoints the controller sends,
-unless the controller takes the vehicle's own pose as its mocap (``needs_position``).
+position (neither ``*_POS_HORIZ_REL`` nor ``_ABS``; ArduPilot then also sets
+``EKF_CONST_POS_MODE``) is ``ok`` for the attitude setpoints the controller sends, unless
+the controller takes the vehicle's own pose as its mocap (``needs_position``). PX4 sets
+``ESTIMATOR_CONST_POS_MODE`` also while at rest with a good position: that flag alone
+means nothing here.
 """
 
 from __future__ import annotations
@@ -99,8 +102,9 @@ def _flag_problems(
         degraded.append(f"{prefix}_VELOCITY_VERT not set (no vertical velocity)")
     if not flags & POS_VERT_ABS:
         degraded.append(f"{prefix}_POS_VERT_ABS not set (no height)")
-    horizontal = bool(flags & (POS_HORIZ_REL | POS_HORIZ_ABS)) and not flags & CONST_POS_MODE
-    if not horizontal:
+    # Not CONST_POS_MODE alone: PX4 (1.15+) sets it also while the vehicle is at rest,
+    # with a good GPS position (flags 1023 from SIH on the ground, measured).
+    if not flags & (POS_HORIZ_REL | POS_HORIZ_ABS):
         what = (
             f"{prefix}_CONST_POS_MODE (no horizontal position aiding)"
             if flags & CONST_POS_MODE

@@ -47,6 +47,14 @@ def test_constant_position_mode_is_ok_for_attitude_flight_and_bad_on_its_own_pos
     assert h.level == "bad" and "ESTIMATOR_POS_HORIZ_REL and _ABS not set" in h.reason
 
 
+def test_px4_at_rest_on_gps_sets_const_pos_mode_with_a_position_and_is_ok() -> None:
+    # 1023 = bits 1 to 512 all set: what PX4 SIH sends on the ground with a 3D fix
+    # (measured; EKF2 sets CONST_POS_MODE while "vehicle_at_rest").
+    assert estimator_status_health(1023, R, R, R, R, needs_position=True) == EstimatorHealth(
+        "ok", "", 1023
+    )
+
+
 def test_lost_attitude_is_bad_and_names_the_flag() -> None:
     # 303 - 1: everything but the attitude.
     h = ekf_status_health(302, R, R, R, R)
