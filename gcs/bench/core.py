@@ -166,13 +166,19 @@ def _batch_kernel_speed(quick: bool) -> dict[str, float]:
     n = 4 if quick else 16
     cells = [Scenario(name="circle", trajectory=Circle(), seed=i) for i in range(n)]
     simulate_batch(cells[:1])
-    batched, single = [], []
+    batched, single, batched_cpu, single_cpu = [], [], [], []
     for _ in range(3 if quick else 5):
+        cpu = time.process_time()
         b = simulate_batch(cells)
+        batched_cpu.append(b.sim_seconds / (time.process_time() - cpu))
         batched.append(b.sim_seconds / b.wall_seconds)
+        cpu = time.process_time()
         walls = [simulate(c).wall_seconds for c in cells]
+        single_cpu.append(b.sim_seconds / (time.process_time() - cpu))
         single.append(b.sim_seconds / sum(walls))
     return {
+        "batched_per_cpu_s_median": float(np.median(batched_cpu)),
+        "per_run_per_cpu_s_median": float(np.median(single_cpu)),
         "runs": float(n),
         "batched_median": float(np.median(batched)),
         "batched_min": float(np.min(batched)),
@@ -257,12 +263,12 @@ def format_core(f: dict[str, Any]) -> str:
     if bk:
         lines.append(
             f"{bk['runs']:.0f} circle runs in one process (one core), vehicle-s per wall s: "
-            "median [min, max]"
+            "median [min, max]; per CPU-s (less hit by other load): median"
         )
         for key, label in (("batched", "one batched call"), ("per_run", "one loop per run")):
             lines.append(
                 f"  {label:<17} {bk[key + '_median']:8.0f}  [{bk[key + '_min']:.0f}, "
-                f"{bk[key + '_max']:.0f}]"
+                f"{bk[key + '_max']:.0f}]  per CPU-s {bk[key + '_per_cpu_s_median']:.0f}"
             )
     sw = f.get("sweep")
     if sw:
