@@ -229,3 +229,44 @@ def test_the_handlers_reduce_each_message_into_the_view() -> None:
 @pytest.mark.parametrize("severity", range(8))
 def test_every_severity_has_a_name(severity: int) -> None:
     assert severity_name(severity).isupper()
+
+
+def test_the_log_summary_keeps_the_extremes_the_problems_and_the_warnings() -> None:
+    from gcs.logs._analysis import _Health, _health_lines
+
+    h = _Health()
+    assert h.summary() is None  # a sim flight: no health line
+    for pct, amps, level in ((100, 0.4, "ok"), (81, 6.2, "degraded"), (80, 5.9, "ok")):
+        status = SimpleNamespace(battery_remaining_pct=pct, battery_current_a=amps, estimator=level)
+        h.status(status)
+    ev = SimpleNamespace
+    h.event(ev(name="estimator", kind="info", t=1.0, detail="", data={"level": "ok"}))
+    h.event(
+        ev(name="estimator", kind="info", t=2.0, detail="",
+           data={"level": "degraded", "reason": "mag_ratio 0.60 >= 0.5"})
+    )  # fmt: skip
+    for t, severity in ((3.0, 4), (4.0, 6), (5.0, 2)):  # WARNING kept, INFO not, CRITICAL kept
+        h.event(
+            ev(name="statustext", kind="info", t=t, detail=f"text {t:g}",
+               data={"severity": severity, "severity_name": severity_name(severity)})
+        )  # fmt: skip
+    s = h.summary()
+    assert s is not None
+    assert (s["min_battery_remaining_pct"], s["max_current_a"], s["estimator_last"]) == (
+        80,
+        6.2,
+        "ok",
+    )
+    assert s["estimator_problems"] == [
+        {"t": 2.0, "level": "degraded", "reason": "mag_ratio 0.60 >= 0.5"}
+    ]
+    assert [(w["t"], w["severity_name"]) for w in s["statustext_warnings"]] == [
+        (3.0, "WARNING"),
+        (5.0, "CRITICAL"),
+    ]
+    assert _health_lines(s) == [
+        "  health: battery lowest 80 %, current up to 6.2 A, estimator ok at the end, 1 problem",
+        "    t=2.0 s estimator degraded: mag_ratio 0.60 >= 0.5",
+        "    t=3.0 s WARNING: text 3",
+        "    t=5.0 s CRITICAL: text 5",
+    ]
