@@ -30,7 +30,7 @@ from gcs.core.angles import wrap_angle
 from gcs.core.controller import CONTROLLER_KINDS, controller_step
 from gcs.core.estimator import ESTIMATOR_SIZE, estimator_init, estimator_update, lowpass_alpha
 from gcs.core.law_state import LAW_STATE_SIZE
-from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, REF_SIZE, STATE_SIZE
+from gcs.core.layout import CMD_SIZE, DIAG_SIZE, POSE_COLUMNS, STATE_SIZE
 from gcs.core.models import (
     AUTOPILOT_YAW_RATE_KP,
     MODEL_IDENTIFIED,
@@ -61,8 +61,7 @@ from gcs.core.vehicle_model import (
     M_Y_DRAG,
     M_Y_GAIN,
 )
-from gcs.sim.plant import SimPlant
-from gcs.sim.runner import MAX_TICKS, Scenario
+from gcs.sim.runner import Scenario, flight_reference, scenario_plant
 
 __all__ = ["BatchResult", "batch_refusal", "simulate_batch"]
 
@@ -151,26 +150,8 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
                     f"{name} differs"
                 )
     dt = 1.0 / first.rate_hz
-    ticks = round(first.flight_time * first.rate_hz) + 1
-    if not 2 <= ticks <= MAX_TICKS:
-        raise ValueError(
-            f"duration must give 2 to {MAX_TICKS} ticks at {first.rate_hz:g} Hz, "
-            f"got {first.flight_time!r} s"
-        )
-    t = np.arange(ticks, dtype=np.float64) * dt
-    refs = np.ascontiguousarray(first.trajectory.sample(t), dtype=np.float64)
-    if refs.shape != (ticks, REF_SIZE) or not np.all(np.isfinite(refs)):
-        raise ValueError(
-            f"trajectory {first.name}: sample(t) must return finite values of shape "
-            f"(N, {REF_SIZE}), got shape {refs.shape}"
-        )
-    lowest = int(np.argmin(refs[:, 2]))
-    if refs[lowest, 2] < 0.0:
-        raise ValueError(
-            f"trajectory {first.name}: z must stay >= 0 m (the ground), reaches "
-            f"{refs[lowest, 2]:.2f} m at t = {t[lowest]:.2f} s"
-        )
-    state0 = np.ascontiguousarray(first.trajectory.initial_state(), dtype=np.float64)
+    t, refs, state0 = flight_reference(first)
+    ticks = t.size
     n = len(scenarios)
     noise = np.empty((n, ticks, 6))
     dropped = np.empty((n, ticks), dtype=np.bool_)
@@ -179,15 +160,7 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
     gains = np.stack([s.gains.to_array() for s in scenarios])
     pid = np.stack([s.pid_gains.to_array() for s in scenarios])
     options = np.stack([s.options.to_array() for s in scenarios])
-    plant = SimPlant(
-        first.plant,
-        vehicle=first.vehicle,
-        full=first.full,
-        vehicle_model=first.model,
-        wind=first.wind,
-        substeps=first.substeps,
-    )
-    model, vp, fp, wind, yaw_input, ground, substeps = plant.kernel_args()
+    model, vp, fp, wind, yaw_input, ground, substeps = scenario_plant(first).kernel_args()
     kind = CONTROLLER_KINDS[str(first.controller)]
     position = np.empty((n, ticks, 3))
     tilt = np.empty((n, ticks, 2))

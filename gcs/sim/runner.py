@@ -29,7 +29,7 @@ from gcs.sim._closed_loop import run_closed_loop
 from gcs.sim.mocap import SimMocap
 from gcs.sim.plant import PlantModel, SimPlant
 
-__all__ = ["Scenario", "SimResult", "simulate"]
+__all__ = ["Scenario", "SimResult", "flight_reference", "scenario_plant", "simulate"]
 
 FloatArray = npt.NDArray[np.float64]
 Engine = Literal["compiled", "python"]
@@ -163,20 +163,13 @@ def _kernel_controller(s: Scenario) -> Controller:
     )
 
 
-def simulate(
-    scenario: Scenario,
-    *,
-    engine: Engine | None = None,
-    progress: Callable[[float], None] | None = None,
-) -> SimResult:
-    """Flies ``scenario``.
+def flight_reference(scenario: Scenario) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The run's tick times (s), its reference at every tick (ticks × 12) and the initial
+    state, checked.
 
-    Args:
-        scenario: What to fly.
-        engine: ``compiled`` runs the whole loop as machine code (built-in controllers
-            only); ``python`` steps the same kernels from Python, tick by tick, and
-            accepts any :class:`Controller`. Default: compiled when possible.
-        progress: Called with the fraction flown, in [0, 1], every simulated minute.
+    Raises:
+        ValueError: The duration gives too few or too many ticks, or the trajectory
+            returns a bad shape, non-finite values, or a reference below the ground.
     """
     dt = 1.0 / scenario.rate_hz
     ticks = round(scenario.flight_time * scenario.rate_hz) + 1
@@ -199,10 +192,12 @@ def simulate(
             f"{refs[lowest, 2]:.2f} m at t = {t[lowest]:.2f} s"
         )
     state0 = np.ascontiguousarray(scenario.trajectory.initial_state(), dtype=np.float64)
-    noise, dropped = scenario.mocap.draw(ticks, scenario.seed)
-    alpha = lowpass_alpha(dt, scenario.mocap.cutoff_hz)
-    controller = _kernel_controller(scenario)
-    plant = SimPlant(
+    return t, refs, state0
+
+
+def scenario_plant(scenario: Scenario) -> SimPlant:
+    """The simulated vehicle ``scenario`` flies."""
+    return SimPlant(
         scenario.plant,
         vehicle=scenario.vehicle,
         full=scenario.full,
@@ -210,6 +205,30 @@ def simulate(
         wind=scenario.wind,
         substeps=scenario.substeps,
     )
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    engine: Engine | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> SimResult:
+    """Flies ``scenario``.
+
+    Args:
+        scenario: What to fly.
+        engine: ``compiled`` runs the whole loop as machine code (built-in controllers
+            only); ``python`` steps the same kernels from Python, tick by tick, and
+            accepts any :class:`Controller`. Default: compiled when possible.
+        progress: Called with the fraction flown, in [0, 1], every simulated minute.
+    """
+    dt = 1.0 / scenario.rate_hz
+    t, refs, state0 = flight_reference(scenario)
+    ticks = t.size
+    noise, dropped = scenario.mocap.draw(ticks, scenario.seed)
+    alpha = lowpass_alpha(dt, scenario.mocap.cutoff_hz)
+    controller = _kernel_controller(scenario)
+    plant = scenario_plant(scenario)
     truth = np.zeros((ticks, STATE_SIZE))
     est = np.zeros((ticks, STATE_SIZE))
     cmd = np.zeros((ticks, CMD_SIZE))
