@@ -151,3 +151,43 @@ def test_what_cannot_be_batched_says_why_in_one_line() -> None:
         simulate_batch([a, dataclasses.replace(a, trajectory=Circle(radius=0.4))])
     with pytest.raises(ValueError, match="at least one"):
         simulate_batch([])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    model=st.sampled_from(["autopilot", "identified"]),
+    yaw_input=st.sampled_from(["torque", "rate"]),
+    state=st.lists(st.floats(-1.0, 1.0), min_size=12, max_size=12),
+    z=st.sampled_from([0.0, -1e-3, 0.3]),
+    command=st.tuples(
+        st.floats(-0.5, 0.5),
+        st.floats(-0.5, 0.5),
+        st.floats(-1, 1),
+        st.floats(0, 15),
+        st.floats(-0.1, 0.1),
+    ),
+    wind=st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2)),
+)
+def test_the_written_out_rk4_tick_is_rk4_tick(
+    model: str,
+    yaw_input: str,
+    state: list[float],
+    z: float,
+    command: tuple[float, ...],
+    wind: tuple[float, float, float],
+) -> None:
+    """The plant step alone, every branch: both models, both yaw inputs, on and off the
+    ground (a z at or below 0 with random vertical speed and thrust)."""
+    from gcs.sim._integrator import rk4_tick
+    from gcs.sim.batch import _rk4_tick
+    from gcs.sim.plant import SimPlant
+
+    plant = SimPlant(model, wind=wind, yaw_input=yaw_input)  # type: ignore[arg-type]
+    kind, vp, fp, w, yaw, ground, substeps = plant.kernel_args()
+    s0 = np.array(state)
+    s0[2] = z
+    cmd = np.array(command)
+    want, got = s0.copy(), s0.copy()
+    rk4_tick(kind, want, cmd, vp, fp, w, yaw, ground, 1 / 120, substeps)
+    _rk4_tick(kind, got, cmd, vp, fp, w, yaw, ground, 1 / 120, substeps)
+    np.testing.assert_array_equal(got, want)
