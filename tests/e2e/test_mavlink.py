@@ -479,7 +479,8 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
                 stranger = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
                 payload = stranger.heartbeat_encode(2, 3, 0, 0, 3).pack(stranger)
             else:
-                payload = me.gps_raw_int_encode(0, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(me)
+                # VFR_HUD: a type the controller does not read (GPS_RAW_INT it reads now).
+                payload = me.vfr_hud_encode(0.0, 0.0, 0, 0, 0.0, 0.0).pack(me)
             vehicle.sendto(payload, controller)
             if i % 30 == 0:
                 vehicle.sendto(os.urandom(2000), controller)
@@ -507,7 +508,7 @@ def test_attitude_target_stream_and_fuzzing_the_port(log_dir: Path) -> None:
         assert sorted(e.name for e in link_events) == sorted(wanted)
         assert all(e.kind == "info" for e in link_events)
         unread = next(e for e in link_events if e.name == "mavlink_unread")
-        assert "GPS_RAW_INT" in unread.data["types"]
+        assert "VFR_HUD" in unread.data["types"]
         foreign = next(e for e in link_events if e.name == "mavlink_foreign_system")
         assert 42 in foreign.data["systems"]
         st = v.bus.latest_status()
