@@ -148,8 +148,8 @@ class EmulatorConfig:
             that good), as a lab's autopilot fed mocap by a companion computer does.
         gps: A GPS is fitted (3D fix, 12 satellites): GPS_RAW_INT, and the EKF also has
             an absolute position.
-        rc: An RC receiver is fitted: RC_CHANNELS (rssi 203 of 254) and SYS_STATUS's RC
-            bit.
+        rc: An RC receiver is fitted: RC_CHANNELS (rssi 80 %: PX4 sends 80, ArduPilot 203
+            of 254) and SYS_STATUS's RC bit.
     """
 
     listen: str
@@ -746,7 +746,8 @@ class VehicleEmulator:
                     int(now * 1e6), px4_flags, *ratios, 0.0, 0.0, 0.02, 0.02
                 )
         if RC_CHANNELS in due and self.config.rc:
-            self.mav.rc_channels_send(boot, 8, *([1500] * 8), *([65535] * 10), 203)
+            rssi = 80 if self.px4 else 203  # PX4: its receiver's %; ArduPilot: 0-254
+            self.mav.rc_channels_send(boot, 8, *([1500] * 8), *([65535] * 10), rssi)
         if GPS_RAW_INT in due and self.config.gps:
             self.mav.gps_raw_int_send(int(now * 1e6), 3, 0, 0, 0, 80, 120, 0, 0, 12)
         if GLOBAL_POSITION_INT in due:

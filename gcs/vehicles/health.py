@@ -289,11 +289,15 @@ def vision_state(present: int, enabled: int, health: int) -> str | None:
     return "fused" if health & SENSOR_VISION_POSITION else "unhealthy"
 
 
-def rssi_pct(rssi: int) -> int | None:
-    """RC_CHANNELS ``rssi`` (0-254, 255 unknown) as a percentage, or None."""
-    if not 0 <= rssi <= 254:
+def rssi_pct(rssi: int, *, full: int = 254) -> int | None:
+    """RC_CHANNELS ``rssi`` as a percentage, or None (unknown: 255, or above ``full``).
+
+    MAVLink's scale is 0-254, which ArduPilot sends; PX4 sends its receiver's percentage
+    (0-100) as it is (``full=100``).
+    """
+    if not 0 <= rssi <= full:
         return None
-    return round(100 * rssi / 254)
+    return round(100 * rssi / full)
 
 
 def gps_fix_name(fix_type: int) -> str:
@@ -344,6 +348,7 @@ def vehicle_health(
     estimator: EstimatorHealth | None,
     rc_rssi: int | None,
     gps: tuple[int, int] | None,
+    rssi_full: int = 254,
 ) -> VehicleHealth:
     """The health snapshot from the last messages (the fields of ``VehicleView``)."""
     fresh = bool(battery_status) and now_ns - battery_status["ns"] < BATTERY_STATUS_FRESH_NS
@@ -361,7 +366,7 @@ def vehicle_health(
         estimator=None if estimator is None else estimator.level,
         estimator_reason="" if estimator is None else estimator.reason,
         rc=rc_state(*bits),
-        rc_rssi_pct=None if rc_rssi is None else rssi_pct(rc_rssi),
+        rc_rssi_pct=None if rc_rssi is None else rssi_pct(rc_rssi, full=rssi_full),
         gps_fix=None if gps is None else gps_fix_name(gps[0]),
         gps_satellites=None if gps is None or gps[1] == 255 else gps[1],
         vision=vision_state(*bits),

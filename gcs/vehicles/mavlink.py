@@ -649,6 +649,7 @@ class MavlinkLink:
                 estimator=v.estimator,
                 rc_rssi=v.rc_rssi,
                 gps=v.gps,
+                rssi_full=100 if self.profile.kind == "px4" else 254,
             )
 
     def in_control(self) -> bool:

@@ -20,7 +20,8 @@ FLAG_PREFIX = {"px4": "ESTIMATOR", "ardupilot": "EKF"}
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_health_fields_carry_the_emulators_values(tmp_path: Path, autopilot: str) -> None:
     """Disarmed: 0.4 A (the emulator's idle current), 4.2 V a cell is 100 %, a 3D fix of 12
-    satellites, RC rssi 203/254 = 80 %, vision fused, the estimator ok."""
+    satellites, RC rssi 80 % (PX4 sends 80 as it is, ArduPilot 203 of 254), vision fused,
+    the estimator ok."""
     emulator = ("--gps", "--rc")
     with _flight(tmp_path, autopilot, emulator=emulator) as (vehicle, _):
         st = vehicle.bus.wait_status(

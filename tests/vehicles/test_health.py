@@ -143,6 +143,8 @@ def test_sensor_bits_rssi_gps_and_severity_by_name() -> None:
     assert vision_state(vision, vision, vision) == "fused"
     assert vision_state(vision, vision, 0) == "unhealthy" and vision_state(0, 0, 0) is None
     assert (rssi_pct(254), rssi_pct(127), rssi_pct(0), rssi_pct(255)) == (100, 50, 0, None)
+    # PX4 sends its receiver's percentage as it is: 80 is 80 %, 101-255 unknown.
+    assert (rssi_pct(80, full=100), rssi_pct(101, full=100)) == (80, None)
     assert (gps_fix_name(0), gps_fix_name(3), gps_fix_name(6)) == ("no GPS", "3D", "RTK fixed")
     assert (severity_name(4), severity_name(2), severity_name(6)) == (
         "WARNING",
