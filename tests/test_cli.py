@@ -594,3 +594,26 @@ def test_force_flies_an_infeasible_trajectory_with_warnings(
     captured = capsys.readouterr()
     assert "warning" in captured.err and "tilt" in captured.err
     assert json.loads(captured.out)["scenario"] == "circle"
+
+
+@pytest.mark.skipif(not HAS_MATPLOTLIB, reason="matplotlib is not installed")
+def test_the_plot_uses_the_uis_colours(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The PNG draws the vehicle in the browser plots' colour and the reference in theirs."""
+    import numpy as np
+    from PIL import Image
+
+    from gcs.core import palette
+    from gcs.ui.plots import PLOT_SPECS
+
+    title, series = PLOT_SPECS[0]
+    assert title == "x / xd (m)"
+    assert [s[3] for s in series] == [palette.MEASURED, palette.REFERENCE]
+    path = tmp_path / "circle.png"
+    status, _, err = run_main(["sim", "circle", "--duration", "2", "--plot", str(path)], capsys)
+    assert status == 0, err
+    with Image.open(path) as im:
+        top = np.asarray(im.convert("RGB"))[: im.height // 5]  # the x / x_d axes only
+    for colour in (palette.MEASURED, palette.REFERENCE):
+        rgb = np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)])
+        near = np.all(np.abs(top.astype(int) - rgb) <= 12, axis=-1).sum()
+        assert near > 200, f"{colour}: {near} pixels in the x plot"

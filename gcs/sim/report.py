@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.core import palette
 from gcs.sim.runner import SimResult
 
 __all__ = ["compare_table", "summary_table", "write_csv", "write_plot"]
@@ -140,21 +141,25 @@ def write_plot(result: SimResult, path: Path) -> None:
     t = result.t
     fig, axes = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
     for i, axis in enumerate("xy"):
-        axes[i].plot(t, result.reference[:, i], "r-", lw=1.2, label=f"{axis}_d")
-        axes[i].plot(t, result.truth[:, i], "b-", lw=0.9, label=axis)
+        axes[i].plot(t, result.reference[:, i], color=palette.REFERENCE, lw=1.2, label=f"{axis}_d")
+        axes[i].plot(t, result.truth[:, i], color=palette.MEASURED, lw=0.9, label=axis)
         axes[i].set_ylabel(f"{axis} [m]")
         axes[i].legend(loc="upper right", fontsize=8)
     for i, axis in enumerate("xyz"):
         error_mm = 1e3 * (result.truth[:, i] - result.reference[:, i])
-        axes[2].plot(t, error_mm, lw=0.8, label=f"{axis} − {axis}_d")
+        axes[2].plot(
+            t, error_mm, color=palette.axis_colour(axis), lw=0.8, label=f"{axis} − {axis}_d"
+        )
     axes[2].set_ylabel("error [mm]")
     axes[2].legend(loc="upper right", fontsize=8, ncol=3)
-    for k, name in enumerate(("s_x", "s_y", "s_z", "s_psi")):
-        axes[3].plot(t, result.diagnostics[:, k], lw=0.8, label=name)
+    for k, axis in enumerate(("x", "y", "z", "psi")):
+        axes[3].plot(
+            t, result.diagnostics[:, k], color=palette.axis_colour(axis), lw=0.8, label=f"s_{axis}"
+        )
     axes[3].set_ylabel("s")
     axes[3].legend(loc="upper right", fontsize=8, ncol=4)
-    axes[4].plot(t, np.degrees(result.command[:, 0]), lw=0.8, label="φd")
-    axes[4].plot(t, np.degrees(result.command[:, 1]), lw=0.8, label="θd")
+    axes[4].plot(t, np.degrees(result.command[:, 0]), color=palette.COMMAND[0], lw=0.8, label="φd")
+    axes[4].plot(t, np.degrees(result.command[:, 1]), color=palette.COMMAND[1], lw=0.8, label="θd")
     axes[4].set_ylabel("command [deg]")
     axes[4].set_xlabel("t [s]")
     axes[4].legend(loc="upper right", fontsize=8)

@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.ui._buffer import COL
+from gcs.ui.plots import AXES
 
 __all__ = ["FLEET_COLOURS", "FleetPlot", "fleet_colour", "tracking_error_mm"]
 
@@ -81,6 +82,7 @@ class FleetPlot:
                 self._series(names),
                 title="tracking error |e| (mm), every vehicle",
                 scales={"x": {"time": False, "range": [-self.window_s, 0.0]}},
+                axes=AXES,
                 aspect=2.2,
                 visible=len(names) >= 2,
                 order=order,

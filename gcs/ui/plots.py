@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core import palette
 from gcs.ui._buffer import COL
 
-__all__ = ["MIN_SPANS", "PLOT_SPECS", "LivePlots", "PlotSpec"]
+__all__ = ["AXES", "MIN_SPANS", "PLOT_SPECS", "LivePlots", "PlotSpec"]
 
 FloatArray = npt.NDArray[np.float64]
 WINDOW_S = 15.0
@@ -25,26 +26,35 @@ PlotSpec = tuple[str, tuple[tuple[str, str, float, str], ...]]
 """(title, [(label, column, scale, colour)]); scale converts SI to what a person reads."""
 
 PLOT_SPECS: tuple[PlotSpec, ...] = (
-    ("x / xd (m)", (("x", "x", 1.0, "#d62728"), ("xd", "xd", 1.0, "#1f77b4"))),
-    ("y / yd (m)", (("y", "y", 1.0, "#d62728"), ("yd", "yd", 1.0, "#1f77b4"))),
-    ("z / zd (m)", (("z", "z", 1.0, "#d62728"), ("zd", "zd", 1.0, "#1f77b4"))),
+    (
+        "x / xd (m)",
+        (("x", "x", 1.0, palette.MEASURED), ("xd", "xd", 1.0, palette.REFERENCE)),
+    ),
+    (
+        "y / yd (m)",
+        (("y", "y", 1.0, palette.MEASURED), ("yd", "yd", 1.0, palette.REFERENCE)),
+    ),
+    (
+        "z / zd (m)",
+        (("z", "z", 1.0, palette.MEASURED), ("zd", "zd", 1.0, palette.REFERENCE)),
+    ),
     (
         "sliding variables s",
         (
-            ("s_x", "s_x", 1.0, "#d62728"),
-            ("s_y", "s_y", 1.0, "#2ca02c"),
-            ("s_z", "s_z", 1.0, "#1f77b4"),
-            ("s_ψ", "s_psi", 1.0, "#9467bd"),
+            ("s_x", "s_x", 1.0, palette.axis_colour("x")),
+            ("s_y", "s_y", 1.0, palette.axis_colour("y")),
+            ("s_z", "s_z", 1.0, palette.axis_colour("z")),
+            ("s_ψ", "s_psi", 1.0, palette.axis_colour("psi")),
         ),
     ),
     (
         "commanded roll φd / pitch θd (deg)",
         (
-            ("φd", "roll_d", 180.0 / math.pi, "#d62728"),
-            ("θd", "pitch_d", 180.0 / math.pi, "#1f77b4"),
+            ("φd", "roll_d", 180.0 / math.pi, palette.COMMAND[0]),
+            ("θd", "pitch_d", 180.0 / math.pi, palette.COMMAND[1]),
         ),
     ),
-    ("thrust u1 (N)", (("u1", "thrust", 1.0, "#ff7f0e"),)),
+    ("thrust u1 (N)", (("u1", "thrust", 1.0, palette.THRUST),)),
 )
 
 
@@ -62,6 +72,12 @@ def fit_range(
             return None
     return (lo - 0.1 * span, hi + 0.1 * span)
 
+
+Y_AXIS_PX = 60.0
+"""Width of a plot's y axis (values, gap, ticks), CSS px. uPlot's default 50 cut the minus
+off a five-character value such as -0.005, which then read 0.005."""
+AXES: tuple[dict[str, Any], ...] = ({}, {"size": Y_AXIS_PX})
+"""uPlot's axes for every live plot: the x axis as uPlot draws it, the y axis widened."""
 
 MIN_SPANS = (0.02, 0.02, 0.02, 0.02, 0.5, 0.2)  # m, m, m, s, deg, N: flat data stays legible
 
@@ -117,6 +133,7 @@ class LivePlots:
                     tuple(cfg),
                     title=title,
                     scales={"x": {"time": False, "range": [-window_s, 0.0]}},
+                    axes=AXES,
                     aspect=aspect,
                     visible=visible,
                 )

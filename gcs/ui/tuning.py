@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gcs.core import palette
 from gcs.ui._rmse import PAPER_FIGURES_MM
 from gcs.ui.gains import GAIN_SYMBOLS, GainPanel
 from gcs.ui.panels import RmsePanel
@@ -36,16 +37,19 @@ def axis_specs(axis: str) -> tuple[PlotSpec, ...]:
     if axis == "psi":
         track: PlotSpec = (
             "ψ / ψd (deg)",
-            (("ψ", "psi", _DEG, "#d62728"), ("ψd", "psid", _DEG, "#1f77b4")),
+            (("ψ", "psi", _DEG, palette.MEASURED), ("ψd", "psid", _DEG, palette.REFERENCE)),
         )
     else:
         track = (
             f"{label} / {label}d (m)",
-            ((label, axis, 1.0, "#d62728"), (f"{label}d", f"{axis}d", 1.0, "#1f77b4")),
+            (
+                (label, axis, 1.0, palette.MEASURED),
+                (f"{label}d", f"{axis}d", 1.0, palette.REFERENCE),
+            ),
         )
     surface: PlotSpec = (
         f"sliding variable s_{label}",
-        ((f"s_{label}", f"s_{axis}", 1.0, "#9467bd"),),
+        ((f"s_{label}", f"s_{axis}", 1.0, palette.SLIDING),),
     )
     return (track, surface)
 
