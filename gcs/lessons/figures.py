@@ -37,7 +37,8 @@ def write_figures(folder: Path) -> list[Path]:
     def save(fig: Any, name: str) -> None:
         fig.tight_layout()
         path = folder / name
-        fig.savefig(path, dpi=80)
+        # 200 dpi: sharp when opened full size on a projector (the panel scales it down).
+        fig.savefig(path, dpi=200)
         plt.close(fig)
         out.append(path)
 

@@ -258,8 +258,16 @@ class GroundStation:
 
         with tabs.add_tab("Lessons"):
             self.lessons = LessonPanel(
-                gui, self.bus, notify=self.notify, initial=self.config.lesson
-            )
+                gui, self.bus, notify=self.notify, initial=self.config.lesson,
+                estop=self._estop_from_modal,
+            )  # fmt: skip
+
+    def _estop_from_modal(self, client: Any) -> None:
+        # A browser's own modal is not behind the door (it gates the shared GUI only).
+        if client is None or not self.door.may_command(client.client_id):
+            self.notify(client, "E-STOP: this browser is read-only (unlock it first)", False)
+            return
+        self.commands.emergency_stop(client)
 
     def _client_connected(self, client: viser.ClientHandle) -> None:
         if not self.door.may_command(client.client_id):
@@ -398,6 +406,7 @@ class GroundStation:
                 self._track_rmse(feed, rows)
                 if self.plots.update(rows) or self.tune.update(rows):
                     self.frames += 1
+                self.lessons.update_plots(rows)
             if slow:
                 self._sync_reference(feed, view)
         if self.fleet.update(rings) != self._fleet_shown:

@@ -20,6 +20,7 @@ from gcs.core.smc import SlidingModeGains
 from gcs.lessons import LESSONS, Lesson, get_lesson
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
+from gcs.ui.plots import MIN_SPANS, PLOT_SPECS, LivePlots
 
 __all__ = ["LessonPanel", "lesson_assets", "lesson_metric", "set_up_lesson"]
 
@@ -27,6 +28,23 @@ _log = logging.getLogger(__name__)
 WINDOW_S = 2.0  # chatter and offset: the last two seconds
 RMSE_WINDOW_S = 10.0  # one lap of the lessons' circle
 HOVER_WAIT_S = 25.0
+
+LESSON_PLOTS: dict[str, tuple[int, ...]] = {
+    "error_x": (0,),
+    "offset_x": (0,),
+    "chatter": (4,),  # commanded roll φd / pitch θd: chattering is seen there
+    "rmse_ratio": (0, 1),
+    "rmse": (0, 1),
+}
+"""Each metric's plots, by index into :data:`gcs.ui.plots.PLOT_SPECS`: the lesson shows
+them first, right under its metric, so a room sees the metric and the curve together."""
+
+FULL_SIZE_CSS = (
+    "<style>.mantine-Modal-content{flex:0 0 min(1400px,94vw)!important;"
+    "max-width:94vw!important}.mantine-Modal-body img{width:auto!important;"
+    "max-width:100%!important;max-height:calc(100vh - 200px)!important;"
+    "height:auto!important}</style>"
+)
 
 
 def lesson_assets() -> Path:
@@ -159,6 +177,7 @@ class LessonPanel:
         bus: The UI's bus client.
         notify: Shows a one-line result to the client that acted.
         initial: The lesson shown first (``gcs lesson NAME``).
+        estop: What the full-size figure's E-STOP does, with the browser that pressed it.
     """
 
     def __init__(
@@ -168,9 +187,11 @@ class LessonPanel:
         *,
         notify: Callable[[Any, str, bool], None],
         initial: str | None = None,
+        estop: Callable[[Any], None] | None = None,
     ) -> None:
         self.bus = bus
         self.notify = notify
+        self.estop: Callable[[Any], None] = estop or (lambda client: None)
         first = get_lesson(initial).name if initial else next(iter(LESSONS))
         self.select = gui.add_dropdown("Lesson", tuple(LESSONS), initial_value=first)
         self.setup = gui.add_button("Set up this lesson", color="green")
@@ -183,10 +204,25 @@ class LessonPanel:
                 group.on_click(self._variant)
                 self.variants[name] = group
         self.metric = gui.add_markdown("")
+        # Hidden (and so not sent) until a lesson is set up, or opened by gcs lesson NAME.
+        self.plots: dict[tuple[int, ...], LivePlots] = {}
+        for picks in dict.fromkeys(LESSON_PLOTS.values()):
+            self.plots[picks] = LivePlots(
+                gui, specs=tuple(PLOT_SPECS[i] for i in picks),
+                min_spans=tuple(MIN_SPANS[i] for i in picks), aspect=2.4, visible=False,
+            )  # fmt: skip
+        self.plotting = initial is not None
         text, pictures = lesson_page(get_lesson(first))
         self.page = gui.add_markdown(text)
         self.picture = gui.add_markdown(pictures, image_root=lesson_assets())
+        self.full_size = gui.add_button(
+            "Reference figure, full size",
+            hint="opens the lesson's figure as large as the window; E-STOP stays on it",
+            visible=bool(pictures),
+        )
+        self.full_size.on_click(lambda e: self.open_full_size(e.client))
         self._busy = threading.Lock()
+        self._show_plots()
         self.select.on_update(lambda e: self._show())
         self.setup.on_click(lambda e: self.start_setup(e.client))
 
@@ -200,7 +236,38 @@ class LessonPanel:
         for name, group in self.variants.items():
             group.visible = name == lesson.name
         self.page.content, self.picture.content = lesson_page(lesson)
+        self.full_size.visible = bool(self.picture.content)
         self.metric.content = ""
+        self._show_plots()
+
+    def _show_plots(self) -> None:
+        picks = LESSON_PLOTS[self.lesson.watch]
+        for key, plots in self.plots.items():
+            plots.visible = self.plotting and key == picks
+
+    def update_plots(self, rows: Any) -> bool:
+        """Redraws the lesson's plots from the selected vehicle's ring rows (False when
+        none is shown)."""
+        if not self.plotting:
+            return False
+        return self.plots[LESSON_PLOTS[self.lesson.watch]].update(rows)
+
+    def open_full_size(self, client: Any, *, estop: Callable[[Any], None] | None = None) -> Any:
+        """Shows ``client`` the lesson's figure as wide as its window, in a modal that
+        also holds an E-STOP (a modal covers the page's own). Returns the modal."""
+        _, pictures = lesson_page(self.lesson)
+        if client is None or not pictures:
+            return None
+        estop = estop or self.estop
+        with client.gui.add_modal(self.lesson.title) as modal:
+            client.gui.add_html(FULL_SIZE_CSS)
+            # Above the figure, which is sized to leave them in view on a 720 px screen.
+            stop = client.gui.add_button("E-STOP", color="red")
+            close = client.gui.add_button("Close")
+            client.gui.add_markdown(pictures, image_root=lesson_assets())
+        stop.on_click(lambda e: estop(e.client))
+        close.on_click(lambda _: modal.close())
+        return modal
 
     def _vehicles(self) -> list[str]:
         """The lesson's vehicles: the first N on the bus, by id (``gcs lesson`` names them
@@ -218,6 +285,8 @@ class LessonPanel:
             self.notify(client, "lesson: still setting up", False)
             return None
         lesson = self.lesson
+        self.plotting = True
+        self._show_plots()
 
         def run() -> None:
             try:

@@ -188,6 +188,10 @@ class CommandBar(VehiclePanel):
         self._degraded = False
         self._plant: str | None = None
 
+    def emergency_stop(self, client: Any) -> None:
+        """E-STOP from elsewhere on the page (a modal's own button), as the panel's does."""
+        self._send("estop", {}, client)
+
     def _sender(self, name: str) -> Callable[[viser.GuiEvent[viser.GuiButtonHandle]], None]:
         return lambda e: self._send(name, {}, e.client)
 

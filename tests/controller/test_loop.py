@@ -281,13 +281,14 @@ def test_real_clock_does_not_drift() -> None:
     loop = FixedRateLoop(rec, rate_hz=RATE)
     loop.run(ticks=121)  # 1 s
     start = rec.start_ns[0]
-    # Each start against start + k·period; the last few, so that one noisy tick
+    # Each start against start + k·period; the last several, so that noisy ticks
     # cannot fail the test while a drift (which only grows) still would.
     offsets_ms = [
         (s - start - k * PERIOD_NS) / 1e6 for s, k in zip(rec.start_ns, rec.k, strict=True)
     ]
     assert rec.k[-1] >= 120
-    assert min(abs(o) for o in offsets_ms[-5:]) < 2.0, offsets_ms[-5:]
+    # The last 20 (a sixth of a second): at load 5 on two cores, five in a row came late.
+    assert min(abs(o) for o in offsets_ms[-20:]) < 2.0, offsets_ms[-20:]
 
 
 def test_stats_can_be_read_from_another_thread_while_running() -> None:

@@ -224,4 +224,30 @@ def test_a_lesson_sets_up_with_one_click_and_shows_its_metric(
     rough = wait_until(lambda: _chatter(page), 20.0, "the chatter metric")
     save(page, "plugins-02-lesson-chattering")
     assert rough > 2.0 * calm, (calm, rough)  # the lesson's claim, live
-    stack.probe.ok("estop")
+    # The plot that shows chattering comes first: under the metric, above the lesson text.
+    # (The plots panel has its own copy, in another column.)
+    text_box = page.get_by_text("What you should see").first.bounding_box()
+    assert text_box is not None
+    titles = page.locator(".u-title", has_text="commanded roll φd / pitch θd").filter(visible=True)
+
+    def in_lesson_column() -> list[dict[str, float]]:
+        boxes = [titles.nth(i).bounding_box() for i in range(titles.count())]
+        return [b for b in boxes if b is not None and abs(b["x"] - text_box["x"]) < 150]
+
+    plot_box = wait_until(in_lesson_column, 10.0, "the lesson's θd plot")[0]
+    assert plot_box["y"] < text_box["y"], (plot_box, text_box)
+    # The reference figure opens as wide as the window, and its modal has an E-STOP.
+    page.get_by_role("button", name="Reference figure, full size").click()
+    dialog = page.get_by_role("dialog")
+    dialog.wait_for()
+    figure = dialog.locator("img").first
+    wait_until(lambda: (figure.bounding_box() or {}).get("width", 0) > 900, 10.0, "a big figure")
+    # The modal covers the page's E-STOP, so its own is in view, as is the whole figure.
+    for el in (dialog.get_by_role("button", name="E-STOP"), figure):
+        box = el.bounding_box()
+        assert box is not None and 0 <= box["y"] and box["y"] + box["height"] <= 720, box
+    save(page, "plugins-03-lesson-figure-full-size")
+    dialog.get_by_role("button", name="E-STOP").click()
+    wait_until(lambda: stack.state() == "ESTOP", 10.0, "E-STOP from the figure's modal")
+    dialog.get_by_role("button", name="Close").click()
+    dialog.wait_for(state="detached")

@@ -16,6 +16,7 @@ import pytest
 
 from gcs.core.smc import SlidingModeGains
 
+from .harness import fly_to_hover
 from .ui_harness import (
     CHROMIUM,
     CHROMIUM_FLAGS,
@@ -23,6 +24,7 @@ from .ui_harness import (
     browser,
     nonblank,
     open_page,
+    overflowing,
     save,
     slider_number_box,
     slider_root,
@@ -30,10 +32,6 @@ from .ui_harness import (
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-# New in this wave and not yet seen green: the loaded 2-core machine they were written on
-# could not load the page in chromium. Issue 13 stays open until they run green.
-UNVERIFIED = pytest.mark.xfail(strict=False, reason="new browser test, not yet seen green")
 
 
 @pytest.fixture(scope="module")
@@ -545,21 +543,22 @@ def test_one_slider_drag_is_one_gain_revision(calm: None, page: Any, stack: UiSt
     stack.probe.ok("gains", {"gains": {"lambda_y": 2.0}})
 
 
-@UNVERIFIED
 def test_a_typed_waypoint_coordinate_is_applied_once(calm: None, page: Any, stack: UiStack) -> None:
     _tab(page, "Trajectory")
     editor = stack.station.editor
     depth = len(editor.history._undo)
+    # The box edits the selected waypoint: the tests before may have left any selected.
+    i = int(editor.selected.value)
     pos = page.get_by_text("Position (m)").first.locator("xpath=ancestor::div[2]").locator("input")
     z_box = pos.nth(2)
     z_box.click()
     z_box.press("Control+a")
     z_box.press_sequentially("1.75", delay=90)
     time.sleep(0.4)
-    assert editor.history.plan.points[0][2] != pytest.approx(1.75), "applied per keystroke"
+    assert editor.history.plan.points[i][2] != pytest.approx(1.75), "applied per keystroke"
     z_box.press("Enter")
     wait_until(
-        lambda: editor.history.plan.points[0][2] == pytest.approx(1.75), 5.0, "z = 1.75 applied"
+        lambda: editor.history.plan.points[i][2] == pytest.approx(1.75), 5.0, "z = 1.75 applied"
     )
     time.sleep(0.5)
     assert len(editor.history._undo) == depth + 1, "one edit, one undo step"
@@ -597,3 +596,48 @@ def test_the_tuning_view_puts_one_axis_gains_rmse_and_plots_together(
     finally:
         _choose(page, "Show", "all plots")
         stack.probe.ok("gains", {"gains": {"lambda_x": 2.0}})
+
+
+def test_nothing_is_cut_off_at_laptop_and_projector_widths(
+    calm: None, chrome: Any, stack: UiStack
+) -> None:
+    """Every tab of a page in flight (status, RMSE rows, events filled), at 1280, 1366, 1536
+    and 1920 px: one page, resized (a fresh page a width took 45-100 s here)."""
+    if stack.state() != "TRACKING":
+        _ground(stack)
+        fly_to_hover(stack.probe)
+        stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 1}})
+        stack.probe.ok("start", {"repeat": True})
+        wait_until(lambda: stack.state() == "TRACKING", 10.0, "TRACKING")
+    page = open_page(chrome, stack.url, width=1280, height=720)
+    try:
+        wait_until(lambda: "overruns" in page.get_by_test_id("status").inner_text(), 20.0, "status")
+        # The check sees a cut line (a box too narrow for its text, as the 1536 px status
+        # panel's "overruns" was before).
+        page.evaluate(
+            "() => { const d = document.createElement('div'); d.id = 'gcs-cut-probe';"
+            " d.style.cssText = 'width:40px;overflow:hidden;white-space:nowrap';"
+            " d.textContent = 'a line much wider than forty pixels';"
+            " document.body.appendChild(d); }"
+        )
+        assert any("a line much wider" in c for c in overflowing(page))
+        page.evaluate("() => document.getElementById('gcs-cut-probe').remove()")
+        found: dict[str, list[str]] = {}
+        for width, height in ((1280, 720), (1366, 768), (1536, 864), (1920, 1080)):
+            page.set_viewport_size({"width": width, "height": height})
+            for tab in ("RMSE", "Gains", "Trajectory", "Lessons"):
+                # A DOM click: Playwright's own waits for two still frames of a page that
+                # draws in software (SwiftShader) and that cost seconds a click.
+                page.evaluate(
+                    "(name) => [...document.querySelectorAll('[role=tab]')]"
+                    ".find((t) => t.innerText.trim() === name).click()",
+                    tab,
+                )
+                time.sleep(0.6)
+                if cut := overflowing(page):
+                    found[f"{width}px {tab}"] = cut
+            if width == 1536:  # the width the overflow was reported at (4-10 s a shot)
+                save(page, f"13-width-{width}")
+        assert not found, found
+    finally:
+        page.close()

@@ -161,3 +161,34 @@ def nonblank(path: Path) -> float:
     colours = img.getcolors(200 * 125) or []
     top = max(count for count, _ in colours) if colours else 200 * 125
     return 1.0 - top / (200 * 125)
+
+
+# Text that does not fit its box: cut where the box hides overflow, a horizontal scrollbar
+# where it scrolls, or past the window's right edge. viser's own 3D canvas is left out.
+_OVERFLOW_JS = """() => {
+  const out = [];
+  const vw = document.documentElement.clientWidth;
+  for (const el of document.querySelectorAll("body *")) {
+    if (el.closest("canvas")) continue;
+    const r = el.getBoundingClientRect();
+    if (r.width === 0 || r.height === 0) continue;
+    const cs = getComputedStyle(el);
+    if (cs.visibility === "hidden") continue;
+    const text = (el.innerText || "").trim().replace(/\\s+/g, " ");
+    if (!text) continue;
+    const wide = el.scrollWidth > el.clientWidth + 1;
+    const hides = ["hidden", "clip"].includes(cs.overflowX) || cs.textOverflow === "ellipsis";
+    if (hides && wide) out.push(`cut: ${el.tagName} "${text.slice(0, 60)}"`);
+    else if (["auto", "scroll"].includes(cs.overflowX) && wide)
+      out.push(`scrolls: ${el.tagName} "${text.slice(0, 60)}"`);
+    if (r.right > vw + 1 && el.children.length === 0)
+      out.push(`past the edge: ${el.tagName} "${text.slice(0, 60)}"`);
+  }
+  return out;
+}"""
+
+
+def overflowing(page: Any) -> list[str]:
+    """What on the page is cut off, scrolls sideways or pokes out of the window."""
+    found: list[str] = page.evaluate(_OVERFLOW_JS)
+    return found

@@ -5,13 +5,16 @@
 //    leaving the field (blur) and on releasing a slider, never per keystroke. The submit
 //    waits COMMIT_DELAY_MS because viser's client sends at most one message per 50 ms and
 //    keeps only the newest: a submit sent at once could replace the last keystroke's value.
+//    Past 50 ms the value has left (its throttle timer expires first: timers run in expiry
+//    order); the submit then goes at once, or at the end of the value's own 50 ms window,
+//    after it. 60 ms, not the 120 ms this was: release to applied is 60 ms shorter.
 // 2. Nothing covers E-STOP: viser's "Software WebGL rendering detected" notice is closed
 //    as soon as it appears (once per tab), and the page remembers that it saw it.
 (function () {
   "use strict";
   if (window.__gcsPage) return;
   window.__gcsPage = true;
-  var COMMIT_DELAY_MS = 120;
+  var COMMIT_DELAY_MS = 60;
   var timers = new WeakMap();
   var focusValue = new WeakMap();
 
