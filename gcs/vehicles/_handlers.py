@@ -46,6 +46,7 @@ class VehicleView:
         battery_status: The last BATTERY_STATUS of battery 0: ``current_ca`` (cA, -1
             unknown), ``remaining`` (%, -1 unknown), and ``ns``, its arrival.
         estimator: EKF_STATUS_REPORT or ESTIMATOR_STATUS, reduced (None: none yet).
+        estimator_ns: Its arrival, monotonic ns.
         needs_position: The controller flies on the vehicle's own pose (an estimator
             without horizontal position is then bad).
         rc_rssi: RC_CHANNELS ``rssi`` (0-254, 255 unknown), or None.
@@ -69,6 +70,7 @@ class VehicleView:
     sys_status: dict[str, int] = dataclasses.field(default_factory=dict)
     battery_status: dict[str, int] = dataclasses.field(default_factory=dict)
     estimator: EstimatorHealth | None = None
+    estimator_ns: int = 0
     needs_position: bool = False
     rc_rssi: int | None = None
     gps: tuple[int, int] | None = None
@@ -170,6 +172,7 @@ def _ekf_status_report(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
         float(msg.compass_variance),
         needs_position=view.needs_position,
     )
+    view.estimator_ns = now_ns
     return None
 
 
@@ -182,6 +185,7 @@ def _estimator_status(view: VehicleView, msg: Any, now_ns: int) -> Outcome:
         float(msg.mag_ratio),
         needs_position=view.needs_position,
     )
+    view.estimator_ns = now_ns
     return None
 
 

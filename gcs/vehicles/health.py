@@ -32,6 +32,7 @@ from gcs.vehicles._events import LinkEvent
 
 __all__ = [
     "DEGRADED_RATIO",
+    "ESTIMATOR_STALE_S",
     "REJECTED_RATIO",
     "EstimatorHealth",
     "EstimatorWatch",
@@ -43,6 +44,7 @@ __all__ = [
     "rc_state",
     "rssi_pct",
     "severity_name",
+    "stale_estimator",
     "vehicle_health",
     "vision_state",
 ]
@@ -226,6 +228,30 @@ def estimator_status_health(
     }
     r_bad, r_degraded = _ratio_problems(ratios, what="measurements")
     return _reduce(flags, bad + r_bad, degraded + r_degraded, notes)
+
+
+ESTIMATOR_STALE_S = 5.0  # asked for at 2 Hz: ten reports missed is a stream that stopped
+
+
+def stale_estimator(
+    health: EstimatorHealth | None, age_s: float, *, message: str
+) -> EstimatorHealth | None:
+    """The last reduction, aged: a report older than :data:`ESTIMATOR_STALE_S` is no
+    longer ``ok`` but ``degraded`` (nothing says the estimator is still good); a ``bad``
+    one stays bad.
+
+    Args:
+        health: The last reduction, or None.
+        age_s: Seconds since that report arrived.
+        message: The report's message name, for the reason.
+    """
+    if health is None or age_s <= ESTIMATOR_STALE_S or health.level == "bad":
+        return health
+    return EstimatorHealth(
+        "degraded",
+        f"no {message} for over {ESTIMATOR_STALE_S:g} s (the last said {health.level})",
+        health.flags,
+    )
 
 
 class EstimatorWatch:

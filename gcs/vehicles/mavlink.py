@@ -64,7 +64,13 @@ from gcs.vehicles._streams import (
 )
 from gcs.vehicles.battery import BatteryConfig, BatteryMonitor
 from gcs.vehicles.forward import MavlinkForwarder, check_forward_url
-from gcs.vehicles.health import EstimatorWatch, VehicleHealth, vehicle_health
+from gcs.vehicles.health import (
+    EstimatorHealth,
+    EstimatorWatch,
+    VehicleHealth,
+    stale_estimator,
+    vehicle_health,
+)
 
 __all__ = ["HEARTBEAT_TIMEOUT_S", "LinkEvent", "MavlinkConfig", "MavlinkLink", "VehicleState"]
 
@@ -640,17 +646,25 @@ class MavlinkLink:
         """The vehicle's health as it last reported it (battery current and charge, the
         estimator's level, RC, GPS, vision): :mod:`gcs.vehicles.health`."""
         now = time.monotonic_ns()
+        estimator = self._estimator_now(now)
         with self._lock:
             v = self._view
             return vehicle_health(
                 now_ns=now,
                 sys_status=dict(v.sys_status),
                 battery_status=dict(v.battery_status),
-                estimator=v.estimator,
+                estimator=estimator,
                 rc_rssi=v.rc_rssi,
                 gps=v.gps,
                 rssi_full=100 if self.profile.kind == "px4" else 254,
             )
+
+    def _estimator_now(self, now_ns: int) -> EstimatorHealth | None:
+        """The estimator's last report, reduced and aged (:func:`stale_estimator`)."""
+        with self._lock:
+            health, at = self._view.estimator, self._view.estimator_ns
+        message = "EKF_STATUS_REPORT" if self.profile.kind == "ardupilot" else "ESTIMATOR_STATUS"
+        return stale_estimator(health, (now_ns - at) / 1e9, message=message)
 
     def in_control(self) -> bool:
         """Whether the controller is flying the vehicle (arming, armed, or streaming to it
@@ -965,7 +979,7 @@ class MavlinkLink:
                 )
         with self._lock:
             battery_mv = self._view.sys_status.get("battery_mv")
-            estimator = self._view.estimator
+        estimator = self._estimator_now(now)
         for ev in [*self.battery.update(now, battery_mv), *self.estimator.update(estimator)]:
             if ev.kind == "fault":
                 self._faults.add(ev.name)

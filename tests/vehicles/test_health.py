@@ -20,6 +20,7 @@ from gcs.vehicles.health import (
     rc_state,
     rssi_pct,
     severity_name,
+    stale_estimator,
     vehicle_health,
     vision_state,
 )
@@ -134,6 +135,23 @@ def test_the_watch_raises_on_bad_clears_on_recovery_and_is_quiet_when_nothing_ch
         ("info", "estimator"),
     ]
     assert watch.arm_refusal() is None
+
+
+def test_a_report_older_than_5_s_is_no_longer_ok_and_a_bad_one_stays_bad() -> None:
+    ok = ekf_status_health(VISION_AIDED, R, R, R, R)
+    assert stale_estimator(ok, 4.9, message="EKF_STATUS_REPORT") is ok
+    aged = stale_estimator(ok, 5.1, message="EKF_STATUS_REPORT")
+    assert aged == EstimatorHealth(
+        "degraded", "no EKF_STATUS_REPORT for over 5 s (the last said ok)", 303
+    )
+    bad = estimator_status_health(302, R, R, R, R)
+    assert stale_estimator(bad, 60.0, message="ESTIMATOR_STATUS") is bad
+    assert stale_estimator(None, 60.0, message="ESTIMATOR_STATUS") is None
+    # The watch hears the change once, and once more when reports come back.
+    watch = EstimatorWatch()
+    watch.update(ok)
+    assert [e.detail for e in watch.update(aged)] == [f"estimator degraded: {aged.reason}"]
+    assert watch.update(aged) == [] and [e.name for e in watch.update(ok)] == ["estimator"]
 
 
 def test_sensor_bits_rssi_gps_and_severity_by_name() -> None:
