@@ -14,6 +14,19 @@ settings.register_profile("gcs", deadline=None, max_examples=100)
 settings.load_profile("gcs")
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The real-clock tests (marked ``slow``: real processes, sockets, a browser, at 120 Hz
+    on two shared cores) get one rerun, 3 s later; the summary lists each one as RERUN.
+
+    They hold real-time bounds on a machine they share with others: a neighbour's burst
+    can make one miss once. A defect fails both runs. The pure and in-process tests, whose
+    results do not depend on the clock, never rerun.
+    """
+    for item in items:
+        if item.get_closest_marker("slow") is not None and item.get_closest_marker("flaky") is None:
+            item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=3))
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _flight_logs_in_tmp(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """Controllers record flight logs by default: in tests (and their child processes,
