@@ -41,6 +41,36 @@ def _age(value: float | None) -> str:
     return f"{value * 1e3:.0f} ms" if value < 10 else f"{value:.0f} s"
 
 
+_LEVEL_COLOURS = {"ok": "#080", "degraded": "#c80", "bad": "#d00", "lost": "#d00"}
+
+
+def _health_row(s: Status) -> list[tuple[str, str]]:
+    """The MAVLink vehicle's health, colour-coded (none for the sim plant)."""
+    parts = []
+    if s.battery_v is not None:
+        pct = "" if s.battery_remaining_pct is None else f" {s.battery_remaining_pct} %"
+        amps = "" if s.battery_current_a is None else f" {s.battery_current_a:.1f} A"
+        low = next((f for f in ("battery_critical", "battery_low") if f in s.faults), None)
+        colour = {"battery_critical": "#d00", "battery_low": "#c80"}.get(low or "", "inherit")
+        parts.append(f"<span style='color:{colour}'>battery {s.battery_v:.2f} V{pct}{amps}</span>")
+    if s.estimator is not None:
+        colour = _LEVEL_COLOURS.get(s.estimator, "#000")
+        why = html.escape(s.estimator_reason)
+        parts.append(
+            f"EKF <b style='color:{colour}' title='{why}' data-testid='estimator'>"
+            f"{html.escape(s.estimator)}</b>" + (f" ({why})" if s.estimator != "ok" and why else "")
+        )
+    if s.rc is not None:
+        rssi = "" if s.rc_rssi_pct is None else f" {s.rc_rssi_pct} %"
+        colour = _LEVEL_COLOURS.get(s.rc, "#000")
+        parts.append(f"RC <span style='color:{colour}'>{html.escape(s.rc)}</span>{rssi}")
+    if s.gps_fix is not None:
+        parts.append(f"GPS {html.escape(s.gps_fix)}")
+    if s.vision is not None:
+        parts.append(f"vision {html.escape(s.vision)}")
+    return [("Health", ", ".join(parts))] if parts else []
+
+
 _BUTTON_HINTS = {
     "start": "fly the loaded trajectory from its start",
     "resume": "after a Hold while tracking: fly the rest of the trajectory from where it stopped",
@@ -105,6 +135,7 @@ class StatusPanel:
                 f"{_age(s.link_age_s)} / {_age(s.mocap_age_s)} / {_age(s.operator_age_s)}",
             ),
             ("Trajectory", traj),
+            *_health_row(s),
             ("Gains rev", str(s.gains_rev)),
             ("Faults", f"<span style='color:{'#d00' if s.faults else '#080'}'>{faults}</span>"),
         ]

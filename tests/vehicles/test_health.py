@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+import msgspec
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -290,3 +291,26 @@ def test_the_log_summary_keeps_the_extremes_the_problems_and_the_warnings() -> N
         "    t=3.0 s WARNING: text 3",
         "    t=5.0 s CRITICAL: text 5",
     ]
+
+
+def test_the_status_panel_shows_the_health_colour_coded_and_nothing_for_the_sim() -> None:
+    from gcs.bus.messages import LoopMsg, RmseMsg, Status
+    from gcs.ui.panels import _health_row
+
+    base = Status(
+        vehicle="v", stamp_ns=1, t=0.0, armed=False, flight_state="DISARMED", plant="sim",
+        controller="smc", gains={}, gains_rev=0, rmse_mm=RmseMsg(x=0.0, y=0.0, z=0.0),
+        loop=LoopMsg(rate_hz=120.0, jitter_p99_ms=0.0, overruns=0),
+    )  # fmt: skip
+    assert _health_row(base) == []
+    st = msgspec.structs.replace(
+        base, plant="mavlink", battery_v=10.4, battery_remaining_pct=12, battery_current_a=5.9,
+        faults=["battery_low"], estimator="bad", estimator_reason="EKF_ATTITUDE not set",
+        rc="lost", gps_fix="3D", vision="fused",
+    )  # fmt: skip
+    ((name, row),) = _health_row(st)
+    assert name == "Health"
+    assert "<span style='color:#c80'>battery 10.40 V 12 % 5.9 A</span>" in row
+    assert "color:#d00' title='EKF_ATTITUDE not set' data-testid='estimator'>bad</b>" in row
+    assert "(EKF_ATTITUDE not set)" in row and "RC <span style='color:#d00'>lost</span>" in row
+    assert row.endswith("GPS 3D, vision fused")
