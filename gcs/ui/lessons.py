@@ -252,13 +252,13 @@ class LessonPanel:
             return False
         return self.plots[LESSON_PLOTS[self.lesson.watch]].update(rows)
 
-    def open_full_size(self, client: Any, *, estop: Callable[[Any], None] | None = None) -> Any:
+    def open_full_size(self, client: Any) -> Any:
         """Shows ``client`` the lesson's figure as wide as its window, in a modal that
         also holds an E-STOP (a modal covers the page's own). Returns the modal."""
         _, pictures = lesson_page(self.lesson)
         if client is None or not pictures:
             return None
-        estop = estop or self.estop
+        estop = self.estop
         with client.gui.add_modal(self.lesson.title) as modal:
             client.gui.add_html(FULL_SIZE_CSS)
             # Above the figure, which is sized to leave them in view on a 720 px screen.
