@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -111,7 +112,11 @@ def _cmd_sim(argv: Sequence[str]) -> int:
         fallback = KernelController(
             "smc", gains=settings.gains, pid_gains=settings.pid_gains, options=settings.options
         )
-        controller = chosen.controller.controller(chosen.of(chosen.controller), fallback=fallback)
+        # Ticks back to back: the plugin's own CPU time, not the machine's load, against
+        # its budget (the wall clock made a loaded machine swap it for the fallback).
+        controller = chosen.controller.controller(
+            chosen.of(chosen.controller), fallback=fallback, clock=time.thread_time
+        )
     plant_options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
     scenario = Scenario(
         name=args.scenario,

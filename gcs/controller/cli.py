@@ -467,18 +467,24 @@ def _plugin_node(factory: Any, config: Any, session: Any, chosen: Any) -> Any:
     from gcs.core.controller import KernelController
     from gcs.plugins._node import PluginWatch
 
+    # A sim clock runs ticks back to back: each plugin step is timed by its own CPU time,
+    # since the wall clock there measures the machine's load, not the plugin.
+    clock = time.thread_time if config.clock == "sim" else time.perf_counter
     law = None
     if chosen.controller is not None:
         law = chosen.controller.controller(
-            chosen.of(chosen.controller), fallback=KernelController("smc"), rate_hz=config.rate_hz
-        )
+            chosen.of(chosen.controller), fallback=KernelController("smc"),
+            rate_hz=config.rate_hz, clock=clock,
+        )  # fmt: skip
     options = [p.plant_option(chosen.of(p)) for p in chosen.plant_options]
     watch = PluginWatch(law=law)
     plugins = chosen.registry.of("controller")
 
     def make_law(name: str, params: dict[str, Any], fallback: Any) -> Any:
         # check_params turns a JSON list into a vector3's tuple: params go in as they came.
-        return plugins[name].controller(params, fallback=fallback, rate_hz=config.rate_hz)
+        return plugins[name].controller(
+            params, fallback=fallback, rate_hz=config.rate_hz, clock=clock
+        )
 
     plants = chosen.registry.of("plant")
 

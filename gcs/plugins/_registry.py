@@ -21,7 +21,8 @@ import importlib.metadata
 import importlib.util
 import inspect
 import sys
-from collections.abc import Iterable, Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, Final, Literal
 
@@ -133,12 +134,19 @@ class Plugin:
         fallback: Controller,
         rate_hz: float = 120.0,
         budget_s: float | None = None,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> GuardedController:
-        """A controller plugin, built and guarded, with ``fallback`` to take over."""
+        """A controller plugin, built and guarded, with ``fallback`` to take over.
+
+        ``clock`` times each step against the budget, s: the wall clock for a real-time
+        loop; :func:`time.thread_time` (this thread's CPU time) for a simulation that runs
+        ticks back to back, where other processes' load says nothing of the plugin's cost.
+        """
         budget = 0.25 / rate_hz if budget_s is None else budget_s
         return GuardedController(
-            self.name, self.instance(values, rate_hz=rate_hz), fallback=fallback, budget_s=budget
-        )
+            self.name, self.instance(values, rate_hz=rate_hz), fallback=fallback,
+            budget_s=budget, clock=clock,
+        )  # fmt: skip
 
     def plant_option(self, values: Mapping[str, Any] | None = None) -> GuardedPlantOption:
         """A plant plugin, built and guarded."""

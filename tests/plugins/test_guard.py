@@ -88,6 +88,37 @@ def test_a_plugin_over_its_time_budget_three_ticks_running_is_stopped() -> None:
     assert guard.fault is not None and "3 ticks in a row" in guard.fault
 
 
+def test_on_the_cpu_clock_time_off_the_cpu_is_not_the_plugins() -> None:
+    """``gcs sim`` times plugins by their thread's CPU time: a step that waits 5 ms (as a
+    step does while a loaded machine runs something else) is not over budget, one that
+    computes for 5 ms is, and the wall clock stops both."""
+    import time
+
+    class Waits:
+        def step(self, est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+            time.sleep(0.005)
+            return np.array([0.0, 0.0, 0.0, 4.9, 0.0])
+
+    class Computes:
+        def step(self, est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+            end = time.thread_time() + 0.005
+            for _ in range(10_000_000):
+                if time.thread_time() >= end:
+                    break
+            return np.array([0.0, 0.0, 0.0, 4.9, 0.0])
+
+    est, ref = _state()
+    for law, clock, stopped in (
+        (Waits(), time.thread_time, False),
+        (Computes(), time.thread_time, True),
+        (Waits(), time.perf_counter, True),
+    ):
+        guard = GuardedController("p", law, fallback=KernelController(), clock=clock)
+        for _ in range(3):
+            guard.step(est, ref)
+        assert (guard.fault is not None) == stopped, (type(law).__name__, clock, guard.fault)
+
+
 def test_a_faulty_trajectory_holds_its_last_good_point() -> None:
     class Bad(Hover):
         def sample(self, t):  # type: ignore[no-untyped-def]
