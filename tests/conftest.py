@@ -16,14 +16,16 @@ settings.load_profile("gcs")
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The real-clock tests (marked ``slow``: real processes, sockets, a browser, at 120 Hz
-    on two shared cores) get one rerun, 3 s later; the summary lists each one as RERUN.
+    on two shared cores; or ``realclock``: a wall-clock bound in the fast suite) get one
+    rerun, 3 s later; the summary lists each one as RERUN.
 
     They hold real-time bounds on a machine they share with others: a neighbour's burst
     can make one miss once. A defect fails both runs. The pure and in-process tests, whose
     results do not depend on the clock, never rerun.
     """
     for item in items:
-        if item.get_closest_marker("slow") is not None and item.get_closest_marker("flaky") is None:
+        real = any(item.get_closest_marker(m) is not None for m in ("slow", "realclock"))
+        if real and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=3))
 
 

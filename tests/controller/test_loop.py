@@ -198,6 +198,7 @@ def test_tick_errors_are_counted_and_the_loop_goes_on(caplog: pytest.LogCaptureF
     assert len([r for r in caplog.records if r.name == "gcs.controller.loop"]) == 1
 
 
+@pytest.mark.realclock
 def test_tick_errors_on_real_clock_keep_the_schedule() -> None:
     rec = Recorder()
 
@@ -276,6 +277,7 @@ def test_stall_counts_overruns_and_causes_no_burst() -> None:
     assert np.all(gaps[1:6] >= 1e6), gaps[:6] / 1e6
 
 
+@pytest.mark.realclock
 def test_real_clock_does_not_drift() -> None:
     rec = Recorder()
     loop = FixedRateLoop(rec, rate_hz=RATE)

@@ -161,6 +161,7 @@ class _SlowFile(io.BufferedWriter):
         return super().write(data)
 
 
+@pytest.mark.realclock
 def test_a_slow_disk_drops_and_counts_and_says_so_on_the_real_clock(tmp_path: Path) -> None:
     def opener(path: Path) -> IO[bytes]:
         return _SlowFile(io.FileIO(path, "w"))

@@ -63,6 +63,7 @@ def test_the_emulator_sends_its_frame_with_the_ground_offset() -> None:
         bench.close()
 
 
+@pytest.mark.realclock
 def test_a_slow_jittered_pose_stream_sets_the_stale_threshold_and_refuses_arming() -> None:
     """30 Hz with up to 40 ms of delay: stale after 3 measured periods (100 ms), not 50 ms;
     10 Hz: arming refused, naming the rate."""

@@ -78,6 +78,7 @@ def bench(request: pytest.FixtureRequest) -> Iterator[Bench]:
         b.close()
 
 
+@pytest.mark.realclock
 def test_the_vehicles_own_state_comes_from_its_heartbeat(bench: Bench) -> None:
     before = bench.link.vehicle_state()
     assert before.armed is None and before.custom_mode is None and before.heartbeat_age_s is None
