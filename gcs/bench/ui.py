@@ -359,21 +359,24 @@ def format_ui(f: dict[str, Any]) -> str:
     cs, cl = f["click_to_shown_3d_paused"], f["click_to_shown_3d_live"]
     r, m = f["plot_refresh_hz_3d_live"], f["ui_rss_mb"]
     p = f["plot_refresh_hz_3d_paused"]
+
+    def row(label: str, d: dict[str, Any], tail: str = "") -> str:
+        # One label column wide enough for the longest, so no figure runs into its label.
+        return (
+            f"  {label:<27}{d.get('p50_ms', 0):8.2f} {d.get('p99_ms', 0):8.2f}"
+            f" {d.get('max_ms', 0):8.2f}   ({d['n']}){tail}"
+        )
+
     return "\n".join(
         [
             f"gcs bench ui ({f['seconds']:.0f} s, one browser, telemetry at 120 Hz, page redrawn"
             f" at {f['render_hz']} Hz)",
-            "                            p50 ms   p99 ms   max ms   (n)",
-            f"  slider→applied, 3D off  {s.get('p50_ms', 0):7.2f}  {s.get('p99_ms', 0):7.2f}"
-            f"  {s.get('max_ms', 0):7.2f}   ({s['n']})   target p99 <= 50",
-            f"  slider→applied, 3D live {sl.get('p50_ms', 0):7.2f}  {sl.get('p99_ms', 0):7.2f}"
-            f"  {sl.get('max_ms', 0):7.2f}   ({sl['n']})",
-            f"  click→page shows, 3D off{cs.get('p50_ms', 0):7.2f}  {cs.get('p99_ms', 0):7.2f}"
-            f"  {cs.get('max_ms', 0):7.2f}   ({cs['n']})",
-            f"  click→page shows, 3D live{cl.get('p50_ms', 0):6.2f}  {cl.get('p99_ms', 0):7.2f}"
-            f"  {cl.get('max_ms', 0):7.2f}   ({cl['n']})",
-            f"  bus command→applied     {b.get('p50_ms', 0):7.2f}  {b.get('p99_ms', 0):7.2f}"
-            f"  {b.get('max_ms', 0):7.2f}   ({b['n']})   the floor",
+            f"  {'':<27}{'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}   (n)",
+            row("slider→applied, 3D off", s, "   target p99 <= 50"),
+            row("slider→applied, 3D live", sl),
+            row("click→page shows, 3D off", cs),
+            row("click→page shows, 3D live", cl),
+            row("bus command→applied", b, "   the floor"),
             f"  plot refresh, 3D paused {p['median']:.1f} Hz median, {p['min']:.1f} Hz slowest of"
             f" {p['plots']} plots (browser {p['browser_fps']:.0f} fps)   target >= 30",
             f"  plot refresh, 3D live   {r['median']:.1f} Hz median, {r['min']:.1f} Hz slowest"
