@@ -65,6 +65,13 @@ SOFTWARE_WEBGL_HINT = (
 """The page's offer to pause the 3D view, shown by CSS once the page script has seen
 viser's software-WebGL notice (it sets ``data-gcs-software-webgl`` on the page)."""
 
+TOASTS_BELOW_CSS = (
+    "<style>.mantine-Notifications-root{top:auto!important;bottom:16px!important}</style>"
+)
+"""viser shows its notifications at the top left of the 3D view, which at 1280 px wide
+overlaps the Safety panel floating at its top right: they go to the bottom left instead.
+(A ``<style>`` in viser's HTML applies to the whole page; it is not a script.)"""
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class UiConfig:
@@ -174,6 +181,7 @@ class GroundStation:
             self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
             # Here because the Safety panel is always shown: the script runs on every load.
             add_page_script(gui)
+            gui.add_html(TOASTS_BELOW_CSS)
         # Shown only in a browser that draws WebGL in software (the page script marks it).
         gui.add_html(SOFTWARE_WEBGL_HINT)
         self.commands = CommandBar(

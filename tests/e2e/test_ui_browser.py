@@ -641,3 +641,24 @@ def test_nothing_is_cut_off_at_laptop_and_projector_widths(
         assert not found, found
     finally:
         page.close()
+
+
+def test_a_notification_never_covers_the_safety_panel(page: Any, stack: UiStack) -> None:
+    """At 1280 px viser's top-left notifications overlapped the floating Safety panel."""
+    for client in stack.station.server.get_clients().values():
+        stack.station.notify(client, "a result line, as after every command", True)
+    toast = page.locator(".mantine-Notification-root").first
+    toast.wait_for()
+    estop = page.get_by_role("button", name="E-STOP").first
+    panel = estop.locator("xpath=ancestor::*[contains(@class, 'mantine-Paper-root')][1]")
+    a = toast.bounding_box()
+    b = panel.bounding_box() if panel.count() else estop.bounding_box()
+    assert a is not None and b is not None
+    apart = (
+        a["x"] + a["width"] <= b["x"]
+        or b["x"] + b["width"] <= a["x"]
+        or a["y"] + a["height"] <= b["y"]
+        or b["y"] + b["height"] <= a["y"]
+    )
+    save(page, "14-notification-clear-of-safety")
+    assert apart, (a, b)
