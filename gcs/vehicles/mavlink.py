@@ -246,6 +246,7 @@ class MavlinkLink:
             raise ValueError(f"mavlink {config.url!r}: cannot open ({exc})") from None
         self.mav = self.conn.mav
         self.mav.robust_parsing = True
+        self._fresh_expected = self.mav.expected_length  # the parser's state with no bytes
         if config.signing_key is not None:
             # pymavlink's signing: outgoing signed; incoming unsigned or badly signed
             # messages rejected (robust parsing turns them into BAD_DATA, counted here).
@@ -421,6 +422,7 @@ class MavlinkLink:
                 self.conn.clients.add(addr)  # pymavlink's udpin answers whoever talked
                 self.conn.clients_last_alive[addr] = time.time()
             handled += self._parse(data, addr)
+            self._end_datagram()
             self._rx_busy_ns += time.thread_time_ns() - t0
             if time.perf_counter_ns() > deadline:
                 break
@@ -490,6 +492,17 @@ class MavlinkLink:
             if time.perf_counter() > deadline:
                 break
         return n
+
+    def _end_datagram(self) -> None:
+        """Forgets what a UDP datagram left in the parser: a datagram carries whole frames,
+        so a remainder is a truncated frame, and kept it would swallow the start of the
+        next datagram's first frame (a good HEARTBEAT after a cut one was lost whole)."""
+        mav = self.mav
+        if len(mav.buf) - mav.buf_index > 0:
+            self._count("bad_data")
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = self._fresh_expected
 
     def _parse(self, data: bytes, addr: Any) -> int:
         rejected = self.mav.signing.reject_count if self.config.signing_key else 0

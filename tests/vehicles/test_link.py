@@ -216,3 +216,38 @@ def test_the_vehicles_address_is_pinned_and_spoofed_heartbeats_are_dropped(bench
     assert bench.link.snapshot_counts().get("foreign_address", 0) == 20
     assert bench.link.vehicle_state().armed is False  # the claim changed nothing
     assert "mavlink_foreign_address" in [e.name for e in bench.link.events]
+
+
+def test_a_cut_frame_in_one_datagram_does_not_swallow_the_next_datagrams_frame() -> None:
+    """UDP carries whole frames: what a cut datagram leaves in the parser is dropped, so a
+    good HEARTBEAT in the next datagram is still read (it used to be lost whole)."""
+    from gcs.vehicles import _mav
+
+    mavlink = _mav.mavutil().mavlink
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        vehicle.bind(("127.0.0.1", 0))
+        vehicle.settimeout(0.5)
+        link = MavlinkLink(
+            MavlinkConfig(url=f"udpout:127.0.0.1:{vehicle.getsockname()[1]}", autopilot="px4"),
+            weight=4.9,
+            tilt_max=0.5,
+            pose_slot=PoseSlot(PoseGate(None)),
+        )
+        try:
+            command = np.array([0.0, 0.0, 0.0, 4.9, 0.0])
+            link.send_tick(command, motors_on=False, psi_estimate=0.0, dt=DT)
+            _, controller = vehicle.recvfrom(4096)  # the link's own address
+            me = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+            other = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+            cut = me.heartbeat_encode(2, 3, 1, 0, 3).pack(me)[:5]  # magic, length, flags…
+            vehicle.sendto(cut, controller)
+            vehicle.sendto(other.heartbeat_encode(6, 8, 0, 0, 4).pack(other), controller)
+            for _ in range(60):  # half a second of ticks, bounded
+                link.send_tick(command, motors_on=False, psi_estimate=0.0, dt=DT)
+                if link.foreign:
+                    break
+                time.sleep(DT)
+            assert dict(link.foreign) == {42: 1}
+            assert link.snapshot_counts()["bad_data"] >= 1  # the cut frame, counted
+        finally:
+            link.close()
