@@ -226,7 +226,18 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     p = Parser(prog="gcs bench", description="Benchmarks that print their figures.")
     p.add_argument(
         "what",
-        choices=("core", "loop", "bus", "fuzz", "logs", "mavlink", "ui", "soak", "mocap"),
+        choices=(
+            "core",
+            "loop",
+            "bus",
+            "fuzz",
+            "logs",
+            "mavlink",
+            "ui",
+            "soak",
+            "mocap",
+            "predict",
+        ),
     )
     p.add_argument("--json", action="store_true")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke tests)")
@@ -336,6 +347,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
 
         figures = bench_mocap(seconds=args.seconds or (3.0 if args.quick else 10.0))
         text = format_mocap(figures)
+    elif args.what == "predict":
+        from gcs.bench.predict import bench_predict, format_predict
+
+        figures = bench_predict(changes=5 if args.quick else 20)
+        text = format_predict(figures)
     elif args.what == "fuzz":
         from gcs.bench.fuzz import bench_fuzz, format_fuzz
 
