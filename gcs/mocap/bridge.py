@@ -14,6 +14,13 @@ What libmotioncapture's Python API (PyPI ``motioncapture`` 1.1) gives, as found 
 - No capture time and no latency estimate are exposed in 1.1: every pose is stamped with
   its arrival (wall clock), and the latency reported is the bridge's own, from a frame's
   arrival to its last pose on the bus.
+- ``optitrack`` is libmotioncapture's own NatNet client (not NaturalPoint's SDK): it sends
+  NAT_CONNECT and NAT_REQUEST_MODELDEF to the command port (``port_command``, 1510), takes
+  the NatNet version, data port and multicast group from the server info, and binds the
+  data port on every interface, joining the group on ``interface_ip`` when Motive
+  multicasts. ``hostname`` must be a numeric address. ``connect`` holds the GIL and waits
+  for the server's answer with no time limit. A body whose "tracking valid" flag is clear
+  is left out of ``rigidBodies``, as is one missing from the frame.
 - The mock's bodies never move: ``--system sim-mock`` is ours, a body hovering or flying a
   slow circle at a chosen rate, without libmotioncapture.
 
@@ -27,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -69,6 +77,10 @@ class BridgeConfig:
     Attributes:
         system: A libmotioncapture type or ``sim-mock``.
         host: The system's host name or address.
+        port: The system's port, where libmotioncapture takes one (optitrack: NatNet
+            command port, default 1510; qualisys: 22222), or None for its default.
+        interface: optitrack with multicast: the local IPv4 address whose interface joins
+            Motive's group (None: any, which the kernel may put on another interface).
         bodies: Rigid body name → vehicle id.
         convention: The system's frame.
         offsets: Rigid body name → offset of the vehicle's centre.
@@ -81,6 +93,8 @@ class BridgeConfig:
 
     system: str
     host: str = "localhost"
+    port: int | None = None
+    interface: str | None = None
     bodies: Mapping[str, str]
     convention: Convention
     offsets: Mapping[str, BodyOffset] = dataclasses.field(default_factory=dict)
@@ -96,6 +110,18 @@ def libmotioncapture_frames(config: BridgeConfig) -> Iterator[Frame]:
     import motioncapture
 
     cfg: dict[str, str] = {"hostname": config.host}
+    if config.system == "optitrack":
+        # libmotioncapture takes a numeric address only (boost make_address).
+        try:
+            cfg["hostname"] = socket.gethostbyname(config.host)
+        except OSError:
+            raise ValueError(f"--host {config.host!r}: cannot resolve it") from None
+        if config.port is not None:
+            cfg["port_command"] = str(config.port)
+        if config.interface is not None:
+            cfg["interface_ip"] = config.interface
+    elif config.system == "qualisys" and config.port is not None:
+        cfg["port"] = str(config.port)
     if config.system == "mock":
         x, y, z = config.center
         cfg = {

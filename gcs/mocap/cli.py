@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import sys
 import tomllib
@@ -14,6 +15,8 @@ from gcs.mocap.bridge import SYSTEMS, BridgeConfig
 
 __all__ = ["config_from_args", "main"]
 
+_PORTS = ("optitrack", "qualisys")
+
 
 def _parser() -> Parser:
     p = Parser(
@@ -22,6 +25,14 @@ def _parser() -> Parser:
     )
     p.add_argument("--system", choices=tuple(SYSTEMS), help="default mock")
     p.add_argument("--host", help="the mocap server's host name or address (default localhost)")
+    p.add_argument(
+        "--port", type=int, help="optitrack: NatNet command port (1510); qualisys: 22222"
+    )
+    p.add_argument(
+        "--interface",
+        metavar="ADDR",
+        help="optitrack multicast: this machine's IPv4 address facing Motive (default any)",
+    )
     p.add_argument("--body", action="append", default=[], metavar="NAME=VEHICLE", help="repeatable")
     p.add_argument("--config", metavar="FILE.toml", help="system, bodies, axes, units, offsets")
     p.add_argument("--bridge-id", help="the source of every pose (default mocap-1)")
@@ -65,6 +76,8 @@ def config_from_args(argv: Sequence[str]) -> tuple[BridgeConfig, Any]:
 
         system = "optitrack"
         host = "192.168.1.10"
+        port = 1510            # optitrack: NatNet command port; qualisys: 22222
+        interface = "192.168.1.20"  # optitrack multicast: our address facing Motive
         bridge_id = "motive-1"
         axes = "y-up"          # else the system's default
         unit = "m"
@@ -137,6 +150,21 @@ def config_from_args(argv: Sequence[str]) -> tuple[BridgeConfig, Any]:
     center = args.center or tuple(doc.get("center", (0.0, 0.0, 1.0)))
     if len(center) != 3 or not all(abs(_number("center", c, -1e9, 1e9)) <= 50 for c in center):
         raise UsageError(f"--center must be X,Y,Z within 50 m, got {center!r}")
+    port = args.port if args.port is not None else doc.get("port")
+    if port is not None:
+        if system not in _PORTS:
+            raise UsageError(f"--port goes with --system {' or '.join(_PORTS)}, not {system}")
+        flag_range("--port", _number("port", port, -1e9, 1e9), 1, 65535, "")
+        if port != int(port):
+            raise UsageError(f"--port must be a whole number, got {port!r}")
+    interface = args.interface or doc.get("interface")
+    if interface is not None:
+        if system != "optitrack":
+            raise UsageError(f"--interface goes with --system optitrack, not {system}")
+        try:
+            ipaddress.IPv4Address(str(interface))
+        except ValueError:
+            raise UsageError(f"--interface must be an IPv4 address, got {interface!r}") from None
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"--frames must be at least 1, got {args.frames}")
     config = BridgeConfig(
@@ -145,6 +173,8 @@ def config_from_args(argv: Sequence[str]) -> tuple[BridgeConfig, Any]:
         bodies=bodies,
         convention=convention,
         offsets=offsets,
+        port=None if port is None else int(port),
+        interface=None if interface is None else str(interface),
         bridge_id=bridge_id,
         rate_hz=rate,
         radius=float(radius),
