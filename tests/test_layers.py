@@ -30,7 +30,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "controller": frozenset(
         {"_cliutil", "_simargs", "core", "sim", "bus", "mocap", "vehicles", "logs", "plugins"}
     ),
-    "ui": frozenset({"_cliutil", "core", "bus", "lessons", "plugins"}),
+    "ui": frozenset({"_cliutil", "core", "sim", "bus", "lessons", "plugins"}),
     "tune": frozenset({"_cliutil", "_simargs", "core", "sim", "logs"}),
     "bench": frozenset(
         {"core", "sim", "bus", "mocap", "vehicles", "logs", "controller", "plugins", "ui", "tune"}

@@ -10,6 +10,8 @@ from __future__ import annotations
 __all__ = [
     "COMMAND",
     "MEASURED",
+    "PREDICTED_FLYING",
+    "PREDICTED_STAGED",
     "REFERENCE",
     "SLIDING",
     "THRUST",
@@ -30,6 +32,12 @@ THRUST = "#ff7f0e"
 
 COMMAND = ("#d62728", "#1f77b4")
 """The commanded roll φd and pitch θd, in that order (the x and y channels)."""
+
+PREDICTED_FLYING = "#969696"
+"""A path predicted with the gains flying now (the tuning view's ghost): grey."""
+
+PREDICTED_STAGED = "#ff8c00"
+"""A path predicted with the gains staged, not yet applied: dark orange."""
 
 _AXES = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4", "psi": "#9467bd"}
 

@@ -37,6 +37,7 @@ __all__ = [
     "Predicted",
     "predict",
     "predict_one",
+    "reference_time",
     "start_from_poses",
 ]
 
@@ -177,6 +178,8 @@ def predict_one(
     start: PredictStart,
     horizon_s: float,
     gains: SlidingModeGains | None = None,
+    ramp_from: SlidingModeGains | None = None,
+    ramp_s: float = 0.0,
 ) -> Predicted:
     """Flies ``scenario``'s closed loop from ``start`` for ``horizon_s``.
 
@@ -186,6 +189,10 @@ def predict_one(
         start: Where and when the flight starts.
         horizon_s: How long to fly, s, in (0, :data:`HORIZON_MAX_S`].
         gains: The sliding-mode gains (None: the scenario's).
+        ramp_from: The gains flying before ``gains`` were applied at the start: the
+            controller blends them linearly into ``gains`` over ``ramp_s`` (its
+            ``--gain-ramp``), and so does the prediction. None: ``gains`` from the start.
+        ramp_s: The ramp's length, s.
 
     Raises:
         ValueError: A horizon out of range, a bad start, or a bad reference.
@@ -211,6 +218,14 @@ def predict_one(
         rate_hz=scenario.rate_hz,
     )
     kind, gain_arr, pid, options, ctrl_vp, integral, _ = controller.kernel_args()
+    ramp_ticks = 0
+    if ramp_from is not None and ramp_s > 0.0:
+        target = gain_arr.copy()
+        source = KernelController(
+            scenario.controller, gains=ramp_from, pid_gains=scenario.pid_gains,
+            options=scenario.options, vehicle=scenario.vehicle, rate_hz=scenario.rate_hz,
+        ).kernel_args()[1].copy()  # fmt: skip
+        ramp_ticks = min(ticks, math.ceil(ramp_s / dt))
     model, vp, fp, wind, yaw_input, ground, substeps = scenario_plant(scenario).kernel_args()
     state0 = np.ascontiguousarray(start.state, dtype=np.float64).copy()
     state = state0.copy()
@@ -223,12 +238,22 @@ def predict_one(
     est = np.zeros((ticks, STATE_SIZE))
     cmd = np.zeros((ticks, CMD_SIZE))
     diag = np.zeros((ticks, DIAG_SIZE))
-    run_closed_loop(
-        refs, noise, dropped, state0, model, vp, fp, wind, yaw_input, ground,
-        substeps, kind, gain_arr, pid, options, ctrl_vp, integral, dt,
-        scenario.mocap.latency_ticks, lowpass_alpha(dt, scenario.mocap.cutoff_hz),
-        0, ticks, state, memory, truth, est, cmd, diag,
-    )  # fmt: skip
+    alpha = lowpass_alpha(dt, scenario.mocap.cutoff_hz)
+
+    def fly(k0: int, k1: int) -> None:
+        run_closed_loop(
+            refs, noise, dropped, state0, model, vp, fp, wind, yaw_input, ground,
+            substeps, kind, gain_arr, pid, options, ctrl_vp, integral, dt,
+            scenario.mocap.latency_ticks, alpha, k0, k1, state, memory, truth, est, cmd, diag,
+        )  # fmt: skip
+
+    for k in range(ramp_ticks):  # the controller's GainRamp: one blend a tick
+        w = min(k * dt / ramp_s, 1.0)
+        gain_arr[:] = source + w * (target - source)
+        fly(k, k + 1)
+    if ramp_ticks:
+        gain_arr[:] = target
+    fly(ramp_ticks, ticks)
     return Predicted(start.t + times, truth, est, refs, cmd, state, memory)
 
 
@@ -238,10 +263,42 @@ def predict(
     start: PredictStart,
     horizon_s: float,
     gains: Mapping[str, SlidingModeGains],
+    ramp_from: SlidingModeGains | None = None,
+    ramp_s: float = 0.0,
 ) -> dict[str, Predicted]:
     """:func:`predict_one` for each named gain set (e.g. ``flying`` and ``staged``), on
     the same start, model and noise, so that their difference is the gains'."""
     return {
-        name: predict_one(scenario, start=start, horizon_s=horizon_s, gains=g)
+        name: predict_one(
+            scenario,
+            start=start,
+            horizon_s=horizon_s,
+            gains=g,
+            ramp_from=ramp_from,
+            ramp_s=ramp_s,
+        )
         for name, g in gains.items()
     }
+
+
+def reference_time(
+    trajectory: Trajectory, position: FloatArray, *, guess: float, window_s: float = 1.0
+) -> float:
+    """The time into ``trajectory`` whose reference position is ``position`` (a telemetry
+    row's x_d, y_d, z_d), searched within ``window_s`` of ``guess`` (s); ``guess`` itself
+    where nothing there is within 5 cm.
+
+    The UI's guess (the status's progress, sent at 2 Hz) can be a few ticks off; a
+    prediction started at the wrong time into the reference starts with an error the
+    vehicle does not have."""
+    target = np.asarray(position, dtype=np.float64)[None, :]
+    lo, hi = max(0.0, guess - window_s), guess + window_s
+    best, dist = guess, math.inf
+    for _ in range(3):  # 1 ms, then 10 µs, then 0.1 µs apart
+        taus = np.linspace(lo, hi, 201 if dist < math.inf else 2001)
+        d = np.linalg.norm(trajectory.sample(taus)[:, 0:3] - target, axis=1)
+        i = int(np.argmin(d))
+        best, dist = float(taus[i]), float(d[i])
+        step = taus[1] - taus[0]
+        lo, hi = max(0.0, best - step), best + step
+    return best if dist <= 0.05 else guess

@@ -22,6 +22,7 @@ import viser
 
 from gcs.bus.messages import Event
 from gcs.core.trajectories import Trajectory
+from gcs.core.vehicle_model import VehicleModel
 from gcs.ui._buffer import COL
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._door import Door, is_loopback, read_only_html
@@ -33,6 +34,7 @@ from gcs.ui.fleet import FleetPlot
 from gcs.ui.gains import GainPanel, default_preset_dir
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
 from gcs.ui.plots import LivePlots
+from gcs.ui.predictor import PredictView
 from gcs.ui.scene import Stage, VehicleView, load_vehicle_model
 from gcs.ui.tuning import SHOW_ALL, TuneView
 
@@ -88,6 +90,9 @@ class UiConfig:
         present: Lecture-hall mode at start (``--present``; a toggle in the View tab).
         operator_token: The token a browser must give to command (see
             :mod:`gcs.ui._door`); None leaves the page open, which only loopback allows.
+        model: The vehicle model staged gains are predicted on (None: the paper's).
+        model_label: How the page names it.
+        predict_horizon_s: Seconds staged gains are flown ahead, s.
     """
 
     host: str = "127.0.0.1"
@@ -99,6 +104,9 @@ class UiConfig:
     lesson: str | None = None
     operator_token: str | None = None
     present: bool = False
+    model: VehicleModel | None = None
+    model_label: str = "the paper's model"
+    predict_horizon_s: float = 10.0
 
     def __post_init__(self) -> None:
         if self.operator_token is None and not is_loopback(self.host):
@@ -110,6 +118,10 @@ class UiConfig:
             raise ValueError(f"--port must be in [1, 65535], got {self.port}")
         if not 1.0 <= self.render_hz <= 60.0:
             raise ValueError(f"render rate must be in [1, 60] Hz, got {self.render_hz:g}")
+        if not 0.5 <= self.predict_horizon_s <= 120.0:
+            raise ValueError(
+                f"--predict-horizon must be in [0.5, 120] s, got {self.predict_horizon_s:g}"
+            )
 
 
 def check_port_free(host: str, port: int) -> None:
@@ -200,6 +212,14 @@ class GroundStation:
                 gui, self.bus, vehicle=self.selected, notify=self.notify,
                 preset_dir=self.config.preset_dir,
             )  # fmt: skip
+            self.predict_view = PredictView(
+                gui, server.scene, horizon_s=self.config.predict_horizon_s,
+                model=self.config.model, model_label=self.config.model_label,
+            )  # fmt: skip
+            self.gains.on_staged = self._staged_changed
+            self.gains.on_applied = lambda staged, before: self._predict(
+                staged, promise=True, flying=before
+            )
             self.controllers = ControllerPanel(
                 gui, self.bus, vehicle=self.selected, notify=self.notify
             )
@@ -354,6 +374,36 @@ class GroundStation:
         if view is not None:
             view.show_reference(sample_curve(traj)[1], color=REFERENCE_COLOUR)
 
+    # ---- predict before apply ---------------------------------------------------------
+    def _staged_changed(self, staged: dict[str, float]) -> None:
+        if staged:
+            self._predict(staged, promise=False)
+        else:
+            self.predict_view.clear()
+
+    def _predict(
+        self, staged: dict[str, float], *, promise: bool, flying: dict[str, float] | None = None
+    ) -> None:
+        feed = self.selected_feed()
+        if feed is None:
+            self.predict_view.submit("predict: no vehicle selected")
+            return
+        origin = self._lap_origin.get(feed.vehicle)
+        ramp = (feed.config or {}).get("gain_ramp_s", 0.0)
+        self.predict_view.submit(
+            self.predict_view.request(
+                vehicle=feed.vehicle,
+                trajectory=self._references.get(feed.vehicle),
+                rows=feed.ring.snapshot(),
+                status=feed.status,
+                staged=staged,
+                origin=None if origin is None else origin[0],
+                promise=promise,
+                flying=flying,
+                ramp_s=float(ramp) if isinstance(ramp, int | float) else 0.0,
+            )
+        )
+
     # ---- running ----------------------------------------------------------------------
     def start(self) -> None:
         self._thread.start()
@@ -362,6 +412,7 @@ class GroundStation:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=3.0)
+        self.predict_view.close()
         self.bus.close()
         self.server.stop()
 
@@ -427,6 +478,9 @@ class GroundStation:
             self.controllers.update(chosen)
             self.disturbances.update(chosen)
             self.replay.update(chosen)
+            chosen_rows = chosen.ring.snapshot() if chosen is not None else None
+            if chosen_rows is not None:
+                self.rmse.after = self.predict_view.promise_html(chosen_rows)
             self.rmse.update()
             self.tune.update_line()
             self.lessons.update(feeds)

@@ -13,7 +13,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from gcs._cliutil import Parser, UsageError, whole
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, read_text, whole
 
 __all__ = ["main_demo", "main_lesson", "main_ui"]
 
@@ -46,6 +46,15 @@ def _ui_arguments(p: Parser) -> None:
     p.add_argument(
         "--plugins", action="append", default=[], metavar="DIR",
         help="a folder of plugin files (plugins/ of the checkout is always read)",
+    )  # fmt: skip
+    p.add_argument(
+        "--model", metavar="FILE.toml",
+        help="the vehicle's model (gcs identify --out) that staged gains are predicted on "
+        "(default: the paper's eqs 12 and 13)",
+    )  # fmt: skip
+    p.add_argument(
+        "--predict-horizon", type=finite_float, default=10.0, metavar="S",
+        help="seconds that staged gains are flown ahead, 0.5 to 120 (default 10)",
     )  # fmt: skip
 
 
@@ -127,12 +136,30 @@ def operator_token(host: str, given: str | None, *, banner: str) -> str | None:
     return token
 
 
+def _model(args: Any) -> tuple[Any, str]:
+    """The ``--model`` file's vehicle model and how the page names it."""
+    from gcs.core.vehicle_model import VehicleModel
+
+    path = getattr(args, "model", None)
+    if not path:
+        return None, "the paper's model"
+    try:
+        return VehicleModel.from_toml(read_text(path, "--model")), f"model {Path(path).name}"
+    except ValueError as exc:
+        raise UsageError(f"--model {path!r}: {exc}") from None
+
+
 def _serve(session: Any, args: Any, stop: threading.Event, *, banner: str) -> int:
     from gcs.ui.app import GroundStation, PortBusy, UiConfig
     from gcs.ui.gains import default_preset_dir
 
+    model, model_label = _model(args)
+    flag_range("--predict-horizon", args.predict_horizon, 0.5, 120.0, "s")
     try:
         config = UiConfig(
+            model=model,
+            model_label=model_label,
+            predict_horizon_s=float(args.predict_horizon),
             operator_token=operator_token(
                 args.host, getattr(args, "operator_token", None), banner=banner
             ),

@@ -183,6 +183,12 @@ class GainPanel(VehiclePanel):
         self._staged: dict[str, float] = {}
         self._edits = EditTracker()
         self._page_open: dict[int, dict[str, float]] = {}
+        self.on_staged: Callable[[dict[str, float]], None] | None = None
+        """Called with every gain staged so far after each change to them (empty once
+        they are discarded or applied): the predictor flies them ahead."""
+        self.on_applied: Callable[[dict[str, float], dict[str, float]], None] | None = None
+        """Called with the staged gains once the controller accepted them, and the gains
+        that flew before."""
 
         self.mode = gui.add_dropdown(
             "Mode",
@@ -316,6 +322,7 @@ class GainPanel(VehiclePanel):
                 self._staged[name] = value
                 self.apply_button.disabled = self.discard_button.disabled = False
                 self.result.content = f"staged: {self._describe(self._staged)}"
+                self._staged_changed()
                 return
             flying = self._status_gains(vehicle) if vehicle else None
             if flying is not None and flying.get(name) == value:
@@ -349,14 +356,22 @@ class GainPanel(VehiclePanel):
         feed = self.bus.vehicles.get(vehicle)
         return dict(feed.status.gains) if feed and feed.status else None
 
+    def _staged_changed(self) -> None:
+        if self.on_staged is not None:
+            self.on_staged(dict(self._staged))
+
     def _apply_staged(self, client: viser.ClientHandle | None) -> None:
         staged, self._staged = self._staged, {}
         self.apply_button.disabled = self.discard_button.disabled = True
-        if staged:
-            self.send(staged, client)
+        self._staged_changed()
+        vehicle = self.vehicle()
+        before = (self._status_gains(vehicle) if vehicle else None) or {}
+        if staged and self.send(staged, client) and self.on_applied is not None:
+            self.on_applied(staged, before)
 
     def _discard(self) -> None:
         self._staged = {}
+        self._staged_changed()
         self.apply_button.disabled = self.discard_button.disabled = True
         vehicle = self.vehicle()
         gains = self._status_gains(vehicle) if vehicle else None
@@ -396,6 +411,7 @@ class GainPanel(VehiclePanel):
             self._staged.update(gains)
             self.apply_button.disabled = self.discard_button.disabled = False
             self.result.content = f"staged: {self._describe(self._staged)}"
+            self._staged_changed()
         else:
             self.send(gains, client)
 

@@ -323,6 +323,8 @@ class RmsePanel:
         reset = gui.add_button("Reset RMSE")
         reset.on_click(lambda e: self.reset())
         self.trajectory: str | None = None
+        self.after = ""
+        """HTML shown under the table: after an Apply, what was predicted and what flew."""
         self.text = ""
         self._lock = threading.Lock()
 
@@ -373,7 +375,7 @@ class RmsePanel:
             "<div style='padding:0 0.75em'>"
             "<table style='font-size:0.8em;width:100%;text-align:right' data-testid='rmse'>"
             f"{head}{body}</table><div style='font-size:0.7em;color:#666'>estimate vs reference, "
-            "from telemetry; since start counts from Start</div></div>"
+            f"from telemetry; since start counts from Start</div></div>{self.after}"
         )
 
     def update(self) -> None:

@@ -36,7 +36,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UiStack]:
-    s = UiStack(tmp_path_factory.mktemp("ui"))
+    # A 4 s horizon, not the product's 10: the predict test waits for it to fly.
+    s = UiStack(tmp_path_factory.mktemp("ui"), predict_horizon_s=4.0)
     try:
         yield s
     finally:
@@ -64,6 +65,15 @@ def _tab(page: Any, name: str) -> None:
 
 def _choose(page: Any, label: str, option: str) -> None:
     page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).first.click()
+
+
+def _choose_shown(page: Any, label: str, option: str) -> None:
+    """:func:`_choose` on the one control of that label that is shown (another tab or a
+    hidden folder may hold one of the same name)."""
+    shown = [c for c in page.get_by_label(label, exact=True).all() if c.is_visible()]
+    assert shown, f"no visible control labelled {label!r}"
+    shown[0].click()
     page.get_by_role("option", name=option, exact=True).first.click()
 
 
@@ -662,3 +672,70 @@ def test_a_notification_never_covers_the_safety_panel(page: Any, stack: UiStack)
     )
     save(page, "14-notification-clear-of-safety")
     assert apart, (a, b)
+
+
+def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
+    page: Any, stack: UiStack
+) -> None:
+    """Stage λx while the circle flies: the page shows both predicted paths and their
+    figures, nothing reaches the controller until Apply, then "predicted / flew"."""
+    fly_to_hover(stack.probe)
+    stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 20}})
+    stack.probe.ok("start")
+    wait_until(lambda: stack.state() == "TRACKING", 5.0, "TRACKING")
+    time.sleep(3.0)  # past the approach leg: on the circle
+    before = stack.probe.latest_status()
+    assert before is not None
+    view = stack.station.predict_view
+    shown0 = view.shown
+    try:
+        _tab(page, "Gains")
+        _choose_shown(page, "Mode", "apply")
+        box = slider_number_box(page, "λx")
+        box.fill("5")
+        box.press("Enter")
+        wait_until(lambda: view.shown > shown0, 10.0, "a prediction drawn")
+        table = page.get_by_test_id("predict")
+        wait_until(lambda: "staged" in table.inner_text(), 5.0, "the predicted figures")
+        text = table.inner_text()
+        assert "flying" in text and "from the live state" in text
+        last = view.last
+        assert last is not None and last.request.staged == {"lambda_x": 5.0}
+        assert last.request.start.t > 0.0  # from where the vehicle is on the circle
+        staged_row = page.get_by_test_id("predict-staged").locator("td").all_inner_texts()
+        predicted_x = last.runs["staged"].figures()["rmse_x_mm"]
+        assert float(staged_row[1]) == pytest.approx(predicted_x, abs=0.051)
+        flying_x = last.runs["flying"].figures()["rmse_x_mm"]
+        assert predicted_x != pytest.approx(flying_x, rel=1e-6)  # the gains made a difference
+        # Both ghosts are in the scene, and nothing reached the controller.
+        assert set(view._ghosts) == {"flying", "staged"}
+        st = stack.probe.latest_status()
+        assert st is not None and st.gains_rev == before.gains_rev
+        table.scroll_into_view_if_needed()
+        save(page, "20-predicted-ghosts")
+        page.get_by_role("button", name="Apply staged").dispatch_event("click")
+        wait_until(
+            lambda: (s := stack.probe.latest_status()) and s.gains["lambda_x"] == 5.0,
+            5.0,
+            "λx applied",
+        )
+        _tab(page, "RMSE")
+        promise = page.get_by_test_id("predicted-flew")
+        wait_until(lambda: promise.count() > 0, 5.0, "the predicted / flew line")
+        wait_until(lambda: "so far" not in promise.inner_text(), 15.0, "the horizon flown")
+        words = promise.inner_text()
+        found = re.search(r"predicted ([\d.]+) / ([\d.]+) mm, flew ([\d.]+) / ([\d.]+)", words)
+        assert found is not None, words
+        px, py, fx, fy = (float(v) for v in found.groups())
+        # The sim plant flies what was predicted, up to noise, the start's estimate and the
+        # loop's own timing: on a quiet machine within 10 % (gcs bench predict), but the
+        # software-drawn page here takes a core, and a starved loop tracks worse than any
+        # model of it. So the bound catches a prediction of the wrong thing, not its size.
+        assert 0.4 * px - 1.0 <= fx <= 2.5 * px + 2.0, words
+        assert 0.4 * py - 1.0 <= fy <= 2.5 * py + 2.0, words
+        save(page, "21-predicted-flew")
+    finally:
+        _tab(page, "Gains")
+        _choose_shown(page, "Mode", "live")
+        stack.probe.command("gains", {"gains": {"lambda_x": SlidingModeGains().lambda_x}})
+        stack.probe.command("hold")

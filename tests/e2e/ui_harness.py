@@ -50,6 +50,7 @@ class UiStack:
         plugin_dirs: tuple[str, ...] = (),
         operator_token: str | None = None,
         render_hz: float = 15.0,
+        predict_horizon_s: float = 10.0,
     ) -> None:
         self.vehicle = vehicle
         plugins = [arg for d in plugin_dirs for arg in ("--plugins", d)]
@@ -71,6 +72,7 @@ class UiStack:
                 # (SwiftShader) at 3-5 frames/s, and every update costs it a frame. Measured
                 # at 1280x720: 40 Hz 1.7 frames/s, 15 Hz 5.2 (the rate has its own tests).
                 render_hz=render_hz,
+                predict_horizon_s=predict_horizon_s,
             ),
         )
         self.station.start()

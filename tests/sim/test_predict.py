@@ -14,7 +14,7 @@ from gcs.core.estimator import MocapNoise
 from gcs.core.smc import SlidingModeGains
 from gcs.core.trajectories import Circle, Hover
 from gcs.core.vehicle_model import VehicleModel
-from gcs.sim.predict import PredictStart, predict, predict_one, start_from_poses
+from gcs.sim.predict import PredictStart, predict, predict_one, reference_time, start_from_poses
 from gcs.sim.runner import Scenario, simulate
 
 NOISY = MocapNoise(position_mm=0.5, angle_mrad=2.0)
@@ -187,3 +187,31 @@ def test_the_honesty_bench_is_exact_when_it_knows_everything() -> None:
     assert errors["ui"]["median_pct"] < 15.0
     text = format_predict(figures)
     assert "from the telemetry (the UI)" in text and "flew" in text
+
+
+def test_a_ramp_blends_the_gains_as_the_controller_does() -> None:
+    """With a ramp, the first tick flies the old gains, and once the ramp is done the path
+    is much nearer the instant change's than the unchanged one's."""
+    scenario = _circle(mocap=MocapNoise(position_mm=0.0, angle_mrad=0.0))
+    start = PredictStart(t=2.0, state=_state_on(scenario, 2.0))
+    new = dataclasses.replace(SlidingModeGains(), lambda_x=6.0, sigma_x=4.0)
+    instant = predict_one(scenario, start=start, horizon_s=2.0, gains=new)
+    ramped = predict_one(
+        scenario, start=start, horizon_s=2.0, gains=new, ramp_from=SlidingModeGains(), ramp_s=0.5
+    )
+    unchanged = predict_one(scenario, start=start, horizon_s=2.0)
+    np.testing.assert_array_equal(ramped.command[0], unchanged.command[0])  # w = 0
+    end = slice(-60, None)
+    to_instant = np.abs(ramped.truth[end, 0] - instant.truth[end, 0]).max()
+    to_unchanged = np.abs(ramped.truth[end, 0] - unchanged.truth[end, 0]).max()
+    assert to_instant < 0.5 * to_unchanged, (to_instant, to_unchanged)
+    assert not np.allclose(ramped.truth, instant.truth)
+    same = predict_one(scenario, start=start, horizon_s=2.0, gains=new, ramp_from=new, ramp_s=0.5)
+    np.testing.assert_array_equal(same.truth, instant.truth)
+
+
+def test_the_reference_time_is_found_from_the_reference_position() -> None:
+    circle = Circle(laps=5)
+    at = circle.sample(7.3456)[0, 0:3]
+    assert reference_time(circle, at, guess=7.2) == pytest.approx(7.3456, abs=1e-6)
+    assert reference_time(circle, at + 1.0, guess=7.2) == 7.2  # nothing close: the guess
