@@ -12,6 +12,16 @@ delay with the least residual wins. Simulating, rather than regressing on measur
 angles (ARX), keeps mocap noise out of the regressors, where it would bias the damping.
 In closed loop the command depends on past noise only, so the fit stays consistent.
 
+The residual is high-passed (second-order Butterworth at ``HIGHPASS_HZ``, below the
+manoeuvre's lowest sweep, 0.5 Hz) before it is squared: a real autopilot holds its own
+attitude estimate, not the mocap's, and that estimate's slow drift (PX4 SIH: a roll offset
+wandering 0.01–0.05 rad over a flight) is not the response to the command. Unfiltered,
+the fit bent the model to explain the drift (PX4 SIH: DC gain 0.29, damping 0.25, R²
+0.56); high-passed, the same log gives DC gain 0.84, damping 0.83, R² 0.94, and the
+coefficients hold still as the corner moves from 0.2 to 0.5 Hz. The filter is linear and
+time-invariant, so it commutes with the model: it weights frequencies, it does not bias
+the fit. ``r2`` is then the R² of the high-passed angle.
+
 Translation (eq 12 form, per axis): ẍ = G·k·(thrust direction)x − D·ẋ + B with
 k = u1/(m g), by linear least squares on Savitzky–Golay derivatives of the measured
 position (the same filter on both sides keeps the relation linear and unbiased).
@@ -38,6 +48,7 @@ from gcs.core.vehicle_model import (
 )
 
 __all__ = [
+    "HIGHPASS_HZ",
     "AxisFit",
     "FlightData",
     "Identification",
@@ -52,6 +63,8 @@ FloatArray = npt.NDArray[np.float64]
 Z95: Final = 1.959964
 SAVGOL_WINDOW: Final = 31  # ticks: 0.26 s at 120 Hz, short beside the 0.5 Hz sweeps
 MIN_TICKS: Final = 240  # two seconds at 120 Hz: less holds too little of a response
+_BOUNDS: Final = (200.0, 10.0, 5.0)  # largest wn (rad/s), zeta, dc_gain the fit returns
+HIGHPASS_HZ: Final = 0.3  # Hz: the attitude residual's high-pass corner (0: none)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,6 +182,18 @@ def simulate_attitude(
     return out
 
 
+def _highpass(highpass_hz: float, dt: float) -> Any:
+    """The residual's filter: a function of an array (identity for a corner of 0)."""
+    if not highpass_hz > 0.0:
+        return lambda r: r
+    if not highpass_hz < 0.25 / dt:
+        raise ValueError(f"highpass must be in [0, {0.25 / dt:g}) Hz, got {highpass_hz:g}")
+    from scipy import signal
+
+    sos = signal.butter(2, highpass_hz, "highpass", fs=1.0 / dt, output="sos")
+    return lambda r: signal.sosfilt(sos, r)
+
+
 def _r2(measured: FloatArray, predicted: FloatArray) -> float:
     resid = measured - predicted
     total = float(np.sum((measured - measured.mean()) ** 2))
@@ -210,6 +235,7 @@ def fit_attitude(
     *,
     valid: npt.NDArray[np.bool_] | None = None,
     max_delay: int = 12,
+    highpass_hz: float = HIGHPASS_HZ,
 ) -> tuple[AttitudeAxis, AxisFit]:
     """Fits one eq 13 axis to a measured angle and its command (rad, one per tick).
 
@@ -219,6 +245,7 @@ def fit_attitude(
         dt: Tick, s.
         valid: Which angles were measured (dropouts are left out of the residual).
         max_delay: Largest delay tried, ticks.
+        highpass_hz: Corner of the residual's high-pass, Hz (0: none; see the module).
 
     Returns:
         The axis and its statistics (values wn, zeta, dc_gain, delay_ticks).
@@ -229,6 +256,7 @@ def fit_attitude(
     u = np.asarray(command, dtype=np.float64)
     mask = np.ones(y.size, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
     max_delay = min(max_delay, MAX_DELAY_TICKS)
+    hp = _highpass(highpass_hz, dt)
     start = _start(y, dt)
     best: tuple[float, int, Any] | None = None
     for d in range(max_delay + 1):
@@ -238,14 +266,14 @@ def fit_attitude(
             wn, zeta, gain = np.exp(np.clip(p, -20.0, 5.0))
             try:
                 axis = AttitudeAxis(
-                    wn=float(min(wn, 200.0)),
-                    zeta=float(min(zeta, 10.0)),
-                    dc_gain=float(min(gain, 5.0)),
+                    wn=float(min(wn, _BOUNDS[0])),
+                    zeta=float(min(zeta, _BOUNDS[1])),
+                    dc_gain=float(min(gain, _BOUNDS[2])),
                     delay_ticks=d,
                 )
             except ValueError:
                 return np.full(int(mask.sum()), 1e3)
-            r: FloatArray = (simulate_attitude(axis, u, dt, start=start) - y)[mask]
+            r: FloatArray = hp(simulate_attitude(axis, u, dt, start=start) - y)[mask]
             return r
 
         if best is not None:  # the neighbour delay's optimum may be the better start
@@ -258,7 +286,8 @@ def fit_attitude(
             best = (cost, d, sol)
     assert best is not None
     cost, d, sol = best
-    wn, zeta, gain = (float(v) for v in np.exp(sol.x))
+    # Clipped as the residual clipped them: an optimum past a bound sits on it.
+    wn, zeta, gain = (float(min(v, hi)) for v, hi in zip(np.exp(sol.x), _BOUNDS, strict=True))
     axis = AttitudeAxis(wn=wn, zeta=zeta, dc_gain=gain, delay_ticks=d)
     n = int(mask.sum())
     sigma2 = 2.0 * cost / max(n - 3, 1)
@@ -269,7 +298,7 @@ def fit_attitude(
         half = np.full(3, math.inf)
     # Log parameters: a small interval in log p is p·(that) in p.
     ci = {"wn": wn * half[0], "zeta": zeta * half[1], "dc_gain": gain * half[2]}
-    r2 = _r2(y[mask], simulate_attitude(axis, u, dt, start=start)[mask])
+    r2 = _r2(hp(y)[mask], hp(simulate_attitude(axis, u, dt, start=start))[mask])
     values = {"wn": wn, "zeta": zeta, "dc_gain": gain, "delay_ticks": d}
     return axis, AxisFit(values=values, ci95={**ci, "delay_ticks": 0.0}, r2=r2, samples=n)
 
@@ -281,12 +310,15 @@ def predict_attitude(
     dt: float,
     *,
     valid: npt.NDArray[np.bool_] | None = None,
+    highpass_hz: float = HIGHPASS_HZ,
 ) -> float:
-    """R² of ``axis`` simulated under another flight's commands against its angles."""
+    """R² of ``axis`` simulated under another flight's commands against its angles (both
+    high-passed at ``highpass_hz``, as the fit)."""
     y = np.asarray(angle, dtype=np.float64)
     mask = np.ones(y.size, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
     pred = simulate_attitude(axis, np.asarray(command, dtype=np.float64), dt, start=_start(y, dt))
-    return _r2(y[mask], pred[mask])
+    hp = _highpass(highpass_hz, dt)
+    return _r2(hp(y)[mask], hp(pred)[mask])
 
 
 def _fill_dropouts(values: FloatArray, valid: npt.NDArray[np.bool_]) -> FloatArray:
@@ -346,13 +378,25 @@ def fit_translation(data: FlightData) -> tuple[TranslationAxis, TranslationAxis,
     return axes[0], axes[1], fits[0], fits[1]
 
 
-def identify(data: FlightData, *, max_delay: int = 12) -> Identification:
+def identify(
+    data: FlightData, *, max_delay: int = 12, highpass_hz: float = HIGHPASS_HZ
+) -> Identification:
     """Fits the whole model (eq 13 roll and pitch, eq 12 x and y) to one flight."""
     roll, roll_fit = fit_attitude(
-        data.pose[:, 3], data.command[:, 0], data.dt, valid=data.valid, max_delay=max_delay
+        data.pose[:, 3],
+        data.command[:, 0],
+        data.dt,
+        valid=data.valid,
+        max_delay=max_delay,
+        highpass_hz=highpass_hz,
     )
     pitch, pitch_fit = fit_attitude(
-        data.pose[:, 4], data.command[:, 1], data.dt, valid=data.valid, max_delay=max_delay
+        data.pose[:, 4],
+        data.command[:, 1],
+        data.dt,
+        valid=data.valid,
+        max_delay=max_delay,
+        highpass_hz=highpass_hz,
     )
     x, y, x_fit, y_fit = fit_translation(data)
     model = VehicleModel(roll=roll, pitch=pitch, x=x, y=y)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
 
@@ -11,10 +12,28 @@ from gcs.core.identify import MIN_TICKS, FlightData
 from gcs.core.params import VehicleParams
 from gcs.logs import read_log
 
-__all__ = ["flight_data_from_log"]
+__all__ = ["airborne_stretch", "flight_data_from_log"]
 
 AIRBORNE: Final = ("HOVER", "TRACKING")
 """Flight states whose ticks are fitted: the vehicle flies under the law."""
+MAX_GAP_TICKS: Final = 12
+"""Longest run of ticks missing from the log (0.1 s at 120 Hz) bridged inside one stretch
+of flight: their command is interpolated and their pose left out of the fit. A recorder
+under load drops a few ticks now and then (PX4 SITL: 97 gaps of 1 to 6 ticks in 56 s);
+splitting there kept 15 s of a 45 s manoeuvre."""
+
+
+def airborne_stretch(seqs: Sequence[int], *, max_gap: int = MAX_GAP_TICKS) -> tuple[int, int]:
+    """The longest stretch of ``seqs`` (increasing tick numbers) with no more than
+    ``max_gap`` ticks missing between neighbours, as (first index, index past the last);
+    longest by ticks spanned."""
+    best, start = (0, 0), 0
+    for i in range(1, len(seqs) + 1):
+        if i == len(seqs) or not 0 < seqs[i] - seqs[i - 1] <= max_gap + 1:
+            if seqs[i - 1] - seqs[start] >= (seqs[best[1] - 1] - seqs[best[0]] if best[1] else -1):
+                best = (start, i)
+            start = i
+    return best
 
 
 def flight_data_from_log(path: Path | str) -> tuple[FlightData, str | None]:
@@ -43,17 +62,12 @@ def flight_data_from_log(path: Path | str) -> tuple[FlightData, str | None]:
                 (c.roll, c.pitch, c.yaw_rate, c.thrust_n, 0.0),
             )
         )
-    best: tuple[int, int] = (0, 0)
-    start = 0
-    for i in range(1, len(rows) + 1):
-        if i == len(rows) or rows[i][0] != rows[i - 1][0] + 1:
-            if i - start > best[1] - best[0]:
-                best = (start, i)
-            start = i
-    picked = rows[best[0] : best[1]]
-    if len(picked) < MIN_TICKS:
+    first, last = airborne_stretch([r[0] for r in rows])
+    picked = rows[first:last]
+    span = picked[-1][0] - picked[0][0] + 1 if picked else 0
+    if span < MIN_TICKS:
         raise ValueError(
-            f"{path}: {len(picked)} consecutive airborne ticks (HOVER or TRACKING) with mocap; "
+            f"{path}: {span} consecutive airborne ticks (HOVER or TRACKING) with mocap; "
             f"identification needs at least {MIN_TICKS} (fly `gcs sim ident`'s manoeuvre)"
         )
     rate = log.config.get("rate_hz", 120.0)
@@ -65,11 +79,18 @@ def flight_data_from_log(path: Path | str) -> tuple[FlightData, str | None]:
         if isinstance(weight, int | float) and weight > 0
         else VehicleParams().hover_thrust
     )
+    seqs = np.array([r[0] for r in picked])
+    ticks = np.arange(seqs[0], seqs[-1] + 1)
+    at = seqs - seqs[0]
+    pose = np.array([r[1] for r in picked], dtype=np.float64)
+    command = np.array([r[3] for r in picked], dtype=np.float64)
+    valid = np.zeros(ticks.size, dtype=bool)
+    valid[at] = [r[2] for r in picked]
     data = FlightData(
         dt=1.0 / rate,
-        pose=np.array([r[1] for r in picked], dtype=np.float64),
-        valid=np.array([r[2] for r in picked], dtype=bool),
-        command=np.array([r[3] for r in picked], dtype=np.float64),
+        pose=np.column_stack([np.interp(ticks, seqs, pose[:, j]) for j in range(6)]),
+        valid=valid,
+        command=np.column_stack([np.interp(ticks, seqs, command[:, j]) for j in range(5)]),
         hover_thrust=hover,
     )
     return data, log.warning

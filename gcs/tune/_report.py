@@ -42,7 +42,8 @@ def identification_table(result: Identification, *, source: str = "") -> str:
     ):
         lines += _rows(label, fit, {k: float(v) for k, v in paper.items()})
     lines.append(
-        "attitude: eq 13 form, R² of the simulated angle; translation: eq 12 form, R² of the "
+        "attitude: eq 13 form, R² of the simulated angle (both high-passed: --highpass); "
+        "translation: eq 12 form, R² of the "
         "acceleration (paper: eq 12's Vicon fit)"
     )
     return "\n".join(lines)

@@ -8,7 +8,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gcs._cliutil import Parser, UsageError, progress_printer, whole
+from gcs._cliutil import Parser, UsageError, finite_float, flag_range, progress_printer, whole
+from gcs.core.identify import HIGHPASS_HZ
 
 __all__ = ["identify_main", "tune_main"]
 
@@ -29,12 +30,21 @@ def _identify_parser() -> Parser:
         metavar="TICKS",
         help="longest command delay tried, ticks [0, 24] (default 12)",
     )
+    p.add_argument(
+        "--highpass",
+        type=finite_float,
+        default=HIGHPASS_HZ,
+        metavar="HZ",
+        help="corner of the attitude residual's high-pass, Hz [0, 5] (default "
+        f"{HIGHPASS_HZ:g}; 0: none): an autopilot's slow attitude-estimate drift is left out",
+    )
     return p
 
 
 def identify_main(argv: Sequence[str]) -> int:
     """``gcs identify FLIGHT.mcap [--out vehicle.toml] [--json] [--max-delay N]``."""
     args = _identify_parser().parse_args(argv)
+    flag_range("--highpass", args.highpass, 0.0, 5.0, "Hz")
     from gcs.core.identify import identify
     from gcs.tune._logdata import flight_data_from_log
     from gcs.tune._report import identification_table
@@ -42,12 +52,13 @@ def identify_main(argv: Sequence[str]) -> int:
     data, warning = flight_data_from_log(args.log)
     if warning:
         print(f"gcs: warning: {warning}", file=sys.stderr)
-    result = identify(data, max_delay=args.max_delay)
+    result = identify(data, max_delay=args.max_delay, highpass_hz=args.highpass)
     if args.out:
         header = (
             f"Vehicle model identified by `gcs identify` from {Path(args.log).name}\n"
             f"({data.pose.shape[0]} ticks). Fly it: gcs sim SCENARIO --model FILE\n"
-            f"R2: roll {result.roll.r2:.4f}, pitch {result.pitch.r2:.4f}, "
+            f"R2 (attitude high-passed at {args.highpass:g} Hz): roll {result.roll.r2:.4f}, "
+            f"pitch {result.pitch.r2:.4f}, "
             f"x {result.x.r2:.4f}, y {result.y.r2:.4f}"
         )
         try:

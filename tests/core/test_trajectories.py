@@ -799,7 +799,7 @@ def test_waypoint_text_round_trips(data: st.DataObject, fmt: Any) -> None:
 
 
 def test_registry_names_and_construction() -> None:
-    assert set(GENERATORS) == {"hover", "step", "circle", "helix", "figure8", "fig7"}
+    assert set(GENERATORS) == {"hover", "step", "circle", "helix", "figure8", "fig7", "ident"}
     circle = make_trajectory("circle", center=[1, 2, 3], radius=1.0)
     assert isinstance(circle, Circle) and circle.center == (1.0, 2.0, 3.0)
     assert make_trajectory("fig7") == Fig7Tour()
@@ -809,7 +809,7 @@ def test_registry_errors() -> None:
     with pytest.raises(
         ValueError,
         match=r"^trajectory: unknown name 'x'; choose from circle, fig7, figure8, helix, "
-        r"hover, step$",
+        r"hover, ident, step$",
     ):
         make_trajectory("x")
     with pytest.raises(

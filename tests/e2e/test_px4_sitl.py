@@ -91,6 +91,40 @@ def _udp_free(port: int) -> bool:
     return True
 
 
+class TruthFusion:
+    """SIH's true position, refined to what a Vicon gives.
+
+    HIL_STATE_QUATERNION carries the position as latitude and longitude in 1e-7 degree
+    (11 mm north, about 9 mm east here) and the velocity in whole cm/s, truncated toward
+    zero. Flown on as it comes, the 11 mm steps were the hover's error (each step a
+    velocity spike, a roll spike). A complementary filter integrates the velocity (half a
+    step added back to the truncated value) and pulls the result toward the quantized
+    position with a time constant ``TAU_S``: sub-millimetre steps, no lag.
+    """
+
+    TAU_S = 0.3
+
+    def __init__(self) -> None:
+        self._t: float | None = None
+        self._p = np.zeros(3)
+
+    def update(
+        self, t: float, position: tuple[float, float, float], velocity_cm: tuple[float, ...]
+    ) -> tuple[float, float, float]:
+        """The fused position (m), from the arrival time (s; the message's own time_usec
+        is 0), the position (m) and the velocity (cm/s)."""
+        p = np.asarray(position, dtype=float)
+        if self._t is None or not 0.0 < t - self._t < 0.5:
+            self._t, self._p = t, p.copy()
+            return position
+        dt, self._t = t - self._t, t
+        v = np.asarray(velocity_cm, dtype=float)
+        v = (v + 0.5 * np.sign(v)) * 1e-2
+        self._p += v * dt
+        self._p += min(dt / self.TAU_S, 1.0) * (p - self._p)
+        return float(self._p[0]), float(self._p[1]), float(self._p[2])
+
+
 class Observer:
     """The test's own MAVLink link to PX4 (its GCS link): height, heartbeat, landed state
     and status texts, as the vehicle says them. It sends only its own heartbeat."""
@@ -110,11 +144,17 @@ class Observer:
         self.enu: list[tuple[float, float, float, float]] = []  # (s, east, north, up), m
         self.beats: list[tuple[float, bool, int]] = []  # (monotonic s, armed, custom mode)
         self.landed: list[tuple[float, int]] = []  # (monotonic s, MAV_LANDED_STATE)
+        self.att: list[tuple[float, float, float, float]] = []  # (s, its roll, pitch, yaw; NED)
         self.texts: list[tuple[float, str]] = []
+        self.fused: list[tuple[float, float, float, float]] = []  # (s, east, north, up), m
+        self.on_truth: list[Any] = []  # called with (east, north, up, ENU/FLU quat)
         self._truth0: tuple[float, float, float] | None = None
+        self._fusion = TruthFusion()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
+        self._truth_thread = threading.Thread(target=self._run_truth, daemon=True)
+        self._truth_thread.start()
 
     def _run(self) -> None:
         beat = 0.0
@@ -132,7 +172,6 @@ class Observer:
             except Exception:
                 time.sleep(0.05)
                 continue
-            self._read_truth()
             if msg is None or msg.get_srcSystem() != 1:
                 continue
             now, kind = time.monotonic(), msg.get_type()
@@ -141,29 +180,46 @@ class Observer:
                 self.enu.append((now, float(msg.y), float(msg.x), -float(msg.z)))
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 self.beats.append((now, bool(msg.base_mode & 128), int(msg.custom_mode)))
+            elif kind == "ATTITUDE":
+                self.att.append((now, float(msg.roll), float(msg.pitch), float(msg.yaw)))
             elif kind == "EXTENDED_SYS_STATE":
                 self.landed.append((now, int(msg.landed_state)))
             elif kind == "STATUSTEXT":
                 self.texts.append((now, str(msg.text)))
 
-    def _read_truth(self) -> None:
-        for _ in range(100):
+    def _run_truth(self) -> None:
+        """SIH's truth on its own thread, each message as it arrives: read between the
+        GCS link's messages, it came in bursts (up to tens of ms late)."""
+        for _ in range(100_000_000):
+            if self._stop.is_set():
+                return
             try:
-                msg = self.truth_conn.recv_match(type="HIL_STATE_QUATERNION", blocking=False)
+                msg = self.truth_conn.recv_match(
+                    type="HIL_STATE_QUATERNION", blocking=True, timeout=0.1
+                )
             except Exception:
-                return
+                time.sleep(0.05)
+                continue
             if msg is None:
-                return
+                continue
             lat, lon = math.radians(msg.lat * 1e-7), math.radians(msg.lon * 1e-7)
             if self._truth0 is None:
                 self._truth0 = (lat, lon, msg.alt * 1e-3)
             lat0, lon0, alt0 = self._truth0
             north = (lat - lat0) * EARTH_RADIUS_M
             east = (lon - lon0) * EARTH_RADIUS_M * math.cos(lat0)
+            up = msg.alt * 1e-3 - alt0
             now = time.monotonic()
-            self.truth.append((now, north, east, msg.alt * 1e-3 - alt0))
+            self.truth.append((now, north, east, up))
             roll, pitch, yaw = quat_to_euler(*msg.attitude_quaternion)
-            self.truth_q.append((now, *euler_to_quat(*euler_ned_to_enu(roll, pitch, yaw))))
+            quat = euler_to_quat(*euler_ned_to_enu(roll, pitch, yaw))
+            self.truth_q.append((now, *quat))
+            velocity = (float(msg.vy), float(msg.vx), -float(msg.vz))  # cm/s, ENU
+            fe, fn, fu = self._fusion.update(now, (east, north, up), velocity)
+            self.fused.append((now, fe, fn, fu))
+            for callback in list(self.on_truth):
+                with contextlib.suppress(Exception):
+                    callback(fe, fn, fu, quat)
 
     def ask_truth_hz(self, hz: float) -> None:
         """Asks SIH's display link for the true state at ``hz`` (it sends 25 Hz)."""
@@ -201,6 +257,7 @@ class Observer:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(2.0)
+        self._truth_thread.join(2.0)
         for conn in (self.conn, self.truth_conn):
             with contextlib.suppress(Exception):
                 conn.close()
@@ -490,38 +547,32 @@ def test_estop_on_px4_disarms_at_once(px4: Observer, log_dir: Path) -> None:
 
 
 class TruthBridge:
-    """A mocap bridge that publishes SIH's true pose on ``gcs/ID/mocap``, as a Vicon would
-    (the paper's setup): the controller flies on it, PX4 keeps its own estimate."""
+    """A mocap bridge that publishes SIH's true pose on ``gcs/ID/mocap`` as each sample
+    arrives, as a Vicon would (the paper's setup): the position refined by
+    :class:`TruthFusion`; the controller flies on it, PX4 keeps its own estimate."""
 
     def __init__(self, obs: Observer, endpoint: str, vehicle: str) -> None:
         self.obs = obs
         self.sent = 0
         self.session = zenoh.open(default_config(connect=[endpoint]))
         self.key = keys.mocap(vehicle)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._closed = False
+        obs.on_truth.append(self._publish)
 
-    def _run(self) -> None:
-        done = len(self.obs.truth)
-        for _ in range(100_000_000):
-            if self._stop.wait(0.002):
-                return
-            truth, quats = self.obs.truth, self.obs.truth_q
-            for k in range(done, min(len(truth), len(quats))):
-                _, north, east, up = truth[k]
-                pose = Pose(
-                    stamp_ns=time.time_ns(), pos=(east, north, up), quat=quats[k][1:],
-                    source="sih-truth",
-                )  # fmt: skip
-                with contextlib.suppress(Exception):
-                    self.session.put(self.key, encode(pose))
-                    self.sent += 1
-                done = k + 1
+    def _publish(self, east: float, north: float, up: float, quat: Any) -> None:
+        if self._closed:
+            return
+        pose = Pose(
+            stamp_ns=time.time_ns(), pos=(east, north, up), quat=tuple(quat),
+            source="sih-truth",
+        )  # fmt: skip
+        self.session.put(self.key, encode(pose))
+        self.sent += 1
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
+        self._closed = True
+        with contextlib.suppress(ValueError):
+            self.obs.on_truth.remove(self._publish)
         with contextlib.suppress(Exception):
             self.session.close()
 

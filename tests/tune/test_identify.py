@@ -16,6 +16,7 @@ from gcs.core.identify import fit_attitude, predict_attitude, simulate_attitude
 from gcs.core.trajectories import Identification, check_feasibility
 from gcs.core.vehicle_model import PAPER_MODEL, AttitudeAxis, VehicleModel
 from gcs.tune import flight_data_from_log
+from gcs.tune._logdata import airborne_stretch
 
 DT = 1.0 / 120.0
 # Eq 13's printed coefficients, each moved by up to ±30 %, and command delays of 2 and 1
@@ -75,6 +76,39 @@ def test_an_open_loop_fit_recovers_the_axis(
     assert axis.zeta == pytest.approx(zeta, rel=0.05)
     assert axis.dc_gain == pytest.approx(gain, rel=0.05)
     assert fit.r2 > 0.95
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_drifting_attitude_offset_is_left_out_of_the_fit(seed: int) -> None:
+    # PX4 SIH's axis as identified (docs/hardware.md), and the angle offset of an
+    # autopilot holding its own, slowly drifting estimate (0.03 rad at 0.04-0.09 Hz).
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.uniform(-0.05, 0.05, 200), 12)
+    truth = AttitudeAxis(wn=9.7, zeta=0.85, dc_gain=0.9, delay_ticks=7)
+    t = np.arange(u.size) * DT
+    drift = 0.02 * np.sin(2 * np.pi * 0.04 * t + 1.0) + 0.01 * np.sin(2 * np.pi * 0.09 * t)
+    y = simulate_attitude(truth, u, DT, start=(0.0, 0.0)) + drift + rng.normal(0, 3e-4, u.size)
+    axis, fit = fit_attitude(y, u, DT)
+    assert axis.delay_ticks == 7
+    for key in ("wn", "zeta", "dc_gain"):
+        assert getattr(axis, key) == pytest.approx(getattr(truth, key), rel=0.05), key
+    assert fit.r2 > 0.95
+    # Unfiltered, the fit explains the drift instead (each seed misses by over 5 %).
+    bent, _ = fit_attitude(y, u, DT, highpass_hz=0.0)
+    assert any(
+        getattr(bent, k) != pytest.approx(getattr(truth, k), rel=0.05)
+        for k in ("wn", "zeta", "dc_gain")
+    )
+
+
+def test_a_few_ticks_missing_from_a_log_do_not_split_the_stretch() -> None:
+    assert airborne_stretch([]) == (0, 0)
+    assert airborne_stretch([5]) == (0, 1)
+    # 12 missing ticks are bridged, 13 split; the longest by ticks spanned wins.
+    assert airborne_stretch([1, 2, 3, 16, 17]) == (0, 5)
+    assert airborne_stretch([1, 2, 3, 17, 18]) == (0, 3)
+    assert airborne_stretch([1, 2, 40, 41, 42]) == (2, 5)
+    assert airborne_stretch([1, 5, 9, 30, 31]) == (0, 3)
 
 
 def test_the_manoeuvre_is_short_small_and_feasible() -> None:

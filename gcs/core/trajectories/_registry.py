@@ -8,6 +8,7 @@ from collections.abc import Mapping
 
 from ._analytic import Circle, Fig7Tour, Figure8, Helix, Hover, Step
 from ._base import Trajectory, TrajectoryBase
+from ._ident import Identification
 
 GENERATORS: Mapping[str, type[TrajectoryBase]] = types.MappingProxyType(
     {
@@ -17,6 +18,8 @@ GENERATORS: Mapping[str, type[TrajectoryBase]] = types.MappingProxyType(
         "helix": Helix,
         "figure8": Figure8,
         "fig7": Fig7Tour,
+        # On the bus too: the manoeuvre is flown from HOVER on a real vehicle.
+        "ident": Identification,
     }
 )
 """Built-in generator classes by name (read-only)."""
