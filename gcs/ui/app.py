@@ -32,6 +32,7 @@ from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
 from gcs.ui.fleet import FleetPlot
 from gcs.ui.gains import GainPanel, default_preset_dir
+from gcs.ui.landscape import LandscapeView
 from gcs.ui.panels import CommandBar, ReplayControls, RmsePanel, StatusPanel
 from gcs.ui.plots import LivePlots
 from gcs.ui.predictor import PredictView
@@ -216,6 +217,10 @@ class GroundStation:
                 gui, server.scene, horizon_s=self.config.predict_horizon_s,
                 model=self.config.model, model_label=self.config.model_label,
             )  # fmt: skip
+            self.landscape = LandscapeView(
+                gui, context=self._landscape_context, stage=self.gains.stage,
+                model=self.config.model, notify=self.notify,
+            )  # fmt: skip
             self.gains.on_staged = self._staged_changed
             self.gains.on_applied = lambda staged, before: self._predict(
                 staged, promise=True, flying=before
@@ -375,6 +380,15 @@ class GroundStation:
             view.show_reference(sample_curve(traj)[1], color=REFERENCE_COLOUR)
 
     # ---- predict before apply ---------------------------------------------------------
+    def _landscape_context(self) -> tuple[Trajectory, str, dict[str, float]] | str:
+        feed = self.selected_feed()
+        if feed is None or feed.status is None:
+            return "landscape: no vehicle selected"
+        trajectory = self._references.get(feed.vehicle)
+        if trajectory is None:
+            return "landscape: load a trajectory first"
+        return trajectory, str(feed.status.controller), dict(feed.status.gains)
+
     def _staged_changed(self, staged: dict[str, float]) -> None:
         if staged:
             self._predict(staged, promise=False)

@@ -400,6 +400,12 @@ class GainPanel(VehiclePanel):
             return
         self._stage_or_send(gains, client)
 
+    def stage(self, gains: dict[str, float], client: viser.ClientHandle | None) -> None:
+        """Stages ``gains`` (switching to apply mode): another panel's choice (the gain
+        landscape's cell) waits for Apply like the operator's own."""
+        set_value(self.mode, "apply")
+        self._stage_or_send(gains, client)
+
     def _stage_or_send(self, gains: dict[str, float], client: viser.ClientHandle | None) -> None:
         if self.mode.value == "apply":
             self._syncing = True

@@ -739,3 +739,50 @@ def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
         _choose_shown(page, "Mode", "live")
         stack.probe.command("gains", {"gains": {"lambda_x": SlidingModeGains().lambda_x}})
         stack.probe.command("hold")
+
+
+def test_the_gain_landscape_is_flown_and_a_cell_staged_for_the_predictor(
+    page: Any, stack: UiStack
+) -> None:
+    """Fly a landscape of the loaded circle, stage its best cell: the predictor previews it
+    and nothing is sent until Apply."""
+    _ground(stack)
+    stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 2}})
+    wait_until(lambda: stack.ui_trajectory() is not None, 10.0, "the circle in the UI")
+    before = stack.probe.latest_status()
+    assert before is not None
+    land_view = stack.station.landscape
+    view = stack.station.predict_view
+    flown0, shown0 = land_view.flown, view.shown
+    try:
+        _tab(page, "Gains")
+        page.get_by_text("Landscape", exact=True).first.click()
+        page.get_by_role("button", name="Fly landscape").dispatch_event("click")
+        wait_until(lambda: land_view.flown > flown0, 60.0, "the landscape flown")
+        heatmap = page.get_by_test_id("landscape")
+        wait_until(lambda: heatmap.count() > 0, 10.0, "the heatmap on the page")
+        assert heatmap.locator("td").count() == 64
+        land = land_view.landscape
+        assert land is not None
+        best = land.best()
+        assert (
+            best is not None
+            and "○" in page.get_by_test_id(f"cell-{best[0]}-{best[1]}").inner_text()
+        )
+        heatmap.scroll_into_view_if_needed()
+        save(page, "22-gain-landscape")
+        page.get_by_role("button", name="Stage this cell").dispatch_event("click")  # the best
+        wait_until(lambda: view.shown > shown0, 15.0, "the staged cell predicted")
+        last = view.last
+        assert last is not None
+        i, j = best
+        assert last.request.staged == {"lambda_x": land.xs[j], "sigma_x": land.ys[i]}
+        wait_until(
+            lambda: "staged" in page.get_by_test_id("predict").inner_text(), 5.0, "the figures"
+        )
+        time.sleep(0.3)
+        st = stack.probe.latest_status()
+        assert st is not None and st.gains_rev == before.gains_rev  # staged, not sent
+    finally:
+        page.get_by_role("button", name="Discard staged").dispatch_event("click")
+        _choose_shown(page, "Mode", "live")

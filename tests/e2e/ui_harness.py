@@ -84,6 +84,10 @@ class UiStack:
     def feed(self) -> Any:
         return self.station.bus.vehicles.get(self.vehicle)
 
+    def ui_trajectory(self) -> Any:
+        """The trajectory the UI holds for the vehicle (None until it has one)."""
+        return self.station._references.get(self.vehicle)
+
     def state(self) -> str | None:
         st = self.probe.latest_status()
         return st.flight_state if st else None
