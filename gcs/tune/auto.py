@@ -20,7 +20,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -138,8 +138,12 @@ def autotune(
     popsize: int = 4,
     workers: int | None = None,
     rng_seed: int = 0,
+    progress: Callable[[int, int, int], None] | None = None,
 ) -> AutoResult:
-    """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds."""
+    """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds.
+
+    ``progress`` is called after each generation with (generations flown, at most
+    ``maxiter + 1``, runs so far); the optimiser may stop earlier when it converges."""
     base = base or ControllerSettings()
     mocap = mocap or MocapNoise()
     names = list(TUNED)
@@ -151,6 +155,7 @@ def autotune(
     start = time.perf_counter()
     n_workers = workers or os.cpu_count() or 1
     evaluations = 0
+    generations = 0
 
     def tasks(x: Sequence[float]) -> list[_Task]:
         g = {n: float(v) for n, v in zip(names, x, strict=True)}
@@ -159,13 +164,16 @@ def autotune(
     with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
 
         def vector_cost(population: Any) -> Any:
-            nonlocal evaluations
+            nonlocal evaluations, generations
             # vectorized=True hands the generation as (gains, members).
             pop = np.asarray(population).reshape(len(names), -1).T
             jobs = [tasks(member.tolist()) for member in pop]
             flat = [t for group in jobs for t in group]
             runs = list(pool.map(evaluate, flat))
             evaluations += len(flat)
+            generations += 1
+            if progress is not None:
+                progress(generations, maxiter + 1, evaluations)
             per = len(jobs[0])
             return np.array(
                 [max(_cost(r) for r in runs[i * per : (i + 1) * per]) for i in range(len(jobs))]
@@ -225,6 +233,10 @@ def preset_toml(result: AutoResult, *, command: str, robust: float, seeds: Seque
     return "\n".join(lines) + "\n"
 
 
+def _print_progress(done: int, total: int, runs: int) -> None:
+    print(f"progress: {done} of {total} generations, {runs} runs", file=sys.stderr, flush=True)
+
+
 def _broken(run: dict[str, float]) -> str:
     out = []
     if run["chatter_deg_per_tick"] > CHATTER_MAX:
@@ -253,6 +265,10 @@ def _parser() -> Parser:
     p.add_argument("--gains", metavar="FILE.toml", help="base gains and options (the start)")
     p.add_argument("--out", metavar="FILE.toml", help="write the gain preset here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--progress", action="store_true",
+        help="one line on stderr per generation: 'progress: K of N generations, R runs'",
+    )  # fmt: skip
     return p
 
 
@@ -277,6 +293,7 @@ def auto_main(argv: Sequence[str]) -> int:
         maxiter=args.maxiter,
         popsize=args.popsize,
         workers=args.workers,
+        progress=_print_progress if args.progress else None,
     )
     seeds = list(range(args.seed, args.seed + args.seeds))
     broken = _broken(result.worst)

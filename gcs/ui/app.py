@@ -28,6 +28,7 @@ from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._door import Door, is_loopback, read_only_html
 from gcs.ui._page import add_page_script, set_value
 from gcs.ui._rmse import error_units
+from gcs.ui.autotune import AutotuneView
 from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
 from gcs.ui.fleet import FleetPlot
@@ -218,6 +219,10 @@ class GroundStation:
                 model=self.config.model, model_label=self.config.model_label,
             )  # fmt: skip
             self.landscape = LandscapeView(
+                gui, context=self._landscape_context, stage=self.gains.stage,
+                model=self.config.model, notify=self.notify,
+            )  # fmt: skip
+            self.autotune = AutotuneView(
                 gui, context=self._landscape_context, stage=self.gains.stage,
                 model=self.config.model, notify=self.notify,
             )  # fmt: skip
@@ -427,6 +432,7 @@ class GroundStation:
         if self._thread.is_alive():
             self._thread.join(timeout=3.0)
         self.predict_view.close()
+        self.autotune.stop()
         self.bus.close()
         self.server.stop()
 

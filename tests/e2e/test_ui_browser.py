@@ -786,3 +786,44 @@ def test_the_gain_landscape_is_flown_and_a_cell_staged_for_the_predictor(
     finally:
         page.get_by_role("button", name="Discard staged").dispatch_event("click")
         _choose_shown(page, "Mode", "live")
+
+
+def test_autotune_runs_with_progress_and_stages_its_gains(page: Any, stack: UiStack) -> None:
+    """The smallest budget: `gcs tune auto` runs as a child, the page shows its progress
+    and result, and the gains it found are staged and predicted, not sent."""
+    _ground(stack)
+    stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 2}})
+    wait_until(
+        lambda: getattr(stack.ui_trajectory(), "laps", None) == 2, 10.0, "the circle in the UI"
+    )
+    before = stack.probe.latest_status()
+    assert before is not None
+    tune, view = stack.station.autotune, stack.station.predict_view
+    finished0, shown0 = tune.finished, view.shown
+    try:
+        _tab(page, "Gains")
+        page.get_by_text("Autotune", exact=True).first.click()
+        for label in ("Generations", "Population"):
+            box = slider_number_box(page, label)
+            box.fill("1")
+            box.press("Enter")
+        wait_until(
+            lambda: int(tune.maxiter.value) == 1 and int(tune.popsize.value) == 1, 5.0, "budget"
+        )
+        page.get_by_role("button", name="Autotune", exact=True).dispatch_event("click")
+        wait_until(lambda: tune.finished > finished0, 120.0, "autotune to finish")
+        result = page.get_by_test_id("autotune-result")
+        wait_until(lambda: result.count() > 0, 10.0, "the result on the page")
+        assert tune.result is not None
+        gains = tune.result["gains"]
+        assert set(gains) == {"lambda_x", "lambda_y", "sigma_x", "sigma_y", "epsilon"}
+        wait_until(lambda: view.shown > shown0, 15.0, "the tuned gains predicted")
+        last = view.last
+        assert last is not None and last.request.staged == pytest.approx(gains)
+        result.scroll_into_view_if_needed()
+        save(page, "23-autotune")
+        st = stack.probe.latest_status()
+        assert st is not None and st.gains_rev == before.gains_rev  # staged, not sent
+    finally:
+        page.get_by_role("button", name="Discard staged").dispatch_event("click")
+        _choose_shown(page, "Mode", "live")
