@@ -11,18 +11,22 @@ import threading
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["COLUMNS", "TelemetryRing"]
+__all__ = ["COL", "COLUMNS", "MODE_CODES", "TelemetryRing"]
 
 FloatArray = npt.NDArray[np.float64]
 COLUMNS = (
     "t", "x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "psid",
-    "s_x", "s_y", "s_z", "s_psi", "roll_d", "pitch_d", "thrust", "gains_rev", "seq",
+    "s_x", "s_y", "s_z", "s_psi", "roll_d", "pitch_d", "thrust", "gains_rev", "seq", "mode",
 )  # fmt: skip
 """Columns of a row: telemetry time (s), position and reference (m), yaw and its reference
 (rad), roll and pitch (rad), the sliding variables, the commanded roll and pitch (rad)
-and thrust (N), the gains
-revision and the sequence number."""
+and thrust (N), the gains revision, the sequence number, and the tick's own flight state
+as :data:`MODE_CODES` give it."""
 COL = {name: i for i, name in enumerate(COLUMNS)}
+MODE_CODES = {"HOVER": 1.0, "TRACKING": 2.0}
+"""The ``mode`` column: what the tick's telemetry says it was flying (0: anything else).
+The RMSE counts a tick by its own state: the status, at 2 Hz, lags it by up to half a
+second, and after an E-STOP that lag counted the fall as tracking."""
 
 
 class TelemetryRing:

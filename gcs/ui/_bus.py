@@ -38,7 +38,7 @@ from gcs.bus.messages import (
     encode,
     encode_request,
 )
-from gcs.ui._buffer import COLUMNS, TelemetryRing
+from gcs.ui._buffer import COLUMNS, MODE_CODES, TelemetryRing
 
 __all__ = ["BusClient", "VehicleFeed"]
 
@@ -103,6 +103,7 @@ class VehicleFeed:
         r[17] = tel.cmd.thrust_n
         r[18] = tel.gains_rev
         r[19] = tel.seq
+        r[20] = MODE_CODES.get(tel.flight_state, 0.0)
         if tel.seq == 0 or (self.last_telemetry is not None and tel.t < self.last_telemetry.t):
             self.ring.clear()  # the controller restarted: its clock began again
         self.ring.append(r)

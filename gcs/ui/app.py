@@ -23,7 +23,7 @@ import viser
 from gcs.bus.messages import Event
 from gcs.core.trajectories import Trajectory
 from gcs.core.vehicle_model import VehicleModel
-from gcs.ui._buffer import COL
+from gcs.ui._buffer import COL, MODE_CODES
 from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._door import Door, is_loopback, read_only_html
 from gcs.ui._page import add_page_script, set_value
@@ -591,7 +591,8 @@ class GroundStation:
         self.rmse.trajectory = info.name if info else None
         if state == "HOVER":
             for r in new:  # holding a point: every sample counts, there are no laps
-                self.rmse.add(float(r[COL["t"]]), _row_error(r), None)
+                if r[COL["mode"]] == MODE_CODES["HOVER"]:
+                    self.rmse.add(float(r[COL["t"]]), _row_error(r), None)
             return
         if state != "TRACKING" or info is None:
             return
@@ -601,6 +602,8 @@ class GroundStation:
             self._lap_origin[v] = (status.t - info.progress * info.duration, float(period or 0.0))  # type: ignore[union-attr]
         origin = self._lap_origin.get(v)
         for r in new:
+            if r[COL["mode"]] != MODE_CODES["TRACKING"]:
+                continue  # the tick's own state: the status lags it
             lap = None
             if origin is not None:
                 tau = r[COL["t"]] - origin[0]

@@ -34,7 +34,7 @@ from gcs.core.trajectories import Hover, Trajectory
 from gcs.core.vehicle_model import VehicleModel
 from gcs.sim.predict import Predicted, PredictStart, predict, reference_time, start_from_poses
 from gcs.sim.runner import Scenario
-from gcs.ui._buffer import COL
+from gcs.ui._buffer import COL, MODE_CODES
 
 __all__ = ["GHOST_COLOURS", "PredictRequest", "PredictView", "Predictor", "flown_rmse_mm"]
 
@@ -190,9 +190,11 @@ class Predictor:
 
 
 def flown_rmse_mm(rows: FloatArray, *, t0: float, t1: float) -> tuple[np.ndarray, int]:
-    """RMSE x, y, z (mm) of the telemetry rows with t0 < t ≤ t1, and how many."""
+    """RMSE x, y, z (mm) of the telemetry rows with t0 < t ≤ t1 that were tracking, and
+    how many."""
     t = rows[:, COL["t"]] if len(rows) else np.zeros(0)
-    sel = rows[(t > t0) & (t <= t1)] if len(rows) else rows
+    tracking = rows[:, COL["mode"]] == MODE_CODES["TRACKING"] if len(rows) else t > 0
+    sel = rows[(t > t0) & (t <= t1) & tracking] if len(rows) else rows
     if len(sel) == 0:
         return np.full(3, math.nan), 0
     err = sel[:, [COL["x"], COL["y"], COL["z"]]] - sel[:, [COL["xd"], COL["yd"], COL["zd"]]]

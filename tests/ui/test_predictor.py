@@ -115,8 +115,11 @@ def test_flown_rmse_is_over_the_horizon_after_apply_only() -> None:
     """Hand-derived: 3 mm off in x after t0, 100 mm off before: RMSE x 3 mm."""
     rows = np.zeros((240, len(COLUMNS)))
     rows[:, COL["t"]] = np.arange(240) / 120.0
+    rows[:, COL["mode"]] = 2.0  # TRACKING
     rows[:120, COL["x"]] = 0.1
     rows[120:, COL["x"]] = 0.003
+    rows[200:, COL["x"]] = 9.0  # an E-STOP: no longer tracking, and not counted
+    rows[200:, COL["mode"]] = 0.0
     rmse, n = flown_rmse_mm(rows, t0=119 / 120.0, t1=2.0)
-    assert n == 120 and rmse[0] == pytest.approx(3.0) and rmse[1] == 0.0
+    assert n == 80 and rmse[0] == pytest.approx(3.0) and rmse[1] == 0.0
     assert flown_rmse_mm(rows, t0=5.0, t1=6.0)[1] == 0
