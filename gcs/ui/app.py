@@ -233,6 +233,7 @@ class GroundStation:
             self.controllers = ControllerPanel(
                 gui, self.bus, vehicle=self.selected, notify=self.notify
             )
+            self.controllers.on_chosen = self._law_chosen
             self.disturbances = DisturbancePanel(
                 gui, self.bus, vehicle=self.selected, notify=self.notify
             )
@@ -395,10 +396,20 @@ class GroundStation:
         return trajectory, str(feed.status.controller), dict(feed.status.gains)
 
     def _staged_changed(self, staged: dict[str, float]) -> None:
-        if staged:
+        if staged or self._staged_law() is not None:
             self._predict(staged, promise=False)
         else:
             self.predict_view.clear()
+
+    def _staged_law(self) -> str | None:
+        """The law chosen in the Controller dropdown when it is not the one flying."""
+        feed = self.selected_feed()
+        chosen = str(self.controllers.choice.value)
+        flying = feed.status.controller if feed is not None and feed.status else None
+        return chosen if flying is not None and chosen != flying else None
+
+    def _law_chosen(self, law: str) -> None:
+        self._staged_changed(self.gains.staged)
 
     def _predict(
         self, staged: dict[str, float], *, promise: bool, flying: dict[str, float] | None = None
@@ -409,6 +420,7 @@ class GroundStation:
             return
         origin = self._lap_origin.get(feed.vehicle)
         ramp = (feed.config or {}).get("gain_ramp_s", 0.0)
+        law = None if promise else self._staged_law()
         self.predict_view.submit(
             self.predict_view.request(
                 vehicle=feed.vehicle,
@@ -420,6 +432,7 @@ class GroundStation:
                 promise=promise,
                 flying=flying,
                 ramp_s=float(ramp) if isinstance(ramp, int | float) else 0.0,
+                staged_controller=law,
             )
         )
 

@@ -155,9 +155,18 @@ class ControllerPanel(_Chooser):
     title = "Controller"
     hint = "the law that flies; switch while DISARMED"
 
+    on_chosen: Any = None
+    """Called with the law a browser chose in the dropdown (not yet sent): the predictor
+    flies it ahead beside the law flying."""
+
     def _buttons(self) -> None:
         self.button = self.gui.add_button("Use this controller", disabled=True)
         self.button.on_click(lambda e: self.send(e.client))
+        self.choice.on_update(self._chosen)
+
+    def _chosen(self, event: Any) -> None:
+        if event.client is not None and self.on_chosen is not None:
+            self.on_chosen(str(self.choice.value))
 
     @property
     def _first_button(self) -> Any:

@@ -356,6 +356,11 @@ class GainPanel(VehiclePanel):
         feed = self.bus.vehicles.get(vehicle)
         return dict(feed.status.gains) if feed and feed.status else None
 
+    @property
+    def staged(self) -> dict[str, float]:
+        """The gains staged now (a copy)."""
+        return dict(self._staged)
+
     def _staged_changed(self) -> None:
         if self.on_staged is not None:
             self.on_staged(dict(self._staged))

@@ -32,7 +32,14 @@ from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ALL_NAMES, ControllerSettings, check_gain
 from gcs.core.trajectories import Hover, Trajectory
 from gcs.core.vehicle_model import VehicleModel
-from gcs.sim.predict import Predicted, PredictStart, predict, reference_time, start_from_poses
+from gcs.sim.predict import (
+    Predicted,
+    PredictStart,
+    predict,
+    predict_one,
+    reference_time,
+    start_from_poses,
+)
 from gcs.sim.runner import Scenario
 from gcs.ui._buffer import COL, MODE_CODES
 
@@ -62,6 +69,7 @@ class PredictRequest:
         start_row_t: Telemetry time of the row the start was taken from, s.
         ramp_s: The controller's gain ramp (its config's ``gain_ramp_s``), s: staged
             gains blend in over it, in the prediction as in flight.
+        staged_controller: A law chosen but not yet switched to (None: the one flying).
     """
 
     vehicle: str
@@ -73,6 +81,7 @@ class PredictRequest:
     promise: bool = False
     start_row_t: float = 0.0
     ramp_s: float = 0.0
+    staged_controller: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,11 +151,12 @@ class Predictor:
         """Makes one prediction now (the worker's step; tests call it directly)."""
         t0 = time.perf_counter()
         try:
-            if request.controller not in CONTROLLER_KINDS:
-                raise ValueError(
-                    f"predict: controller {request.controller!r} is not a built-in law, "
-                    "so it cannot be flown ahead"
-                )
+            for law in (request.controller, request.staged_controller or request.controller):
+                if law not in CONTROLLER_KINDS:
+                    raise ValueError(
+                        f"predict: controller {law!r} is not a built-in law, "
+                        "so it cannot be flown ahead"
+                    )
             flying = _settings(request.flying)
             # The controller's own check: a staged value it would refuse is not predicted.
             staged = flying.apply({k: check_gain(k, v) for k, v in request.staged.items()})
@@ -161,14 +171,25 @@ class Predictor:
                 model=self.model,
                 mocap=MocapNoise(),
             )
-            runs = predict(
-                scenario,
-                start=request.start,
-                horizon_s=self.horizon_s,
-                gains={"flying": flying.gains, "staged": staged.gains},
-                ramp_from=flying.gains,
-                ramp_s=request.ramp_s,
-            )
+            if request.staged_controller in (None, request.controller):
+                runs = predict(
+                    scenario,
+                    start=request.start,
+                    horizon_s=self.horizon_s,
+                    gains={"flying": flying.gains, "staged": staged.gains},
+                    ramp_from=flying.gains,
+                    ramp_s=request.ramp_s,
+                )
+            else:  # another law: switched at once (the controller switches on the ground)
+                other = dataclasses.replace(
+                    scenario, controller=cast(ControllerName, request.staged_controller)
+                )
+                runs = {
+                    "flying": predict_one(scenario, start=request.start, horizon_s=self.horizon_s),
+                    "staged": predict_one(
+                        other, start=request.start, horizon_s=self.horizon_s, gains=staged.gains
+                    ),
+                }
         except ValueError as exc:
             return PredictOutcome(request, {}, (time.perf_counter() - t0) * 1e3, str(exc))
         return PredictOutcome(request, runs, (time.perf_counter() - t0) * 1e3)
@@ -257,6 +278,7 @@ class PredictView:
         promise: bool = False,
         flying: dict[str, float] | None = None,
         ramp_s: float = 0.0,
+        staged_controller: str | None = None,
     ) -> PredictRequest | str:
         """The request for ``vehicle`` now, or why none can be made (one line).
 
@@ -292,6 +314,7 @@ class PredictView:
             promise=promise and status.flight_state == "TRACKING",
             start_row_t=t_row,
             ramp_s=ramp_s,
+            staged_controller=staged_controller,
         )
 
     def submit(self, request: PredictRequest | str) -> None:
@@ -347,11 +370,15 @@ class PredictView:
             "<th>tilt °</th><th>chatter °/tick</th></tr>"
         )
         body = ""
+        req = outcome.request
+        laws = {"flying": req.controller, "staged": req.staged_controller or req.controller}
         for name in ("flying", "staged"):
             f = outcome.runs[name].figures()
             colour = GHOST_COLOURS[name]
+            law = f" ({html.escape(laws[name])})" if laws["staged"] != laws["flying"] else ""
             body += (
-                f"<tr data-testid='predict-{name}'><td style='color:{colour}'><b>{name}</b></td>"
+                f"<tr data-testid='predict-{name}'><td style='color:{colour}'><b>{name}</b>"
+                f"{law}</td>"
                 + "".join(
                     f"<td>{_fmt(f[k])}</td>"
                     for k in ("rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "max_error_mm")

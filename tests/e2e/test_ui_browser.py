@@ -827,3 +827,26 @@ def test_autotune_runs_with_progress_and_stages_its_gains(page: Any, stack: UiSt
     finally:
         page.get_by_role("button", name="Discard staged").dispatch_event("click")
         _choose_shown(page, "Mode", "live")
+
+
+def test_a_law_chosen_on_the_ground_is_predicted_beside_the_one_flying(
+    page: Any, stack: UiStack
+) -> None:
+    _ground(stack)
+    stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 2}})
+    wait_until(lambda: stack.ui_trajectory() is not None, 10.0, "the circle in the UI")
+    view = stack.station.predict_view
+    shown0 = view.shown
+    try:
+        _tab(page, "Gains")
+        _choose_shown(page, "Controller", "stsmc")
+        wait_until(lambda: view.shown > shown0, 15.0, "the chosen law predicted")
+        table = page.get_by_test_id("predict")
+        wait_until(lambda: "(stsmc)" in table.inner_text(), 5.0, "the law in the table")
+        assert "(smc)" in table.inner_text()
+        last = view.last
+        assert last is not None and last.request.staged_controller == "stsmc"
+        st = stack.probe.latest_status()
+        assert st is not None and st.controller == "smc"  # chosen, not switched
+    finally:
+        _choose_shown(page, "Controller", "smc")

@@ -123,3 +123,28 @@ def test_flown_rmse_is_over_the_horizon_after_apply_only() -> None:
     rmse, n = flown_rmse_mm(rows, t0=119 / 120.0, t1=2.0)
     assert n == 80 and rmse[0] == pytest.approx(3.0) and rmse[1] == 0.0
     assert flown_rmse_mm(rows, t0=5.0, t1=6.0)[1] == 0
+
+
+def test_a_chosen_law_is_flown_ahead_beside_the_one_flying() -> None:
+    traj = Circle(laps=2)
+    predictor = Predictor(horizon_s=2.0, model=None, on_done=lambda o: None)
+    try:
+        req = PredictView.request(
+            vehicle="v", trajectory=traj, rows=np.zeros((0, len(COLUMNS))),
+            status=_status("DISARMED"), staged={}, origin=None, staged_controller="pid",
+        )  # fmt: skip
+        assert not isinstance(req, str)
+        out = predictor.run(req)
+        assert out.error is None
+        assert not np.array_equal(out.runs["flying"].command, out.runs["staged"].command)
+        view = SimpleNamespace(predictor=predictor, model_label="the paper's model")
+        text = PredictView.render(view, out)  # type: ignore[arg-type]
+        assert "staged</b> (pid)" in text and "flying</b> (smc)" in text
+        plugin = PredictView.request(
+            vehicle="v", trajectory=traj, rows=np.zeros((0, len(COLUMNS))),
+            status=_status("DISARMED"), staged={}, origin=None, staged_controller="pd",
+        )  # fmt: skip
+        assert not isinstance(plugin, str)
+        assert "'pd' is not a built-in law" in (predictor.run(plugin).error or "")
+    finally:
+        predictor.close()
