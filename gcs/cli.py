@@ -278,6 +278,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         help="mavlink: which autopilot the emulator plays",
     )
     p.add_argument(
+        "--emulator",
+        action="store_true",
+        help="predict: through MAVLink, the controller flying gcs vehicle-emulator (--autopilot)",
+    )
+    p.add_argument(
         "--minutes",
         type=finite_float,
         default=None,
@@ -350,8 +355,16 @@ def _cmd_bench(argv: Sequence[str]) -> int:
     elif args.what == "predict":
         from gcs.bench.predict import bench_predict, format_predict
 
-        figures = bench_predict(changes=5 if args.quick else 20)
-        text = format_predict(figures)
+        if args.emulator:
+            from gcs.bench.predict_mavlink import bench_predict_mavlink, format_predict_mavlink
+
+            figures = bench_predict_mavlink(
+                changes=3 if args.quick else 20, autopilot=args.autopilot
+            )
+            text = format_predict_mavlink(figures)
+        else:
+            figures = bench_predict(changes=5 if args.quick else 20)
+            text = format_predict(figures)
     elif args.what == "fuzz":
         from gcs.bench.fuzz import bench_fuzz, format_fuzz
 
