@@ -7,7 +7,7 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, Final, Literal, NoReturn
 
 EXIT_USAGE = 2
 
@@ -65,6 +65,27 @@ def flag_range(flag: str, value: float, lo: float, hi: float, unit: str) -> None
     if not lo <= value <= hi:
         shown = f" {unit}" if unit else ""
         raise UsageError(f"{flag} must be in [{lo:g}, {hi:g}]{shown}, got {value:g}")
+
+
+PRESET_DIR: Final = Path(__file__).resolve().parent / "data"
+"""Per-vehicle presets shipped with the package: ``NAME.gains.toml`` (gains and options,
+as ``gcs tune auto --out`` writes them; its header names the ``--controller``) and
+``NAME.model.toml`` (a model, as ``gcs identify --out`` writes it). docs/hardware.md says
+how each was made and what it flew."""
+
+
+def preset_names(kind: Literal["gains", "model"]) -> list[str]:
+    """The shipped presets of one kind, by name (``px4-sih`` …)."""
+    suffix = f".{kind}.toml"
+    return sorted(p.name[: -len(suffix)] for p in PRESET_DIR.glob(f"*{suffix}"))
+
+
+def resolve_preset(given: str, kind: Literal["gains", "model"]) -> str:
+    """``given`` itself when it names a file or is no preset's name; else the shipped
+    preset's path (``--gains px4-sih``). A file of that name in the working folder wins."""
+    if Path(given).exists() or given not in preset_names(kind):
+        return given
+    return str(PRESET_DIR / f"{given}.{kind}.toml")
 
 
 def read_text(path: str, what: str) -> str:

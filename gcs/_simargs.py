@@ -11,7 +11,15 @@ import math
 import sys
 from typing import TYPE_CHECKING, Any
 
-from gcs._cliutil import UsageError, finite_float, flag_range, read_text, vector3, whole
+from gcs._cliutil import (
+    UsageError,
+    finite_float,
+    flag_range,
+    read_text,
+    resolve_preset,
+    vector3,
+    whole,
+)
 
 if TYPE_CHECKING:
     from gcs.core.estimator import MocapNoise
@@ -47,7 +55,11 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
         help="a gain (lambda_x ... epsilon, kp_xy ...), an option (xy_drag, z_drag, "
         "tilt_max_deg, thrust_min, thrust_max) or a chosen plugin's parameter",
     )
-    p.add_argument("--gains", metavar="FILE.toml", help="gains and options from TOML")
+    p.add_argument(
+        "--gains",
+        metavar="FILE.toml",
+        help="gains and options from TOML, or a shipped preset by name (px4-sih)",
+    )
 
 
 def add_sim_arguments(p: argparse.ArgumentParser) -> None:
@@ -97,7 +109,8 @@ def settings_from_args(args: Any) -> ControllerSettings:
 
     settings = ControllerSettings()
     if args.gains:
-        settings = settings_from_toml(read_text(args.gains, "--gains"))
+        text = read_text(resolve_preset(args.gains, "gains"), "--gains")
+        settings = settings_from_toml(text)
     return settings.apply(parse_assignments(args.set))
 
 
@@ -129,7 +142,7 @@ def plant_from_args(args: Any) -> tuple[Any, Any]:
     if plant not in (None, "identified"):
         raise UsageError(f"--model flies the identified plant; drop --plant {plant}")
     try:
-        model = VehicleModel.from_toml(read_text(args.model, "--model"))
+        model = VehicleModel.from_toml(read_text(resolve_preset(args.model, "model"), "--model"))
     except ValueError as exc:
         raise UsageError(f"--model {args.model!r}: {exc}") from None
     return "identified", model

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import json
 import math
 import os
 import sys
@@ -27,6 +28,7 @@ from typing import Any, Final
 import numpy as np
 
 from gcs._cliutil import Parser, UsageError, finite_float, flag_range, whole
+from gcs.core.controller import ControllerName
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.vehicle_model import TABLE_I_MODEL, VehicleModel
@@ -55,6 +57,7 @@ class _Task:
     model: VehicleModel | None  # None: the autopilot plant, as `gcs sim` flies it
     seed: int
     mocap: MocapNoise
+    controller: ControllerName = "smc"
 
 
 def evaluate(task: _Task) -> dict[str, float]:
@@ -67,6 +70,7 @@ def evaluate(task: _Task) -> dict[str, float]:
         model=task.model,
         mocap=task.mocap,
         seed=task.seed,
+        controller=task.controller,
     )
     result = simulate(scenario)
     s = result.summary()
@@ -139,8 +143,10 @@ def autotune(
     workers: int | None = None,
     rng_seed: int = 0,
     progress: Callable[[int, int, int], None] | None = None,
+    controller: ControllerName = "smc",
 ) -> AutoResult:
-    """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds.
+    """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds, flying
+    the built-in ``controller`` (its other gains and options from ``base``).
 
     ``progress`` is called after each generation with (generations flown, at most
     ``maxiter + 1``, runs so far); the optimiser may stop earlier when it converges."""
@@ -159,7 +165,9 @@ def autotune(
 
     def tasks(x: Sequence[float]) -> list[_Task]:
         g = {n: float(v) for n, v in zip(names, x, strict=True)}
-        return [_Task(scenario, g, base, p, s, mocap) for p in plants for s in seed_list]
+        return [
+            _Task(scenario, g, base, p, s, mocap, controller) for p in plants for s in seed_list
+        ]
 
     with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
 
@@ -211,8 +219,28 @@ def autotune(
     )
 
 
-def preset_toml(result: AutoResult, *, command: str, robust: float, seeds: Sequence[int]) -> str:
-    """A gain preset for ``gcs sim --gains FILE`` with the promised figures as comments."""
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string is a JSON string
+    return repr(float(value))  # type: ignore[arg-type]
+
+
+def preset_toml(
+    result: AutoResult,
+    *,
+    command: str,
+    robust: float,
+    seeds: Sequence[int],
+    base: ControllerSettings | None = None,
+    controller: str = "smc",
+) -> str:
+    """A gain preset for ``gcs sim --gains FILE`` with the promised figures as comments:
+    the tuned gains over every gain and option of ``base`` that is not the default, so
+    the file alone (with ``--controller``) flies what was tuned."""
+    base = base or ControllerSettings()
+    default = ControllerSettings()
 
     def figures(f: dict[str, float]) -> str:
         return (
@@ -221,15 +249,29 @@ def preset_toml(result: AutoResult, *, command: str, robust: float, seeds: Seque
             f"max tilt {f['max_tilt_deg']:.2f} deg"
         )
 
+    fly = "" if controller == "smc" else f" --controller {controller}"
     lines = [
         f"# Gains from `{command}`.",
-        f"# Predicted nominal (gcs sim SCENARIO --gains THIS --seed {seeds[0]}): "
-        + figures(result.nominal),
+        f"# Fly it: gcs sim SCENARIO{fly} --gains THIS (and the --model it was tuned on).",
+        f"# Predicted nominal (--seed {seeds[0]}): " + figures(result.nominal),
         f"# Predicted worst case (eq 13 at +-{robust:g}, seeds {seeds[0]}..{seeds[-1]}): "
         + figures(result.worst),
         "[gains]",
     ]
-    lines += [f"{k} = {v!r}" for k, v in result.gains.items()]
+    gains = {
+        k: v for k, v in base.gains.as_dict().items() if v != default.gains.as_dict()[k]
+    } | result.gains
+    lines += [f"{k} = {_toml_value(v)}" for k, v in gains.items()]
+    pid = {k: v for k, v in base.pid_gains.as_dict().items() if v != default.pid_gains.as_dict()[k]}
+    if pid:
+        lines += ["", "[pid_gains]", *(f"{k} = {_toml_value(v)}" for k, v in pid.items())]
+    options = {
+        f.name: getattr(base.options, f.name)
+        for f in dataclasses.fields(base.options)
+        if getattr(base.options, f.name) != getattr(default.options, f.name)
+    }
+    if options:
+        lines += ["", "[options]", *(f"{k} = {_toml_value(v)}" for k, v in options.items())]
     return "\n".join(lines) + "\n"
 
 
@@ -254,6 +296,13 @@ def _parser() -> Parser:
         description="Tune lambda_x,y, sigma_x,y and epsilon for the least worst-case RMSE.",
     )
     p.add_argument("--scenario", required=True, choices=SWEEP_SCENARIOS)
+    p.add_argument(
+        "--controller",
+        default="smc",
+        choices=("smc", "smc-i"),
+        help="the sliding-mode law whose λ, σ and ε are tuned (default smc; smc-i adds "
+        "the integral that holds an autopilot's trim)",
+    )
     p.add_argument("--model", metavar="FILE.toml", help="vehicle model from `gcs identify`")
     p.add_argument("--robust", type=finite_float, default=0.2, help="eq 13 spread, [0, 0.5]")
     p.add_argument("--seeds", type=whole(1, 20), default=2, help="noise seeds [1, 20]")
@@ -275,7 +324,6 @@ def _parser() -> Parser:
 def auto_main(argv: Sequence[str]) -> int:
     """``gcs tune auto --scenario NAME [--model FILE] [--robust 0.2] [--out FILE.toml]``."""
     import argparse
-    import json
 
     from gcs._simargs import plant_from_args, settings_from_args
 
@@ -294,6 +342,7 @@ def auto_main(argv: Sequence[str]) -> int:
         popsize=args.popsize,
         workers=args.workers,
         progress=_print_progress if args.progress else None,
+        controller=args.controller,
     )
     seeds = list(range(args.seed, args.seed + args.seeds))
     broken = _broken(result.worst)
@@ -301,7 +350,14 @@ def auto_main(argv: Sequence[str]) -> int:
         print(f"gcs: warning: the worst case breaks a constraint: {broken}", file=sys.stderr)
     if args.out:
         command = "gcs tune auto " + " ".join(argv)
-        text = preset_toml(result, command=command, robust=args.robust, seeds=seeds)
+        text = preset_toml(
+            result,
+            command=command,
+            robust=args.robust,
+            seeds=seeds,
+            base=base,
+            controller=args.controller,
+        )
         try:
             Path(args.out).write_text(text, encoding="utf-8")
         except OSError as exc:

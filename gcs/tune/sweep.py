@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final, Literal
 
+from gcs.core.controller import ControllerName
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import GAIN_LIMITS, ControllerSettings
 from gcs.core.vehicle_model import VehicleModel
@@ -116,12 +117,15 @@ def cell_scenario(
     model: VehicleModel | None,
     mocap: MocapNoise,
     seed: int,
+    controller: ControllerName = "smc",
 ) -> Scenario:
     """The `gcs sim` run of ``scenario`` with ``gains`` over ``base`` (a sweep cell or an
-    autotune candidate): on ``model``, or on the autopilot plant when None."""
+    autotune candidate) flown by the built-in ``controller``: on ``model``, or on the
+    autopilot plant when None."""
     settings = base.apply(gains)
     return Scenario(
         name=scenario,
+        controller=controller,
         trajectory=build_trajectory(scenario, TrajectoryArgs()),
         gains=settings.gains,
         pid_gains=settings.pid_gains,

@@ -18,6 +18,9 @@ on 14550, where PX4's GCS link sends: the vehicle's height, heartbeat and status
 from the vehicle's side, also while no controller runs; and on SIH's display link (19410),
 the true state, against which every figure is also measured, and which the last test
 flies on as its mocap (the paper's Vicon). Every figure is printed (``-s``).
+
+Every controller flies the gains the product chose for this vehicle, the shipped preset
+``px4-sih`` (``--controller smc-i --gains px4-sih``: docs/hardware.md, "PX4 SIH tuned").
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ PX4_PORTS = (14580, 18570, 14280, 13030, 19450)  # what PX4 instance 0 listens o
 HOVER_THROTTLE = "0.49"  # SIH's quad: 1 kg, 4 x 5 N (`gcs logs calibrate`: 0.492)
 OFFBOARD = _mav.px4_custom_mode(6)
 STALE_FILES = ("parameters.bson", "parameters_backup.bson", "dataman")
+# The gains the product chose for this vehicle (docs/hardware.md, "PX4 SIH tuned"): the
+# shipped preset, tuned by `gcs tune auto` on the model `gcs identify` fitted to SIH.
+PRESET = ("--controller", "smc-i", "--gains", "px4-sih")
 
 
 def _build() -> Path | None:
@@ -327,7 +333,7 @@ def _controller(log_dir: Path, mocap: str = "mavlink") -> Iterator[Any]:
         "--plant", "mavlink", "--mavlink", f"udpin:127.0.0.1:{OFFBOARD_PORT}",
         "--autopilot", "px4", "--mocap", mocap, "--hover-throttle", HOVER_THROTTLE,
         "--operator-timeout", "0", "--mocap-hold", "0.25",
-        "--log-dir", str(log_dir / "flight-logs"),
+        "--log-dir", str(log_dir / "flight-logs"), *PRESET,
     ]  # fmt: skip
     return start_vehicle("px4", args, log_dir)
 
@@ -387,6 +393,23 @@ def _estimate_error_mm(obs: Observer, since: float, until: float) -> np.ndarray:
     true = np.column_stack([np.interp(est[:, 0], truth[:, 0], truth[:, k]) for k in (2, 1, 3)])
     err = est[:, 1:] - true
     return np.asarray(np.sqrt(((err - err.mean(axis=0)) ** 2).mean(axis=0)) * 1e3)
+
+
+def _estimate_lag_ms(obs: Observer, since: float, until: float) -> float:
+    """How far PX4's own position estimate lags SIH's truth, ms: the lag that best lines
+    up their horizontal velocities (5 ms steps, 0-300 ms), on arrival times."""
+    est = np.array([r for r in list(obs.enu) if since <= r[0] <= until])
+    fused = np.array(obs.fused)
+    grid = np.arange(est[0, 0] + 0.5, est[-1, 0] - 0.5, 0.005)
+    lags = np.arange(0, 61)
+    score = np.zeros(lags.size)
+    for k in (1, 2):
+        v_est = np.gradient(np.interp(grid, est[:, 0], est[:, k]), 0.005)
+        v_true = np.gradient(np.interp(grid, fused[:, 0], fused[:, k]), 0.005)
+        for i, lag in enumerate(lags):
+            a, b = v_est[lag + 60 : -60], v_true[60 : v_true.size - 60 - lag]
+            score[i] += float(np.dot(a - a.mean(), b - b.mean()))
+    return float(lags[int(np.argmax(score))] * 5.0)
 
 
 def _sim_circle_rmse() -> list[float]:
@@ -603,14 +626,18 @@ def test_px4_flown_on_sihs_truth_as_the_mocap(px4: Observer, log_dir: Path) -> N
         bus.wait_state("HOVER", 60.0)
         circle = _rmse_mm(bus, 28.0, "TRACKING")
         circle_est = _estimate_error_mm(obs, time.monotonic() - 28.0, time.monotonic())
+        lag_ms = _estimate_lag_ms(obs, time.monotonic() - 28.0, time.monotonic())
         bus.ok("land")
         bus.wait_state("DISARMED", 40.0)
         print(
-            f"\nPX4 SIH on its truth as the mocap ({truth_hz:.0f} Hz): hover RMSE "
-            f"{hover.round(1).tolist()} mm, circle RMSE {circle.round(1).tolist()} mm; PX4's "
-            f"own estimate meanwhile {circle_est.round(1).tolist()} mm RMS off the truth"
+            f"\nPX4 SIH on its truth as the mocap ({truth_hz:.0f} Hz), {' '.join(PRESET)}: "
+            f"hover RMSE {hover.round(1).tolist()} mm, circle RMSE {circle.round(1).tolist()} "
+            f"mm; PX4's own estimate meanwhile {circle_est.round(1).tolist()} mm RMS off the "
+            f"truth, {lag_ms:.0f} ms behind it"
         )
-        assert np.all(hover < 60.0) and np.all(circle[:2] < 150.0)
+        # Measured 11 / 5.5 mm hover, 12.7 / 10.7 mm circle (docs/hardware.md); the bounds
+        # leave room for a loaded machine and another boot's estimate drift.
+        assert np.all(hover[:2] < 30.0) and np.all(circle[:2] < 40.0)
     finally:
         bridge.close()
         with contextlib.suppress(StopIteration):
