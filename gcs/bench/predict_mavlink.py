@@ -125,6 +125,7 @@ def bench_predict_mavlink(
         ramp_s = float(node.config.gain_ramp_s)
         flying = SlidingModeGains()
         refused = 0
+        interrupted: list[str] = []
         while len(out) < changes:
             if refused > 20 * changes:
                 raise RuntimeError("bench predict: the flight envelope refused every draw")
@@ -153,6 +154,16 @@ def bench_predict_mavlink(
             time.sleep(horizon_s + 0.3)
             with lock:
                 window = [r for r in rows if changed_at < r[0] <= changed_at + horizon_s]
+            if len(window) < 0.9 * horizon_s * 120.0:
+                # It stopped tracking meanwhile (a failsafe Hold on a loaded machine, say):
+                # the change is not counted, and the circle starts again from the hover.
+                interrupted.append(f"{node.flight.state.name}: {sorted(node.faults.active())}")
+                if len(interrupted) > changes:
+                    raise RuntimeError(f"bench predict: tracking kept stopping: {interrupted[-1]}")
+                _wait(lambda: node.flight.state == FlightState.HOVER, 30.0, "hover again")
+                ok("start")
+                time.sleep(12.0)
+                continue
             err = np.array([r[1][0:3] - r[2][0:3] for r in window])
             flew = np.sqrt((err**2).mean(axis=0)) * 1e3
             out.append(
@@ -189,6 +200,7 @@ def bench_predict_mavlink(
         },
         "overruns": int(overruns),
         "refused_draws": refused,
+        "interrupted": interrupted,
         "rows": out,
         "settings": ControllerSettings().gains.as_dict(),
     }
@@ -205,6 +217,8 @@ def format_predict_mavlink(f: dict[str, Any]) -> str:
         f"(loop overruns {f['overruns']}; {f['refused_draws']} draws refused by the flight "
         "envelope, drawn again)",
     ]
+    for why in f["interrupted"]:
+        lines.append(f"  not counted: tracking stopped during a change ({why})")
     for r in f["rows"]:
         g = r["gains"]
         lines.append(
