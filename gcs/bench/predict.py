@@ -30,10 +30,10 @@ from gcs.core.trajectories import Circle
 from gcs.sim.predict import PredictStart, predict, predict_one, start_from_poses
 from gcs.sim.runner import Scenario
 
-__all__ = ["bench_predict", "format_predict"]
+__all__ = ["RANGES", "bench_predict", "format_predict"]
 
 _RATE = 120.0
-_RANGES = {
+RANGES: dict[str, tuple[float, float]] = {
     "lambda_x": (1.0, 8.0),
     "lambda_y": (1.0, 8.0),
     "sigma_x": (0.0, 5.0),
@@ -69,7 +69,7 @@ def bench_predict(*, changes: int = 20, horizon_s: float = 10.0, seed: int = 0) 
             name="circle", trajectory=Circle(laps=1000), mocap=mocap, seed=seed * 1000 + i
         )
         staged = dataclasses.replace(
-            SlidingModeGains(), **{k: float(rng.uniform(*r)) for k, r in _RANGES.items()}
+            SlidingModeGains(), **{k: float(rng.uniform(*r)) for k, r in RANGES.items()}
         )
         before_s = float(rng.uniform(5.0, 15.0))
         k = round(before_s * _RATE)
@@ -130,7 +130,7 @@ def bench_predict(*, changes: int = 20, horizon_s: float = 10.0, seed: int = 0) 
         rel["exact"] += _rel(exact, flew)
         rows.append(
             {
-                "gains": {n: getattr(staged, n) for n in _RANGES},
+                "gains": {n: getattr(staged, n) for n in RANGES},
                 "changed_at_s": t_change,
                 "flew": flew,
                 "predicted": ui,

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.bench.predict import RANGES
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.smc import SlidingModeGains
@@ -39,13 +40,7 @@ __all__ = ["bench_predict_mavlink", "format_predict_mavlink"]
 REPO = str(Path(__file__).resolve().parents[2])
 # The sim bench's ranges, but σ from 0.6: the controller's flight envelope refuses less in
 # the air (x could not reach its sliding surface against its disturbance bound).
-_RANGES = {
-    "lambda_x": (1.0, 8.0),
-    "lambda_y": (1.0, 8.0),
-    "sigma_x": (0.6, 5.0),
-    "sigma_y": (0.6, 5.0),
-    "epsilon": (0.03, 0.5),
-}
+_RANGES = {**RANGES, "sigma_x": (0.6, 5.0), "sigma_y": (0.6, 5.0)}
 
 
 def _wait(predicate: Any, timeout: float, what: str) -> None:

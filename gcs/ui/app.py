@@ -28,6 +28,7 @@ from gcs.ui._bus import BusClient, VehicleFeed
 from gcs.ui._door import Door, is_loopback, read_only_html
 from gcs.ui._page import add_page_script, set_value
 from gcs.ui._rmse import error_units
+from gcs.ui._staging import StagingHooks
 from gcs.ui.autotune import AutotuneView
 from gcs.ui.choosers import ControllerPanel, DisturbancePanel
 from gcs.ui.editor import TrajectoryEditor, sample_curve
@@ -218,14 +219,12 @@ class GroundStation:
                 gui, server.scene, horizon_s=self.config.predict_horizon_s,
                 model=self.config.model, model_label=self.config.model_label,
             )  # fmt: skip
-            self.landscape = LandscapeView(
-                gui, context=self._landscape_context, stage=self.gains.stage,
+            hooks = StagingHooks(
+                context=self._landscape_context, stage=self.gains.stage,
                 model=self.config.model, notify=self.notify,
             )  # fmt: skip
-            self.autotune = AutotuneView(
-                gui, context=self._landscape_context, stage=self.gains.stage,
-                model=self.config.model, notify=self.notify,
-            )  # fmt: skip
+            self.landscape = LandscapeView(gui, hooks=hooks)
+            self.autotune = AutotuneView(gui, hooks=hooks)
             self.gains.on_staged = self._staged_changed
             self.gains.on_applied = lambda staged, before: self._predict(
                 staged, promise=True, flying=before

@@ -14,12 +14,10 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final
 
-from gcs.core.trajectories import Trajectory
-from gcs.core.vehicle_model import VehicleModel
+from gcs.ui._staging import StagingHooks
 from gcs.ui.gains import format_preset
 
 __all__ = ["TUNABLE_SCENARIOS", "AutotuneView", "autotune_command"]
@@ -49,26 +47,14 @@ class AutotuneView:
 
     Args:
         gui: Where to build (the Gains tab).
-        context: Returns (trajectory, controller, flying gains) of the selected vehicle,
-            or a one-line reason there is none.
-        stage: Stages gains (the gain panel's apply mode).
-        model: The UI's vehicle model (None: the paper's).
-        notify: Shows a one-line result to the client that acted.
+        hooks: The page's context, staging, model and notifications.
     """
 
-    def __init__(
-        self,
-        gui: Any,
-        *,
-        context: Callable[[], tuple[Trajectory, str, dict[str, float]] | str],
-        stage: Callable[[dict[str, float], Any], None],
-        model: VehicleModel | None,
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        self._context = context
-        self._stage = stage
-        self._model = model
-        self._notify = notify
+    def __init__(self, gui: Any, *, hooks: StagingHooks) -> None:
+        self._context = hooks.context
+        self._stage = hooks.stage
+        self._model = hooks.model
+        self._notify = hooks.notify
         self._proc: subprocess.Popen[str] | None = None
         self._lock = threading.Lock()
         self.finished = 0  # runs finished (tests wait on it)

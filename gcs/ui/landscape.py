@@ -29,6 +29,7 @@ from gcs.core.trajectories import Trajectory
 from gcs.core.vehicle_model import VehicleModel
 from gcs.sim.batch import simulate_batch
 from gcs.sim.runner import Scenario
+from gcs.ui._staging import StagingHooks
 
 __all__ = ["CHATTER_MAX", "LANDSCAPE_GAINS", "Landscape", "LandscapeView", "fly_landscape"]
 
@@ -249,26 +250,14 @@ class LandscapeView:
 
     Args:
         gui: Where to build (the Gains tab).
-        context: Returns (trajectory, controller, flying gains) of the selected vehicle,
-            or a one-line reason none can be flown.
-        stage: Stages gains (the gain panel's apply mode), so the predictor previews them.
-        model: The UI's vehicle model (None: the paper's).
-        notify: Shows a one-line result to the client that acted.
+        hooks: The page's context, staging, model and notifications.
     """
 
-    def __init__(
-        self,
-        gui: Any,
-        *,
-        context: Callable[[], tuple[Trajectory, str, dict[str, float]] | str],
-        stage: Callable[[dict[str, float], Any], None],
-        model: VehicleModel | None,
-        notify: Callable[[Any, str, bool], None],
-    ) -> None:
-        self._context = context
-        self._stage = stage
-        self._model = model
-        self._notify = notify
+    def __init__(self, gui: Any, *, hooks: StagingHooks) -> None:
+        self._context = hooks.context
+        self._stage = hooks.stage
+        self._model = hooks.model
+        self._notify = hooks.notify
         self.landscape: Landscape | None = None
         self._busy = threading.Lock()
         self.flown = 0  # landscapes drawn (tests wait on it)
