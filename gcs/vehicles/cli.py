@@ -109,6 +109,14 @@ def _parser() -> Parser:
         "uninitialised (bad)",
     )
     p.add_argument(
+        "--estimator-fault-s",
+        type=finite_float,
+        default=0.0,
+        metavar="S",
+        help="the EKF recovers this long after a ground station is first heard, 0-3600 s "
+        "(default 0: the fault stays)",
+    )
+    p.add_argument(
         "--gps", action="store_true", help="a GPS is fitted (GPS_RAW_INT, 3D fix, 12 satellites)"
     )
     p.add_argument("--rc", action="store_true", help="an RC receiver is fitted (RC_CHANNELS)")
@@ -123,6 +131,7 @@ def main(argv: Sequence[str]) -> int:
         raise UsageError(f"--listen {args.listen!r}: must be udpin:HOST:PORT (or udpout/tcpin)")
     flag_range("--rate", args.rate, 10.0, 1000.0, "Hz")
     flag_range("--hover-throttle", args.hover_throttle, 0.05, 0.95, "")
+    flag_range("--estimator-fault-s", args.estimator_fault_s, 0.0, 3600.0, "s")
     flag_range("--noise-mm", args.noise_mm, 0.0, 100.0, "mm")
     flag_range("--noise-mrad", args.noise_mrad, 0.0, 100.0, "mrad")
     flag_range("--spool-up", args.spool_up, 0.0, 10.0, "s")
@@ -165,6 +174,7 @@ def main(argv: Sequence[str]) -> int:
         battery_start_v=args.battery_start,
         battery_drain_v_per_min=args.battery_drain,
         estimator_fault=args.estimator_fault,
+        estimator_fault_s=args.estimator_fault_s,
         gps=args.gps,
         rc=args.rc,
     )

@@ -142,6 +142,8 @@ class EmulatorConfig:
         battery_cells: Cells of its pack (SYS_STATUS voltage = cells x the cell voltage).
         battery_start_v: The cell voltage at start, V (4.2: full).
         battery_drain_v_per_min: How fast a cell drains while armed, V/min (0: never).
+        estimator_fault_s: The fault clears (the EKF recovers) this long after a ground
+            station is first heard, s; 0: it stays.
         estimator_fault: Break the estimator's report (:data:`ESTIMATOR_FAULTS`), as a
             real EKF that lost its attitude or rejects its velocity would send it.
             Unbroken, the emulated EKF fuses external vision (the poses it streams are
@@ -175,6 +177,7 @@ class EmulatorConfig:
     battery_start_v: float = 4.2
     battery_drain_v_per_min: float = 0.0
     estimator_fault: str = "none"
+    estimator_fault_s: float = 0.0
     gps: bool = False
     rc: bool = False
 
@@ -183,6 +186,10 @@ class EmulatorConfig:
             raise ValueError(
                 f"emulator estimator_fault must be one of {', '.join(ESTIMATOR_FAULTS)}, "
                 f"got {self.estimator_fault!r}"
+            )
+        if not (math.isfinite(self.estimator_fault_s) and 0.0 <= self.estimator_fault_s <= 3600):
+            raise ValueError(
+                f"emulator estimator_fault_s must be in [0, 3600] s, got {self.estimator_fault_s!r}"
             )
 
 
@@ -275,6 +282,7 @@ class VehicleEmulator:
         self._next_heartbeat = 0.0
         self._next_report = 1.0
         self._next_prearm = math.inf  # 2 s after a ground station is first heard
+        self._fault_clears = math.inf
         self._stop = threading.Event()
 
     # ---- clock ----------------------------------------------------------------------
@@ -315,6 +323,8 @@ class VehicleEmulator:
             if self.gcs_system is None:
                 self.gcs_system = msg.get_srcSystem()
                 self._next_prearm = self.now() + 2.0
+                if self.config.estimator_fault_s > 0:
+                    self._fault_clears = self.now() + self.config.estimator_fault_s
             elif not self.px4 and msg.get_srcSystem() not in (
                 self.gcs_system,
                 self.config.system_id,
@@ -623,6 +633,9 @@ class VehicleEmulator:
         """Brings the physics up to now, then sends the pose stream (and the slow traffic)."""
         now = self.now()
         self._advance(now)
+        if now >= self._fault_clears:
+            self._fault_clears = math.inf
+            self.estimator_fault = "none"
         self._send_streams(now)
         if now >= self._next_heartbeat:
             # Exactly 1 Hz, as both firmwares: the next one a second after the last due.

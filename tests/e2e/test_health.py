@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.e2e.conftest import run_gcs
-from tests.e2e.test_mavlink import _flight, _wait_event
+from tests.e2e.test_mavlink import _arm, _flight, _wait_event
 
 FLAG_PREFIX = {"px4": "ESTIMATOR", "ardupilot": "EKF"}
 
@@ -98,3 +98,54 @@ def test_a_bad_estimator_refuses_arming_naming_the_flag(tmp_path: Path, autopilo
     assert any("EKF" in w["text"] or "ekf2" in w["text"] for w in health["statustext_warnings"])
     text_out = run_gcs("logs", "summary", str(flight[-1])).stdout
     assert "estimator bad at the end" in text_out and flag in text_out
+
+
+@pytest.mark.slow  # ~10 s each: the fault lasts 4 s after the controller is first heard
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_estimators_recovery_shows_both_ways(tmp_path: Path, autopilot: str) -> None:
+    """The emulator's EKF loses its attitude, then recovers 4 s after it first heard the
+    controller: the status goes bad (fault estimator_bad standing, arming refused with the
+    flag named) then ok (the fault cleared, an estimator info event, arming allowed)."""
+    flag = f"{FLAG_PREFIX[autopilot]}_ATTITUDE"
+    emulator = ("--estimator-fault", "attitude", "--estimator-fault-s", "4")
+    with _flight(tmp_path, autopilot, emulator=emulator) as (vehicle, _):
+        bus = vehicle.bus
+        st = bus.wait_status(lambda s: s.estimator == "bad" and "estimator_bad" in s.faults, 15.0)
+        assert st is not None, bus.latest_status()
+        assert flag in st.estimator_reason, st
+        reply = bus.command("arm")
+        assert not reply.ok, reply  # the estimator, or a check before it
+        raised = _wait_event(bus, "estimator_bad", 5.0)
+        assert raised.kind == "fault" and flag in raised.detail
+        since = list(bus.events).index(raised) + 1
+        st = bus.wait_status(
+            lambda s: s.estimator == "ok" and "estimator_bad" not in s.faults, 20.0
+        )
+        assert st is not None, bus.latest_status()
+        assert st.estimator_reason == "", st
+        cleared = _wait_event(bus, "estimator_bad_cleared", 5.0, since=since)
+        assert "estimator ok" in cleared.detail, cleared
+        info = bus.wait_for(
+            lambda: next(
+                (
+                    e
+                    for e in list(bus.events)[since:]
+                    if e.name == "estimator" and e.data.get("level") == "ok"
+                ),
+                None,
+            ),
+            5.0,
+        )
+        assert info is not None and info.kind == "info", bus.snapshot_events()
+        assert list(bus.events).index(cleared) < list(bus.events).index(info)
+        _arm(bus)
+        assert bus.command("disarm").ok
+
+
+def test_a_bad_estimator_fault_duration_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs.cli import main as gcs_main
+
+    argv = ["vehicle-emulator", "--listen", "udpin:127.0.0.1:1", "--estimator-fault-s", "-1"]
+    assert gcs_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--estimator-fault-s" in err and "Traceback" not in err
