@@ -191,7 +191,7 @@ class GroundStation:
         safety_tab = safety.add_tab("Safety")
         # Floating over the top right of the 3D view: never scrolled away, never hidden
         # by a tab, movable if it covers something.
-        safety.float(x=-15, y=15, width=260, height=175)
+        safety.float(x=-15, y=15, width=260, height=215)  # room for two warnings
         with safety_tab:
             self.vehicle_select = gui.add_dropdown("Vehicle", ("(none)",))
             # Here because the Safety panel is always shown: the script runs on every load.

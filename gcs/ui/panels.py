@@ -71,6 +71,31 @@ def _health_row(s: Status) -> list[tuple[str, str]]:
     return [("Health", ", ".join(parts))] if parts else []
 
 
+def _battery_warning(feed: VehicleFeed | None, s: Status | None) -> str:
+    """The Safety panel's low-battery line while ``battery_low`` or ``battery_critical``
+    stands ("" otherwise): the pack and cell voltage, the level crossed (from the fault's
+    event) and what follows."""
+    if s is None:
+        return ""
+    fault = next((f for f in ("battery_critical", "battery_low") if f in s.faults), None)
+    if fault is None:
+        return ""
+    events = list(feed.events) if feed is not None else []  # a bus thread appends to it
+    raised = next((e for e in reversed(events) if e.name == fault and e.kind == "fault"), None)
+    limit = raised.data.get("limit_v") if raised is not None else None
+    below = f" < {limit:.2f}" if isinstance(limit, int | float) else ""
+    cell = "" if s.battery_cell_v is None else f" {s.battery_cell_v:.2f}{below} V a cell"
+    pack = "" if s.battery_v is None else f"{s.battery_v:.2f} V: "
+    critical = fault == "battery_critical"
+    colour, what = ("#d00", "critical") if critical else ("#c80", "low")
+    then = "landing" if critical else "no arming; land soon"
+    # Two short lines: the floating panel is 260 px wide.
+    return (
+        f"<div style='color:{colour};font-weight:bold' data-testid='safety-battery'>"
+        f"⚠ battery {what}{cell}<br><span style='font-weight:normal'>{pack}{then}</span></div>"
+    )
+
+
 _BUTTON_HINTS = {
     "start": "fly the loaded trajectory from its start",
     "resume": "after a Hold while tracking: fly the rest of the trajectory from where it stopped",
@@ -217,6 +242,7 @@ class CommandBar(VehiclePanel):
         self._state: str | None = "?"
         self._resumable = False
         self._degraded = False
+        self._battery = ""
         self._plant: str | None = None
 
     def emergency_stop(self, client: Any) -> None:
@@ -283,12 +309,13 @@ class CommandBar(VehiclePanel):
         plant = alive.plant if alive is not None else None
         info = alive.trajectory if alive is not None else None
         resumable = info is not None and info.resume_at_s is not None
-        if (state, degraded, plant, resumable) == (
-            self._state, self._degraded, self._plant, self._resumable
+        battery = _battery_warning(feed, alive)
+        if (state, degraded, plant, resumable, battery) == (
+            self._state, self._degraded, self._plant, self._resumable, self._battery
         ):  # fmt: skip
             return
         self._state, self._degraded, self._plant = state, degraded, plant
-        self._resumable = resumable
+        self._resumable, self._battery = resumable, battery
         who = feed.vehicle if feed is not None else "no vehicle"
         warning = (
             "<div style='color:#d00;font-weight:bold' data-testid='safety-loop-degraded'>"
@@ -298,7 +325,8 @@ class CommandBar(VehiclePanel):
         )
         self.banner.content = (
             f"<div style='text-align:center;font-size:0.85em' data-testid='banner'>"
-            f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}{warning}</div>"
+            f"<b>{html.escape(who)}</b> · {html.escape(state or 'no status')}{warning}"
+            f"{battery}</div>"
         )
         replay = alive is not None and alive.plant == "replay"  # a replay refuses them all
         for name, button in self.buttons.items():
