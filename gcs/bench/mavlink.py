@@ -12,7 +12,10 @@ The forward: while the vehicle hovers, a fifth process plays QGroundControl on t
 ``--mavlink-forward`` (it listens, sends its heartbeat, a parameter list request and a mode
 change a second, all judged by the filter); the loop's tick (its duration, and tick start to
 SET_ATTITUDE_TARGET on the wire) is compared with the relay paused, in alternate 1 s slices
-of the same hover.
+of the same hover, three ways: paused, relaying with the between-ticks guard before each
+frame (the product), and with it before each pass only. Where the time goes: the receiver's
+time queueing a frame, the forwarder thread's CPU a frame, its stretches of work (wall) and
+the ticks they overlapped.
 
 The flood: while the vehicle hovers, a fourth process sends garbage (random bytes, and one
 in ten a valid HEARTBEAT that claims to be the vehicle) to the link's own socket from
@@ -22,6 +25,7 @@ and every fault raised meanwhile, are the figures, printed with the machine's lo
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import os
@@ -166,40 +170,49 @@ def _forward_phase(node: Any, port: int, seconds: float) -> dict[str, Any]:
     fwd = node.hardware.link.forwarder
     load_before = os.getloadavg()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.bench.mavlink", "--qgc", str(port), str(2 * seconds + 2)],
+        [sys.executable, "-m", "gcs.bench.mavlink", "--qgc", str(port), str(3 * seconds + 2)],
         env=dict(os.environ, PYTHONPATH=REPO),
         stdout=subprocess.PIPE,
         text=True,
     )
-    windows: dict[str, list[tuple[int, int]]] = {"paused": [], "forward": []}
+    windows: dict[str, list[tuple[int, int]]] = {"paused": [], "forward": [], "pass_guard": []}
     relayed = busy = 0
+    fwd.passes = collections.deque(maxlen=1_000_000)
+    enqueue_ns = 0
     try:
         time.sleep(0.5)  # its interpreter starts; the relay waits for nobody
-        for k in range(2 * max(1, round(seconds))):
-            on = k % 2 == 1
-            before = fwd.counts
-            fwd.paused = not on
+        for k in range(3 * max(1, round(seconds))):
+            mode = ("paused", "forward", "pass_guard")[k % 3]
+            on = mode == "forward"
+            before, enqueued = fwd.counts, fwd.enqueue_ns
+            fwd.paused = mode == "paused"
+            fwd.frame_guard = mode != "pass_guard"
             t0 = time.time_ns()
             time.sleep(1.0)
-            windows["forward" if on else "paused"].append((t0, time.time_ns()))
+            windows[mode].append((t0, time.time_ns()))
             after = fwd.counts
             if on:
                 relayed += after.get("to_gcs", 0) - before.get("to_gcs", 0)
                 busy += after.get("busy_us", 0) - before.get("busy_us", 0)
-        fwd.paused = True
+                enqueue_ns += fwd.enqueue_ns - enqueued
+        fwd.paused, fwd.frame_guard = True, True
         counts = fwd.counts
-        out, _ = proc.communicate(timeout=2 * seconds + 60.0)
+        out, _ = proc.communicate(timeout=3 * seconds + 60.0)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     report = json.loads(out.strip().splitlines()[-1])
     on_s = len(windows["forward"])
+    passes, fwd.passes = list(fwd.passes), None
     return {
         "windows_ns": windows,
+        "passes_ns": passes,
         "qgc_received": report["counts"],
         "relayed_per_s": relayed / on_s,
         "forwarder_cpu": busy / 1e6 / on_s,
+        "forwarder_us_per_frame": busy / max(1, relayed),
+        "enqueue_us_per_frame": enqueue_ns / 1e3 / max(1, relayed),
         "dropped_from_qgc": counts.get("dropped", 0),
         "passed_from_qgc": counts.get("to_vehicle", 0),
         "load_avg": [load_before[0], os.getloadavg()[0]],
@@ -219,6 +232,42 @@ def _window_figures(
         "ticks": len(dur),
         "tick_ms": {"p50": float(np.percentile(dur, 50)), "p99": float(np.percentile(dur, 99))},
         "wire_ms": {"p50": float(np.percentile(sel, 50)), "p99": float(np.percentile(sel, 99))},
+    }
+
+
+def _overlap_figures(
+    ticks: list[tuple[int, int]], passes: list[tuple[int, int]], windows: list[tuple[int, int]]
+) -> dict[str, Any]:
+    """Where the forward's time goes: its passes (each a burst of relaying and reading on
+    its thread, holding the GIL but for its socket calls) and the ticks they overlap."""
+
+    def inside(t: int) -> bool:
+        return any(lo <= t < hi for lo, hi in windows)
+
+    mine = [(a, b) for a, b in passes if inside(a)]
+    ps = np.array([a for a, _ in mine], dtype=np.int64)
+    pe = np.array([b for _, b in mine], dtype=np.int64)
+    hit: list[float] = []
+    clear: list[float] = []
+    for s0, e0 in ticks:
+        if inside(s0):
+            overlaps = bool(np.any((ps < e0) & (pe > s0))) if len(ps) else False
+            (hit if overlaps else clear).append((e0 - s0) / 1e6)
+
+    def stats(values: list[float]) -> dict[str, float]:
+        if not values:
+            return {"n": 0, "p50": 0.0, "p99": 0.0}
+        a = np.array(values)
+        return {"n": len(a), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
+
+    every = stats(hit + clear)
+    return {
+        # What the overlapped ticks do to the p99, in the same slices (so not the slices'
+        # load): the forward's only way onto the loop's thread is the GIL, in an overlap.
+        "overlap_cost_p99_ms": every["p99"] - stats(clear)["p99"] if clear else 0.0,
+        "pass_ms": stats(list((pe - ps) / 1e6)),
+        "ticks_overlapped": stats(hit),
+        "ticks_clear": stats(clear),
     }
 
 
@@ -292,9 +341,11 @@ def _fly_circle(
     errors: list[np.ndarray] = []
 
     progress = [0.0]
+    tracked = [False]
 
     def record(n: Any) -> None:
         if n.flight.state == FlightState.TRACKING:
+            tracked[0] = True
             progress[0] = max(progress[0], n.flight.trajectory_progress(n.t))
             if progress[0] > 0.2:
                 errors.append(n.estimate[0:3] - n.reference[0:3])
@@ -335,8 +386,7 @@ def _fly_circle(
         # ended it early (a loaded machine's stall of 50 ms is a stale mocap).
         _wait(
             lambda: (
-                progress[0] >= 0.98
-                or (progress[0] > 0.0 and node.flight.state != FlightState.TRACKING)
+                progress[0] >= 0.98 or (tracked[0] and node.flight.state != FlightState.TRACKING)
             ),
             duration,
             "the circle",
@@ -345,7 +395,9 @@ def _fly_circle(
     finally:
         node.stop()
         runner.join(timeout=5.0)
-    e = np.array(errors)
+    # A failsafe hold before 20 % of the circle (a loaded machine) leaves no samples: NaN,
+    # and the "cut short" line says why; the other phases' figures still stand.
+    e = np.array(errors) if errors else np.full((1, 3), np.nan)
     rmse = np.sqrt((e**2).mean(axis=0)) * 1e3
     return {
         "rmse_mm": [float(v) for v in rmse],
@@ -487,8 +539,12 @@ def bench_mavlink(
     forward = over_mavlink.pop("forward")
     if forward is not None:
         lat = (np.array(tick_ns[:n]), lat_ms)
-        for name, slices in forward.pop("windows_ns").items():
+        slices_ns = forward.pop("windows_ns")
+        for name, slices in slices_ns.items():
             forward[name] = _window_figures(ticks, lat, slices)
+        passes = forward.pop("passes_ns")
+        forward["where"] = _overlap_figures(ticks, passes, slices_ns["forward"])
+        forward["where_pass_guard"] = _overlap_figures(ticks, passes, slices_ns["pass_guard"])
     for phase in (flood or {}).values():
         lo, hi = phase.pop("window_ns")
         lo += 1_000_000_000  # the flooder's own start-up, then whole seconds
@@ -555,21 +611,50 @@ def _forward_lines(fw: dict[str, Any] | None) -> list[str]:
         f"SYS_STATUS {q.get('SYS_STATUS', 0)}; from QGC dropped {fw['dropped_from_qgc']}, "
         f"passed {fw['passed_from_qgc']}; the forwarder thread's CPU "
         f"{100 * fw['forwarder_cpu']:.1f} % of a core), against the relay paused (alternate "
-        "1 s slices of one hover):"
+        "1 s slices of one hover, three ways):"
     ]
-    for name in ("paused", "forward"):
-        w = fw[name]
+    labels = {
+        "paused": "paused",
+        "forward": "relaying (guard before each frame: now)",
+        "pass_guard": "relaying (guard before each pass only)",
+    }
+    for name, label in labels.items():
+        w = fw.get(name)
+        if w is None:
+            continue
         out.append(
-            f"    {name:8s}  tick p50 {w['tick_ms']['p50']:.3f} p99 {w['tick_ms']['p99']:.3f} ms"
+            f"    {label}: tick p50 {w['tick_ms']['p50']:.3f} p99 {w['tick_ms']['p99']:.3f} ms"
             f"   tick → wire p50 {w['wire_ms']['p50']:.3f} p99 {w['wire_ms']['p99']:.3f} ms"
             f"   ({w['ticks']} ticks)"
         )
-    cost = fw["forward"]["tick_ms"]["p99"] - fw["paused"]["tick_ms"]["p99"]
-    load = fw["load_avg"]
     out.append(
-        f"    forward's cost to the tick p99 {cost:+.3f} ms (target ≤ 0.1)   load "
-        f"{load[0]:.1f}→{load[1]:.1f} on {os.cpu_count()} cores"
+        f"    where: the receiver queues a frame in {fw['enqueue_us_per_frame']:.1f} µs (wall, "
+        f"its thread); the forwarder thread spends {fw['forwarder_us_per_frame']:.0f} µs of "
+        "CPU a frame, between ticks"
     )
+    for key, label in (("where", "guard before each frame"), ("where_pass_guard", "each pass")):
+        where = fw.get(key)
+        if where is None:
+            continue
+        ps, hit, clear = where["pass_ms"], where["ticks_overlapped"], where["ticks_clear"]
+        out.append(
+            f"    {label}: {ps['n']} stretches of work, p50 {ps['p50']:.3f} p99 {ps['p99']:.3f} "
+            f"ms (wall); ticks one overlapped {hit['n']} (p50 {hit['p50']:.3f} p99 "
+            f"{hit['p99']:.3f} ms), the other {clear['n']} (p50 {clear['p50']:.3f} p99 "
+            f"{clear['p99']:.3f} ms): the overlaps' cost to the tick p99 "
+            f"{where['overlap_cost_p99_ms']:+.3f} ms (target ≤ 0.1)"
+        )
+    load = fw["load_avg"]
+    for name in ("forward", "pass_guard"):
+        if name not in fw:
+            continue
+        p50 = fw[name]["tick_ms"]["p50"] - fw["paused"]["tick_ms"]["p50"]
+        p99 = fw[name]["tick_ms"]["p99"] - fw["paused"]["tick_ms"]["p99"]
+        out.append(
+            f"    {labels[name]}: against the paused slices, tick p50 {p50:+.3f} ms, "
+            f"p99 {p99:+.3f} ms (the slices' own load in it)"
+        )
+    out.append(f"    load {load[0]:.1f}→{load[1]:.1f} on {os.cpu_count()} cores")
     return out
 
 

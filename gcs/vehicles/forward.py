@@ -14,7 +14,8 @@ verdict.
 
 All of it runs on the forwarder's own thread, and only between the loop's ticks (from
 1.5 ms after a tick's setpoint went out to 0.4 ms before the next:
-:meth:`~gcs.vehicles.mavlink.MavlinkLink._wait_between_ticks`), so that it takes the GIL
+:meth:`~gcs.vehicles.mavlink.MavlinkLink._wait_between_ticks`, checked before each frame,
+so that a pass the OS delayed stops short of the next tick), so that it takes the GIL
 from neither a tick's send nor the rest of its work; the loop thread only drains the event
 deque it already drains.
 """
@@ -177,6 +178,12 @@ class MavlinkForwarder:
         self._event_window = (0, 0)  # (second, events in it)
         # True: the vehicle's frames are not relayed (a benchmark's baseline).
         self.paused = False
+        # A benchmark's trace: (start, end) wall ns of each pass that did work.
+        self.passes: collections.deque[tuple[int, int]] | None = None
+        self.enqueue_ns = 0  # with a trace: the receiver thread's time in from_vehicle
+        self._segment = 0
+        # False: the guard only before each pass (a benchmark's alternative).
+        self.frame_guard = True
         self.conns: list[Any] = []
         try:
             for url in self.urls:
@@ -206,6 +213,7 @@ class MavlinkForwarder:
         """Queues one of the vehicle's frames for the ground stations (cheap: no I/O)."""
         if self.paused:
             return
+        t0 = time.perf_counter_ns() if self.passes is not None else 0
         was_empty = not self._queue
         if len(self._queue) == QUEUE_MAX:
             self._count("queue_dropped")
@@ -213,6 +221,8 @@ class MavlinkForwarder:
         if was_empty:
             with contextlib.suppress(OSError):  # full pipe: a wake-up is pending anyway
                 os.write(self._wake_w, b"x")
+        if t0:
+            self.enqueue_ns += time.perf_counter_ns() - t0
 
     # ---- forwarder thread ------------------------------------------------------------
     def _run(self) -> None:
@@ -230,6 +240,7 @@ class MavlinkForwarder:
                 return
             self._before_tick()
             t0 = time.thread_time_ns()
+            self._segment = time.time_ns()
             try:
                 self._relay_out()
                 for url, conn in zip(self.urls, self.conns, strict=True):
@@ -240,6 +251,21 @@ class MavlinkForwarder:
                 time.sleep(0.05)
             with self._counts_lock:  # this thread's own CPU, the forward's whole cost
                 self._counts["busy_us"] += (time.thread_time_ns() - t0) // 1000
+            if self.passes is not None:
+                self.passes.append((self._segment, time.time_ns()))
+
+    def _guard(self) -> None:
+        """Between two frames of a pass: waits (GIL released) if the next tick is near, so
+        that a pass the OS delayed does not run on into a tick and take the GIL from it."""
+        if not self.frame_guard:
+            return
+        before = time.time_ns()
+        self._before_tick()
+        if self.passes is not None:
+            after = time.time_ns()
+            if after - before > 20_000:  # it waited: the work before and after are apart
+                self.passes.append((self._segment, before))
+                self._segment = after
 
     @staticmethod
     def _fd(conn: Any) -> int | None:
@@ -252,6 +278,7 @@ class MavlinkForwarder:
     def _relay_out(self) -> None:
         q = self._queue
         for _ in range(len(q)):
+            self._guard()
             frame = q.popleft()
             for conn in self.conns:
                 try:
@@ -262,6 +289,7 @@ class MavlinkForwarder:
 
     def _read(self, url: str, conn: Any) -> None:
         for _ in range(READ_PER_PASS):
+            self._guard()
             try:
                 msg = conn.recv_msg()
             except Exception:

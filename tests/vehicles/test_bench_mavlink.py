@@ -31,11 +31,18 @@ def test_bench_mavlink_one_lap() -> None:
     assert fw["qgc_received"].get("HEARTBEAT", 0) >= 2  # relayed only while not paused
     assert fw["qgc_received"].get("ATTITUDE", 0) > 100 and fw["relayed_per_s"] > 100
     assert fw["dropped_from_qgc"] >= 2  # its mode changes, while we fly
-    for name in ("paused", "forward"):
+    for name in ("paused", "forward", "pass_guard"):
         assert (
             fw[name]["ticks"] > 100 and 0 < fw[name]["tick_ms"]["p50"] <= fw[name]["tick_ms"]["p99"]
         )
+    where = fw["where"]  # the forwarder's passes, and the ticks they overlapped
+    assert where["pass_ms"]["n"] > 0 and 0 < where["pass_ms"]["p50"] <= where["pass_ms"]["p99"]
+    ticks = where["ticks_overlapped"]["n"] + where["ticks_clear"]["n"]
+    assert ticks == fw["forward"]["ticks"]
+    assert 0 < fw["enqueue_us_per_frame"] < fw["forwarder_us_per_frame"]
     text = format_mavlink(f)
     assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
+    assert "ticks a pass overlapped" in text
     assert "garbage datagrams/s" in text and "load" in text
-    assert "forward's cost to the tick p99" in text
+    assert "the overlaps' cost to the tick p99" in text and "guard before each pass only" in text
+    assert where["overlap_cost_p99_ms"] >= -1.0  # a quantile of more ticks may sit lower
