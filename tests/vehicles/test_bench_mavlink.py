@@ -42,7 +42,7 @@ def test_bench_mavlink_one_lap() -> None:
     assert 0 < fw["enqueue_us_per_frame"] < fw["forwarder_us_per_frame"]
     text = format_mavlink(f)
     assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
-    assert "ticks a pass overlapped" in text
+    assert "ticks one overlapped" in text
     assert "garbage datagrams/s" in text and "load" in text
     assert "the overlaps' cost to the tick p99" in text and "guard before each pass only" in text
     assert where["overlap_cost_p99_ms"] >= -1.0  # a quantile of more ticks may sit lower
