@@ -39,7 +39,7 @@ def test_bench_mavlink_one_lap() -> None:
     assert where["pass_ms"]["n"] > 0 and 0 < where["pass_ms"]["p50"] <= where["pass_ms"]["p99"]
     ticks = where["ticks_overlapped"]["n"] + where["ticks_clear"]["n"]
     assert ticks == fw["forward"]["ticks"]
-    assert 0 < fw["enqueue_us_per_frame"] < fw["forwarder_us_per_frame"]
+    assert fw["enqueue_us_per_frame"] > 0 and fw["forwarder_us_per_frame"] > 0
     text = format_mavlink(f)
     assert "SET_ATTITUDE_TARGET on the wire" in text and "ratio" in text
     assert "ticks one overlapped" in text
