@@ -103,19 +103,22 @@ def _config(**kw: object) -> BridgeConfig:
     return BridgeConfig(**base)  # type: ignore[arg-type]
 
 
-def test_bridge_publishes_converted_pose_and_never_a_lost_body() -> None:
+def test_bridge_publishes_converted_pose_and_a_lost_body_as_invalid() -> None:
     out: list[tuple[str, bytes]] = []
     bridge = Bridge(_config(), lambda k, v: out.append((k, v)))
     frame = Frame(5, 1_700_000_000_000_000_000, {"cf1": ((100.0, 1000.0, 0.0), (1, 0, 0, 0))})
-    assert bridge.handle(frame) == 1
-    ((key, payload),) = out
-    pose = decode_pose(payload)
-    assert key == "gcs/qd1/mocap" and pose.source == "motive-1"
+    assert bridge.handle(frame) == 2  # cf1's pose, and cf2 (not in the frame) as lost
+    poses = {key: decode_pose(payload) for key, payload in out}
+    pose = poses["gcs/qd1/mocap"]
+    assert pose.valid and pose.source == "motive-1"
     assert pose.stamp_ns == 1_700_000_000_000_000_000
     assert close(tuple(pose.pos), (0.1, 0.0, 1.0), 1e-12)
+    assert not poses["gcs/qd2/mocap"].valid
     out.clear()
     bridge.handle(Frame(6, 1, {"cf1": ((math.nan, 0.0, 0.0), (1, 0, 0, 0))}))
-    assert out == []  # neither body published: not the last pose
+    lost = [decode_pose(payload) for _, payload in out]
+    assert len(lost) == 2 and not any(p.valid for p in lost)  # invalid, not the last pose
+    assert all(p.pos == (0.0, 0.0, 0.0) for p in lost)
     s = bridge.health.summary()["bodies"]
     assert s["cf1"]["missing"] == 1 and s["cf2"]["missing"] == 2  # type: ignore[index]
 

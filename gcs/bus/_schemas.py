@@ -327,6 +327,9 @@ class Pose(msgspec.Struct, kw_only=True, frozen=True, gc=False, forbid_unknown_f
         quat: Attitude quaternion w, x, y, z (body to world).
         source: The bridge's id, e.g. ``"vicon-1"``: the controller's gate trusts one
             (the first it accepts, unless configured) and refuses the others.
+        valid: False when the mocap lost the body in this frame (occluded, out of view):
+            ``pos`` and ``quat`` then mean nothing, and the controller counts a missing
+            sample, never a pose. A bridge sends this rather than the last pose it saw.
     """
 
     schema: int = SCHEMA
@@ -334,6 +337,7 @@ class Pose(msgspec.Struct, kw_only=True, frozen=True, gc=False, forbid_unknown_f
     pos: Vec3
     quat: Vec4
     source: str | None = None
+    valid: bool = True
 
 
 # --------------------------------------------------------------------------- requests

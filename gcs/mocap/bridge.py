@@ -179,20 +179,26 @@ class Bridge:
         self._keys = {body: keys.mocap(vehicle) for body, vehicle in config.bodies.items()}
 
     def handle(self, frame: Frame) -> int:
-        """Publishes every configured body in ``frame``; returns how many were put."""
+        """Publishes every configured body in ``frame``; returns how many were put (a lost
+        body is put too, as an invalid pose)."""
         self.health.frame(frame.arrival_ns / 1e9)
         put = 0
         for body, key in self._keys.items():
             raw = frame.bodies.get(body)
-            if raw is None:
-                self.health.lost(body)
-                continue
             try:
+                if raw is None:
+                    raise ValueError(body)
                 pos, quat = to_project(
                     raw[0], raw[1], self.config.convention, self.config.offsets.get(body)
                 )
-            except ValueError:  # libmotioncapture gives NaN for an occluded Vicon body
+            except ValueError:  # lost; libmotioncapture gives NaN for an occluded Vicon body
                 self.health.lost(body)
+                lost = Pose(
+                    stamp_ns=frame.wall_ns, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0),
+                    source=self.config.bridge_id, valid=False,
+                )  # fmt: skip
+                self._put(key, encode(lost))
+                put += 1
                 continue
             self.health.seen(body, pos)
             msg = Pose(stamp_ns=frame.wall_ns, pos=pos, quat=quat, source=self.config.bridge_id)

@@ -33,6 +33,7 @@ class ZenohPoseSource:
         self.slot = slot
         self.malformed = 0
         self.received = 0
+        self.invalid = 0  # poses the bridge marked lost: missing samples, never poses
         self._sub = session.declare_subscriber(keys.mocap(vehicle), self._on_sample)
 
     def _on_sample(self, sample: Any) -> None:
@@ -44,6 +45,9 @@ class ZenohPoseSource:
             self.malformed += 1
             return
         self.received += 1
+        if not pose.valid:
+            self.invalid += 1  # the loop sees no new pose; the staleness failsafe acts
+            return
         phi, theta, psi = quat_to_euler(*pose.quat)
         x, y, z = pose.pos
         self.slot.put(

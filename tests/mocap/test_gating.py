@@ -201,3 +201,23 @@ def test_zenoh_source_feeds_the_slot_and_counts_garbage() -> None:
             assert source.malformed == 1
         finally:
             source.close()
+
+
+def test_a_pose_marked_lost_is_a_missing_sample_never_a_pose() -> None:
+    """The Zenoh source counts an invalid pose and leaves the slot untouched, so the loop
+    sees nothing new and its staleness failsafe acts, as for a silent bridge."""
+    from types import SimpleNamespace
+
+    class _Session:
+        def declare_subscriber(self, key: str, cb: object) -> object:
+            return SimpleNamespace(undeclare=lambda: None)
+
+    slot = PoseSlot()
+    source = ZenohPoseSource(_Session(), "qd1", slot)
+    lost = Pose(
+        stamp_ns=time.time_ns(), pos=(5.0, 5.0, 5.0), quat=(1.0, 0.0, 0.0, 0.0), valid=False
+    )
+    source._on_sample(SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: encode(lost))))
+    assert source.invalid == 1 and source.received == 1
+    pose, new, _ = slot.take()
+    assert pose is None and not new

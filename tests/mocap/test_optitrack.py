@@ -74,7 +74,7 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_optitrack_stream_gives_the_poses_back_and_a_lost_body_is_not_published(
+def test_optitrack_stream_gives_the_poses_back_and_a_lost_body_is_published_invalid(
     case: str,
 ) -> None:
     version, multicast, flags, bodies = CASES[case]
@@ -132,6 +132,7 @@ def test_optitrack_stream_gives_the_poses_back_and_a_lost_body_is_not_published(
             "more frames without cf1",
             lambda: lost() and status[-1]["bodies"]["cf1"]["missing"] > missing,
         )
+        running("cf1 published as lost", lambda: not poses["qd1"][-1].valid)
 
         server.set("cf1", (0.25, 1.0, 0.5), (1.0, 0.0, 0.0, 0.0))
         back = (0.25, -0.5, 1.0) if not flags else (0.25, 1.0, 0.5)
@@ -140,6 +141,9 @@ def test_optitrack_stream_gives_the_poses_back_and_a_lost_body_is_not_published(
         assert status[-1]["system"] == "optitrack" and status[-1]["rate_hz"] > 0
         seen = [p.pos for p in poses["qd1"]]
         assert not any(math.dist(p, (0.0, 0.0, 0.0)) > 8.0 for p in seen)  # never SENTINEL
+        invalid = [p for p in poses["qd1"] if not p.valid]
+        assert invalid and all(p.pos == (0.0, 0.0, 0.0) for p in invalid)  # not its last pose
+        assert all(p.valid for p in poses["qd2"])
     finally:
         proc.kill()
         proc.wait(10)
