@@ -15,6 +15,7 @@ generation through a ``map`` that a process pool provides, so all cores work.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import json
 import math
@@ -144,12 +145,15 @@ def autotune(
     rng_seed: int = 0,
     progress: Callable[[int, int, int], None] | None = None,
     controller: ControllerName = "smc",
+    executor: concurrent.futures.Executor | None = None,
 ) -> AutoResult:
     """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds, flying
     the built-in ``controller`` (its other gains and options from ``base``).
 
     ``progress`` is called after each generation with (generations flown, at most
-    ``maxiter + 1``, runs so far); the optimiser may stop earlier when it converges."""
+    ``maxiter + 1``, runs so far); the optimiser may stop earlier when it converges.
+    ``executor`` flies the runs (default: a pool of ``workers`` local processes), e.g. a
+    Dask cluster's."""
     base = base or ControllerSettings()
     mocap = mocap or MocapNoise()
     names = list(TUNED)
@@ -169,7 +173,10 @@ def autotune(
             _Task(scenario, g, base, p, s, mocap, controller) for p in plants for s in seed_list
         ]
 
-    with concurrent.futures.ProcessPoolExecutor(max_workers=n_workers) as pool:
+    with contextlib.ExitStack() as stack:
+        pool = executor or stack.enter_context(
+            concurrent.futures.ProcessPoolExecutor(max_workers=n_workers)
+        )
 
         def vector_cost(population: Any) -> Any:
             nonlocal evaluations, generations
@@ -310,6 +317,10 @@ def _parser() -> Parser:
     p.add_argument("--maxiter", type=whole(1, 1000), default=8, help="generations [1, 1000]")
     p.add_argument("--popsize", type=whole(1, 50), default=4, help="population per gain [1, 50]")
     p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
+    p.add_argument(
+        "--dask", metavar="ADDRESS",
+        help="fly on a Dask cluster (tcp://HOST:8786; the dask extra) instead of local processes",
+    )  # fmt: skip
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed gain")
     p.add_argument("--gains", metavar="FILE.toml", help="base gains and options (the start)")
     p.add_argument("--out", metavar="FILE.toml", help="write the gain preset here")
@@ -331,7 +342,15 @@ def auto_main(argv: Sequence[str]) -> int:
     flag_range("--robust", args.robust, 0.0, 0.5, "")
     _, model = plant_from_args(argparse.Namespace(plant=None, model=args.model))
     base = settings_from_args(args)
-    result = autotune(
+    from gcs.tune._executor import executor_for
+
+    with executor_for(dask=args.dask, workers=args.workers) as (pool, _):
+        result = _autotune_on(pool, args, model, base)
+    return _report(result, args, argv, base)
+
+
+def _autotune_on(pool: concurrent.futures.Executor, args: Any, model: Any, base: Any) -> AutoResult:
+    return autotune(
         scenario=args.scenario,
         model=model,
         robust=args.robust,
@@ -343,7 +362,12 @@ def auto_main(argv: Sequence[str]) -> int:
         workers=args.workers,
         progress=_print_progress if args.progress else None,
         controller=args.controller,
+        executor=pool,
     )
+
+
+def _report(result: AutoResult, args: Any, argv: Sequence[str], base: Any) -> int:
+    """Prints (and writes, with ``--out``) what ``gcs tune auto`` found."""
     seeds = list(range(args.seed, args.seed + args.seeds))
     broken = _broken(result.worst)
     if broken:

@@ -87,6 +87,10 @@ def _sweep_parser() -> Parser:
     p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0, help="first noise seed")
     p.add_argument("--seeds", type=whole(1, 100), default=1, help="seeds per cell [1, 100] (mean)")
     p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
+    p.add_argument(
+        "--dask", metavar="ADDRESS",
+        help="fly on a Dask cluster (tcp://HOST:8786; the dask extra) instead of local processes",
+    )  # fmt: skip
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed gain")
     p.add_argument("--gains", metavar="FILE.toml", help="base gains and options from TOML")
     p.add_argument("--csv", metavar="FILE", help="one row per cell")
@@ -110,17 +114,21 @@ def sweep_main(argv: Sequence[str]) -> int:
             raise UsageError("--png needs matplotlib: pip install 'smc-gcs[plot]'") from None
     _, model = plant_from_args(argparse.Namespace(plant=None, model=args.model))
     base = settings_from_args(args)
-    result = run_sweep(
-        x=x,
-        y=y,
-        scenario=args.scenario,
-        model=model,
-        seed=args.seed,
-        seeds=args.seeds,
-        base=base,
-        workers=args.workers,
-        progress=progress_printer(),
-    )
+    from gcs.tune._executor import executor_for
+
+    with executor_for(dask=args.dask, workers=args.workers) as (pool, workers):
+        result = run_sweep(
+            x=x,
+            y=y,
+            scenario=args.scenario,
+            model=model,
+            seed=args.seed,
+            seeds=args.seeds,
+            base=base,
+            workers=workers,
+            executor=pool,
+            progress=progress_printer(),
+        )
     if result.note:
         print(f"gcs: note: {result.note}", file=sys.stderr)
     if args.csv:
