@@ -34,7 +34,7 @@ from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.vehicle_model import TABLE_I_MODEL, VehicleModel
 from gcs.sim.runner import simulate
-from gcs.tune.sweep import SWEEP_SCENARIOS, cell_scenario
+from gcs.tune.sweep import SWEEP_SCENARIOS, cell_scenario, figures
 
 __all__ = ["TUNED", "AutoResult", "auto_main", "autotune", "evaluate"]
 
@@ -84,15 +84,7 @@ def evaluate(task: _Task) -> dict[str, float]:
     at_thrust = float(
         np.mean((u1 <= opts.thrust_min * weight + 1e-9) | (u1 >= opts.thrust_max * weight - 1e-9))
     )
-    return {
-        "rmse_x_mm": s["rmse_mm"]["x"],
-        "rmse_y_mm": s["rmse_mm"]["y"],
-        "rmse_z_mm": s["rmse_mm"]["z"],
-        "chatter_deg_per_tick": s["chatter_deg_per_tick"],
-        "max_tilt_deg": s["max_tilt_cmd_deg"],
-        "at_tilt_limit": at_tilt,
-        "at_thrust_limit": at_thrust,
-    }
+    return {**figures(s), "at_tilt_limit": at_tilt, "at_thrust_limit": at_thrust}
 
 
 def _cost(run: dict[str, float]) -> float:

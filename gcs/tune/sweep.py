@@ -36,6 +36,7 @@ __all__ = [
     "SweepEngine",
     "SweepResult",
     "cell_scenario",
+    "figures",
     "fly_batch",
     "fly_cell",
     "parse_axis",
@@ -152,7 +153,7 @@ def fly_cell(job: CellJob) -> tuple[dict[str, float], float]:
                 seed=seed,
             )
         ).summary()
-        row = _figures(s)
+        row = figures(s)
         for k in METRICS:
             sums[k] += row[k]
         sim_s += s["sim_seconds"]
@@ -162,7 +163,8 @@ def fly_cell(job: CellJob) -> tuple[dict[str, float], float]:
     return {name: v / count for name, v in sums.items()}, sim_s
 
 
-def _figures(s: dict[str, Any]) -> dict[str, float]:
+def figures(s: dict[str, Any]) -> dict[str, float]:
+    """The figures of :data:`METRICS` from a ``gcs sim`` summary (mm, °/tick, °)."""
     return {
         "rmse_x_mm": s["rmse_mm"]["x"],
         "rmse_y_mm": s["rmse_mm"]["y"],
@@ -201,7 +203,7 @@ def fly_batch(job: BatchJob) -> list[tuple[dict[str, float], float]]:
     out = []
     for i in range(len(scenarios)):
         s = flown.summary(i)
-        out.append((_figures(s), float(s["sim_seconds"])))
+        out.append((figures(s), float(s["sim_seconds"])))
     return out
 
 
@@ -300,8 +302,8 @@ def run_sweep(
             pool.shutdown(wait=True, cancel_futures=True)
     wall = time.perf_counter() - start
     rows = [
-        {x.name: job.gains[x.name], y.name: job.gains[y.name], **figures}
-        for job, (figures, _) in zip(jobs, results, strict=True)
+        {x.name: job.gains[x.name], y.name: job.gains[y.name], **figs}
+        for job, (figs, _) in zip(jobs, results, strict=True)
     ]
     sim_s = sum(s for _, s in results)
     return SweepResult(x, y, rows, sim_s, wall, n_workers, engine, size, note)

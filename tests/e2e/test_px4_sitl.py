@@ -113,6 +113,7 @@ class TruthFusion:
     def __init__(self) -> None:
         self._t: float | None = None
         self._p = np.zeros(3)
+        self.velocity = np.zeros(3)  # m/s, the last sample's (half a step added back)
 
     def update(
         self, t: float, position: tuple[float, float, float], velocity_cm: tuple[float, ...]
@@ -125,7 +126,7 @@ class TruthFusion:
             return position
         dt, self._t = t - self._t, t
         v = np.asarray(velocity_cm, dtype=float)
-        v = (v + 0.5 * np.sign(v)) * 1e-2
+        v = self.velocity = (v + 0.5 * np.sign(v)) * 1e-2
         self._p += v * dt
         self._p += min(dt / self.TAU_S, 1.0) * (p - self._p)
         return float(self._p[0]), float(self._p[1]), float(self._p[2])
@@ -153,7 +154,9 @@ class Observer:
         self.att: list[tuple[float, float, float, float]] = []  # (s, its roll, pitch, yaw; NED)
         self.texts: list[tuple[float, str]] = []
         self.fused: list[tuple[float, float, float, float]] = []  # (s, east, north, up), m
-        self.on_truth: list[Any] = []  # called with (east, north, up, ENU/FLU quat)
+        # The last sample for the bridge: (arrival s, fused ENU m, velocity ENU m/s,
+        # roll pitch yaw NED rad, body rates FRD rad/s).
+        self.latest: tuple[float, Any, Any, tuple[float, ...], tuple[float, ...]] | None = None
         self._truth0: tuple[float, float, float] | None = None
         self._fusion = TruthFusion()
         self._stop = threading.Event()
@@ -223,9 +226,8 @@ class Observer:
             velocity = (float(msg.vy), float(msg.vx), -float(msg.vz))  # cm/s, ENU
             fe, fn, fu = self._fusion.update(now, (east, north, up), velocity)
             self.fused.append((now, fe, fn, fu))
-            for callback in list(self.on_truth):
-                with contextlib.suppress(Exception):
-                    callback(fe, fn, fu, quat)
+            rates = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+            self.latest = (now, (fe, fn, fu), self._fusion.velocity, (roll, pitch, yaw), rates)
 
     def ask_truth_hz(self, hz: float) -> None:
         """Asks SIH's display link for the true state at ``hz`` (it sends 25 Hz)."""
@@ -570,32 +572,53 @@ def test_estop_on_px4_disarms_at_once(px4: Observer, log_dir: Path) -> None:
 
 
 class TruthBridge:
-    """A mocap bridge that publishes SIH's true pose on ``gcs/ID/mocap`` as each sample
-    arrives, as a Vicon would (the paper's setup): the position refined by
-    :class:`TruthFusion`; the controller flies on it, PX4 keeps its own estimate."""
+    """A mocap bridge that publishes SIH's true pose on ``gcs/ID/mocap`` at a steady
+    ``RATE_HZ``, as a Vicon would (the paper's setup): the position refined by
+    :class:`TruthFusion`; the controller flies on it, PX4 keeps its own estimate.
+
+    SIH's samples do not arrive evenly: about every 13th comes late and the next right
+    after it, so a tick saw the vehicle jump two samples' worth (6 mm in 8 ms at the
+    circle's speed), a velocity spike, and a roll or pitch command spike of 0.1-0.25 rad
+    (126 in 44 s). Each pose published here is the last sample carried forward to the
+    moment it is sent, by the truth's velocity and body rates (at most 50 ms; a silent
+    stream is held, not extrapolated further), at twice the loop's rate, so every tick
+    finds a fresh pose."""
+
+    RATE_HZ = 240.0
+    HORIZON_S = 0.05
 
     def __init__(self, obs: Observer, endpoint: str, vehicle: str) -> None:
         self.obs = obs
         self.sent = 0
         self.session = zenoh.open(default_config(connect=[endpoint]))
         self.key = keys.mocap(vehicle)
-        self._closed = False
-        obs.on_truth.append(self._publish)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
 
-    def _publish(self, east: float, north: float, up: float, quat: Any) -> None:
-        if self._closed:
-            return
-        pose = Pose(
-            stamp_ns=time.time_ns(), pos=(east, north, up), quat=tuple(quat),
-            source="sih-truth",
-        )  # fmt: skip
-        self.session.put(self.key, encode(pose))
-        self.sent += 1
+    def _run(self) -> None:
+        period = 1.0 / self.RATE_HZ
+        nxt = time.monotonic()
+        for _ in range(100_000_000):
+            nxt += period
+            if self._stop.wait(max(0.0, nxt - time.monotonic())):
+                return
+            latest = self.obs.latest
+            if latest is None:
+                continue
+            at, pos, vel, rpy, rates = latest
+            ahead = min(max(time.monotonic() - at, 0.0), self.HORIZON_S)
+            e, n, u = (float(pos[k] + vel[k] * ahead) for k in range(3))
+            roll, pitch, yaw = (rpy[k] + rates[k] * ahead for k in range(3))
+            quat = euler_to_quat(*euler_ned_to_enu(roll, pitch, yaw))
+            pose = Pose(stamp_ns=time.time_ns(), pos=(e, n, u), quat=quat, source="sih-truth")
+            with contextlib.suppress(Exception):
+                self.session.put(self.key, encode(pose))
+                self.sent += 1
 
     def close(self) -> None:
-        self._closed = True
-        with contextlib.suppress(ValueError):
-            self.obs.on_truth.remove(self._publish)
+        self._stop.set()
+        self._thread.join(2.0)
         with contextlib.suppress(Exception):
             self.session.close()
 
@@ -635,7 +658,7 @@ def test_px4_flown_on_sihs_truth_as_the_mocap(px4: Observer, log_dir: Path) -> N
             f"mm; PX4's own estimate meanwhile {circle_est.round(1).tolist()} mm RMS off the "
             f"truth, {lag_ms:.0f} ms behind it"
         )
-        # Measured 11 / 5.5 mm hover, 12.7 / 10.7 mm circle (docs/hardware.md); the bounds
+        # Measured 5.0 / 11.4 mm hover, 6.8 / 9.2 mm circle (docs/hardware.md); the bounds
         # leave room for a loaded machine and another boot's estimate drift.
         assert np.all(hover[:2] < 30.0) and np.all(circle[:2] < 40.0)
     finally:
