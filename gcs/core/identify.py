@@ -17,7 +17,7 @@ manoeuvre's lowest sweep, 0.5 Hz) before it is squared: a real autopilot holds i
 attitude estimate, not the mocap's, and that estimate's slow drift (PX4 SIH: a roll offset
 wandering 0.01–0.05 rad over a flight) is not the response to the command. Unfiltered,
 the fit bent the model to explain the drift (PX4 SIH: DC gain 0.29, damping 0.25, R²
-0.56); high-passed, the same log gives DC gain 0.84, damping 0.83, R² 0.94, and the
+0.56); high-passed, the same log gives DC gain 0.84, damping 0.81, R² 0.95, and the
 coefficients hold still as the corner moves from 0.2 to 0.5 Hz. The filter is linear and
 time-invariant, so it commutes with the model: it weights frequencies, it does not bias
 the fit. ``r2`` is then the R² of the high-passed angle.
