@@ -12,6 +12,7 @@ import concurrent.futures
 import contextlib
 import os
 from collections.abc import Iterator
+from typing import Any
 
 from gcs._cliutil import UsageError
 
@@ -40,16 +41,18 @@ def executor_for(
             yield pool, n
         return
     try:
-        from distributed import Client
+        import distributed
     except ImportError:
         raise UsageError("--dask needs the dask extra: pip install 'smc-gcs[dask]'") from None
+    # distributed is untyped: held as Any, so mypy reads this the same with or without it.
+    client_type: Any = distributed.Client
     try:
-        client = Client(dask, timeout=DASK_CONNECT_S)  # type: ignore[no-untyped-call]
+        client: Any = client_type(dask, timeout=DASK_CONNECT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise UsageError(f"--dask {dask!r}: cannot reach the scheduler ({reason})") from None
     try:
-        threads = sum(client.nthreads().values()) or 1  # type: ignore[no-untyped-call]
-        yield client.get_executor(), workers or threads  # type: ignore[no-untyped-call]
+        threads = sum(client.nthreads().values()) or 1
+        yield client.get_executor(), workers or threads
     finally:
-        client.close()  # type: ignore[no-untyped-call]
+        client.close()

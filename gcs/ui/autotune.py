@@ -20,20 +20,23 @@ from typing import Any, Final
 from gcs.ui._staging import StagingHooks
 from gcs.ui.gains import format_preset
 
-__all__ = ["TUNABLE_SCENARIOS", "AutotuneView", "autotune_command"]
+__all__ = ["TUNABLE_LAWS", "TUNABLE_SCENARIOS", "AutotuneView", "autotune_command"]
 
 TUNABLE_SCENARIOS: Final = ("hover", "step", "circle", "helix", "figure8", "fig7")
 """The trajectories `gcs tune auto` flies (as `gcs sim NAME` does, with its defaults)."""
+TUNABLE_LAWS: Final = ("smc", "smc-i")
+"""The laws `gcs tune auto --controller` tunes."""
 _PROGRESS = re.compile(r"progress: (\d+) of (\d+) generations, (\d+) runs")
 
 
 def autotune_command(
     *, scenario: str, robust: float, maxiter: int, popsize: int, gains_file: Path,
-    model_file: Path | None,
+    model_file: Path | None, controller: str = "smc",
 ) -> list[str]:  # fmt: skip
     """The ``gcs tune auto`` command line the page runs."""
     argv = [
         sys.executable, "-m", "gcs.cli", "tune", "auto", "--scenario", scenario,
+        "--controller", controller,
         "--robust", f"{robust:g}", "--seeds", "1", "--maxiter", str(maxiter),
         "--popsize", str(popsize), "--gains", str(gains_file), "--progress", "--json",
     ]  # fmt: skip
@@ -116,6 +119,7 @@ class AutotuneView:
             argv = autotune_command(
                 scenario=name, robust=float(self.robust.value), maxiter=int(self.maxiter.value),
                 popsize=int(self.popsize.value), gains_file=gains_file, model_file=model_file,
+                controller=controller,
             )  # fmt: skip
             self._proc = subprocess.Popen(
                 argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
