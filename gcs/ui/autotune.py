@@ -54,10 +54,7 @@ class AutotuneView:
     """
 
     def __init__(self, gui: Any, *, hooks: StagingHooks) -> None:
-        self._context = hooks.context
-        self._stage = hooks.stage
-        self._model = hooks.model
-        self._notify = hooks.notify
+        self.hooks = hooks
         self._proc: subprocess.Popen[str] | None = None
         self._lock = threading.Lock()
         self.finished = 0  # runs finished (tests wait on it)
@@ -85,14 +82,14 @@ class AutotuneView:
             proc.kill()
 
     def _start(self, client: Any) -> None:
-        ctx = self._context()
+        ctx = self.hooks.context()
         if isinstance(ctx, str):
-            self._notify(client, ctx.replace("landscape", "autotune"), False)
+            self.hooks.notify(client, ctx.replace("landscape", "autotune"), False)
             return
         trajectory, controller, flying = ctx
         name = getattr(trajectory, "name", "")
         if name not in TUNABLE_SCENARIOS:
-            self._notify(
+            self.hooks.notify(
                 client,
                 "autotune: the page tunes the built-in scenarios "
                 f"({', '.join(TUNABLE_SCENARIOS)}); this trajectory is "
@@ -101,21 +98,21 @@ class AutotuneView:
             )
             return
         if controller != "smc":
-            self._notify(
+            self.hooks.notify(
                 client, f"autotune: tunes the smc law's gains; {controller} is flying", False
             )
             return
         with self._lock:
             if self._proc is not None:
-                self._notify(client, "autotune: one is running already", False)
+                self.hooks.notify(client, "autotune: one is running already", False)
                 return
             folder = Path(tempfile.mkdtemp(prefix="gcs-autotune-"))
             gains_file = folder / "base.toml"
             gains_file.write_text(format_preset(flying), encoding="utf-8")
             model_file = None
-            if self._model is not None:
+            if self.hooks.model is not None:
                 model_file = folder / "model.toml"
-                model_file.write_text(self._model.to_toml(), encoding="utf-8")
+                model_file.write_text(self.hooks.model.to_toml(), encoding="utf-8")
             argv = autotune_command(
                 scenario=name, robust=float(self.robust.value), maxiter=int(self.maxiter.value),
                 popsize=int(self.popsize.value), gains_file=gains_file, model_file=model_file,
@@ -157,7 +154,7 @@ class AutotuneView:
             if code != 0:
                 why = errors[-1] if errors else f"exit status {code}"
                 self.output.content = self._box(f"autotune stopped: {html.escape(why)}")
-                self._notify(client, f"autotune stopped: {why}", False)
+                self.hooks.notify(client, f"autotune stopped: {why}", False)
                 return
             result = json.loads(out)
             gains = {k: float(v) for k, v in result["gains"].items()}
@@ -176,7 +173,7 @@ class AutotuneView:
             f"{n['chatter_deg_per_tick']:.2f} °/tick; worst {w['rmse_x_mm']:.2f} / "
             f"{w['rmse_y_mm']:.2f} mm. Staged: see the prediction above, then Apply.</div>"
         )
-        self._stage(gains, client)
+        self.hooks.stage(gains, client)
 
     @staticmethod
     def _box(text: str) -> str:

@@ -254,10 +254,7 @@ class LandscapeView:
     """
 
     def __init__(self, gui: Any, *, hooks: StagingHooks) -> None:
-        self._context = hooks.context
-        self._stage = hooks.stage
-        self._model = hooks.model
-        self._notify = hooks.notify
+        self.hooks = hooks
         self.landscape: Landscape | None = None
         self._busy = threading.Lock()
         self.flown = 0  # landscapes drawn (tests wait on it)
@@ -277,12 +274,12 @@ class LandscapeView:
         self._cells: dict[str, tuple[int, int]] = {}
 
     def _start(self, client: Any) -> None:
-        ctx = self._context()
+        ctx = self.hooks.context()
         if isinstance(ctx, str):
-            self._notify(client, ctx, False)
+            self.hooks.notify(client, ctx, False)
             return
         if not self._busy.acquire(blocking=False):
-            self._notify(client, "landscape: one is being flown already", False)
+            self.hooks.notify(client, "landscape: one is being flown already", False)
             return
         trajectory, controller, flying = ctx
         n = int(self.cells.value)
@@ -299,11 +296,11 @@ class LandscapeView:
             self.progress.content = "<div style='padding:0 0.75em'>flying the landscape…</div>"
             land = fly_landscape(
                 trajectory=trajectory, controller=controller, gains=flying, x=x, y=y,
-                model=self._model, progress=self._show_progress,
+                model=self.hooks.model, progress=self._show_progress,
             )  # fmt: skip
         except ValueError as exc:
             self.progress.content = ""
-            self._notify(client, str(exc), False)
+            self.hooks.notify(client, str(exc), False)
             return
         finally:
             self._busy.release()
@@ -329,7 +326,7 @@ class LandscapeView:
         land = self.landscape
         cell = self._cells.get(str(self.choice.value))
         if land is None or cell is None:
-            self._notify(client, "landscape: fly a landscape first", False)
+            self.hooks.notify(client, "landscape: fly a landscape first", False)
             return
         i, j = cell
-        self._stage({land.x_name: float(land.xs[j]), land.y_name: float(land.ys[i])}, client)
+        self.hooks.stage({land.x_name: float(land.xs[j]), land.y_name: float(land.ys[i])}, client)
