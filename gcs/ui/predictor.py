@@ -293,7 +293,8 @@ class PredictView:
             return "predict: load a trajectory first"
         info = status.trajectory
         repeat = bool(info.repeat) if info is not None else False
-        if status.flight_state == "TRACKING" and origin is not None and len(rows) >= 3:
+        on_trajectory = status.flight_state == "TRACKING" and origin is not None
+        if on_trajectory and origin is not None and len(rows) >= 3:
             t_row = float(rows[-1, COL["t"]])
             guess = max(0.0, t_row - origin)
             if repeat:
@@ -311,7 +312,9 @@ class PredictView:
             controller=str(status.controller),
             flying=dict(status.gains if flying is None else flying),
             staged=dict(staged),
-            promise=promise and status.flight_state == "TRACKING",
+            # On the approach leg (tracking, the trajectory's start not yet seen) there is
+            # nothing yet to compare what flies with.
+            promise=promise and on_trajectory and len(rows) >= 3,
             start_row_t=t_row,
             ramp_s=ramp_s,
             staged_controller=staged_controller,

@@ -683,7 +683,11 @@ def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
     stack.probe.ok("trajectory", {"name": "circle", "params": {"laps": 20}})
     stack.probe.ok("start")
     wait_until(lambda: stack.state() == "TRACKING", 5.0, "TRACKING")
-    time.sleep(3.0)  # past the approach leg: on the circle
+    # Past the approach leg: the UI has seen the circle begin (its status says so at 2 Hz).
+    wait_until(
+        lambda: stack.vehicle in stack.station._lap_origin, 20.0, "the circle begun in the UI"
+    )
+    time.sleep(0.5)
     before = stack.probe.latest_status()
     assert before is not None
     view = stack.station.predict_view

@@ -59,6 +59,12 @@ def test_before_start_it_flies_the_trajectory_from_its_first_point() -> None:
     assert not isinstance(req, str)
     assert req.start.t == 0.0 and not req.promise  # no promise unless tracking
     np.testing.assert_array_equal(req.start.state, traj.initial_state())
+    approach = PredictView.request(
+        vehicle="v", trajectory=traj, rows=_rows(traj, 0.0, 30), status=_status("TRACKING"),
+        staged={"sigma_x": 3.0}, origin=None, promise=True,
+    )  # fmt: skip
+    assert not isinstance(approach, str)
+    assert approach.start.t == 0.0 and not approach.promise  # the approach leg: no promise
 
 
 def test_what_cannot_be_predicted_says_why() -> None:
