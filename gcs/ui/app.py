@@ -405,7 +405,9 @@ class GroundStation:
         feed = self.selected_feed()
         chosen = str(self.controllers.choice.value)
         flying = feed.status.controller if feed is not None and feed.status else None
-        return chosen if flying is not None and chosen != flying else None
+        if flying is None or chosen == flying or chosen.startswith("("):
+            return None  # the same law, or the dropdown's "(none loaded)" before its catalog
+        return chosen
 
     def _law_chosen(self, law: str) -> None:
         self._staged_changed(self.gains.staged)

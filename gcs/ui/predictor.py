@@ -260,6 +260,8 @@ class PredictView:
         self._promise: PredictOutcome | None = None
         self._promise_text = ""
         self.last: PredictOutcome | None = None
+        self.last_error: str | None = None
+        self._ghost_lock = threading.Lock()
         self.shown = 0  # predictions drawn (tests wait on it)
 
     def close(self) -> None:
@@ -329,13 +331,15 @@ class PredictView:
     def clear(self) -> None:
         """Nothing staged any more: the figures and ghosts go."""
         self.html.content = ""
-        for handle in self._ghosts.values():
-            handle.remove()
-        self._ghosts = {}
+        with self._ghost_lock:  # the worker may be drawing them meanwhile
+            ghosts, self._ghosts = self._ghosts, {}
+            for handle in ghosts.values():
+                handle.remove()
 
     # ---- results (on the worker thread) ----------------------------------------------
     def _done(self, outcome: PredictOutcome) -> None:
         if outcome.error is not None:
+            self.last_error = outcome.error
             self.html.content = self._note(outcome.error)
             return
         self.last = outcome
@@ -345,11 +349,17 @@ class PredictView:
             self.clear()
             return
         self.html.content = self.render(outcome)
-        self._draw_ghosts(outcome)
         self.shown += 1
+        self._draw_ghosts(outcome)
 
     def _draw_ghosts(self, outcome: PredictOutcome) -> None:
+        with self._ghost_lock:
+            self._draw_ghosts_locked(outcome)
+
+    def _draw_ghosts_locked(self, outcome: PredictOutcome) -> None:
         for name, run in outcome.runs.items():
+            if not np.all(np.isfinite(run.truth[:, 0:3])):
+                continue  # a diverging prediction: its figures say so, the path cannot
             step = max(1, run.truth.shape[0] // _GHOST_POINTS)
             points = np.ascontiguousarray(run.truth[::step, 0:3])
             old = self._ghosts.pop(name, None)
