@@ -145,9 +145,29 @@ _DECODERS: dict[str, Callable[[bytes], Any]] = {
 }
 
 
+class _UnknownRecord(McapError):
+    """A record whose opcode this recorder never writes: damage, not a newer format."""
+
+
+class _StrictStreamReader(StreamReader):
+    """A stream reader that stops at a record it does not know.
+
+    MCAP readers skip unknown opcodes so that newer files stay readable. For a file from
+    :class:`~gcs.logs.FlightRecorder`, which writes only known records, an unknown opcode
+    means damage: a byte flipped over a chunk's opcode would otherwise drop its 0.25 s of
+    samples silently, with the rest of the file read as if whole.
+    """
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        record = super()._read_record(opcode, length)
+        if record is None:
+            raise _UnknownRecord(f"damaged record (unknown opcode 0x{opcode:02x})")
+        return record
+
+
 def _records(stream: Any) -> Iterator[Any]:
     # CRCs on: a damaged chunk stops the scan there instead of handing out garbage.
-    reader = StreamReader(stream, validate_crcs=True, record_size_limit=_RECORD_LIMIT)
+    reader = _StrictStreamReader(stream, validate_crcs=True, record_size_limit=_RECORD_LIMIT)
     yield from reader.records
 
 

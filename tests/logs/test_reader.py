@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from gcs.logs import LogError, read_log
@@ -95,3 +97,31 @@ def test_a_damaged_file_is_read_up_to_the_damage_never_a_traceback(
             continue
         assert not log.complete
         assert log.messages == full.messages[: len(log.messages)]  # up to the damage
+
+
+def test_a_damaged_chunk_opcode_stops_the_read_instead_of_dropping_the_chunk(
+    recorded: tuple[Running, list[Path]], tmp_path: Path
+) -> None:
+    # MCAP skips records it does not know; a byte flipped over a chunk's opcode once made
+    # the reader skip that chunk's samples and read the rest as if the file were whole.
+    _, files = recorded
+    data = files[1].read_bytes()
+    full = read_log(files[1])
+    with files[1].open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 10
+    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[5]
+    assert data[chunk.chunk_start_offset] == Opcode.CHUNK
+    damaged = bytearray(data)
+    damaged[chunk.chunk_start_offset] = 0xFF
+    path = tmp_path / "opcode.mcap"
+    path.write_bytes(bytes(damaged))
+    log = read_log(path)
+    assert not log.complete
+    assert log.warning is not None and "damaged record (unknown opcode 0xff)" in log.warning
+    assert 0 < len(log.messages) < len(full.messages)
+    assert log.messages == full.messages[: len(log.messages)]
+    # Exactly what came before the damaged chunk: the same as a file cut there.
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: chunk.chunk_start_offset])
+    assert log.messages == read_log(cut).messages
