@@ -45,6 +45,7 @@ __all__ = ["BusClient", "VehicleFeed"]
 _log = logging.getLogger(__name__)
 COMMAND_TIMEOUT_S = 3.0
 HEARTBEAT_HZ = 5.0
+CONFIG_RETRY_S = 2.0
 EVENTS_KEPT = 200
 
 
@@ -71,6 +72,7 @@ class VehicleFeed:
         self.telemetry_rx_mono: float | None = None
         self.last_telemetry: Telemetry | None = None
         self.config: dict[str, Any] | None = None
+        self.config_asked_mono: float | None = None
         self.events: collections.deque[Event] = collections.deque(maxlen=EVENTS_KEPT)
         self.events_seen = 0
         self.bad_messages = 0
@@ -222,6 +224,21 @@ class BusClient:
         while not self._stop.wait(1.0 / HEARTBEAT_HZ):
             with self._lock:
                 alive = [v for v, f in self.vehicles.items() if f.alive]
+                now = time.monotonic()
+                # A config asked for while the controller was still starting (its
+                # queryable not yet declared, or its reply lost) is asked for again: the
+                # panels that need it (limits, the predictor's law) wait on it.
+                unconfigured = [
+                    v
+                    for v, f in self.vehicles.items()
+                    if f.alive
+                    and f.config is None
+                    and (f.config_asked_mono is None or now - f.config_asked_mono >= CONFIG_RETRY_S)
+                ]
+                for vehicle in unconfigured:
+                    self.vehicles[vehicle].config_asked_mono = now
+            for vehicle in unconfigured:
+                threading.Thread(target=self.fetch_config, args=(vehicle,), daemon=True).start()
             for vehicle in alive:
                 beat = Heartbeat(operator=self.operator, stamp_ns=time.time_ns())
                 try:
@@ -271,7 +288,15 @@ class BusClient:
         )
 
     def fetch_config(self, vehicle: str) -> dict[str, Any] | None:
-        """Asks a vehicle for its configuration and keeps it in its feed."""
+        """Asks a vehicle for its configuration and keeps it in its feed.
+
+        Asked when a vehicle appears or comes back, and again every ``CONFIG_RETRY_S``
+        while it is alive without one.
+        """
+        with self._lock:
+            feed = self.vehicles.get(vehicle)
+            if feed is not None:
+                feed.config_asked_mono = time.monotonic()
         try:
             replies = list(self.session.get(keys.config(vehicle), timeout=COMMAND_TIMEOUT_S))
         except Exception:

@@ -674,11 +674,6 @@ def test_a_notification_never_covers_the_safety_panel(page: Any, stack: UiStack)
     assert apart, (a, b)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flaky: in 1 of 3 fresh-clone CI runs the predictor drew nothing for the "
-    "whole module (cause not found; the page's predict note and last_error now say why)",
-)
 def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
     page: Any, stack: UiStack
 ) -> None:
@@ -706,7 +701,11 @@ def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
         box = slider_number_box(page, "λx")
         box.fill("5")
         box.press("Enter")
-        wait_until(lambda: view.shown > shown0, 10.0, f"a prediction drawn ({view.last_error!r})")
+        wait_until(
+            lambda: view.shown > shown0,
+            10.0,
+            lambda: f"a prediction drawn (error {view.last_error!r}, note {view.html.content!r})",
+        )
         table = page.get_by_test_id("predict")
         wait_until(lambda: "staged" in table.inner_text(), 5.0, "the predicted figures")
         text = table.inner_text()
@@ -768,11 +767,6 @@ def test_staged_gains_are_predicted_as_ghosts_then_flown_against_the_prediction(
         stack.probe.command("hold")
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flaky: in 1 of 3 fresh-clone CI runs the predictor drew nothing for the "
-    "whole module (cause not found; the page's predict note and last_error now say why)",
-)
 def test_the_gain_landscape_is_flown_and_a_cell_staged_for_the_predictor(
     page: Any, stack: UiStack
 ) -> None:
@@ -820,11 +814,6 @@ def test_the_gain_landscape_is_flown_and_a_cell_staged_for_the_predictor(
         _choose_shown(page, "Mode", "live")
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flaky: in 1 of 3 fresh-clone CI runs the predictor drew nothing for the "
-    "whole module (cause not found; the page's predict note and last_error now say why)",
-)
 def test_autotune_runs_with_progress_and_stages_its_gains(page: Any, stack: UiStack) -> None:
     """The smallest budget: `gcs tune auto` runs as a child, the page shows its progress
     and result, and the gains it found are staged and predicted, not sent."""
@@ -866,11 +855,6 @@ def test_autotune_runs_with_progress_and_stages_its_gains(page: Any, stack: UiSt
         _choose_shown(page, "Mode", "live")
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flaky: in 1 of 3 fresh-clone CI runs the predictor drew nothing for the "
-    "whole module (cause not found; the page's predict note and last_error now say why)",
-)
 def test_a_law_chosen_on_the_ground_is_predicted_beside_the_one_flying(
     page: Any, stack: UiStack
 ) -> None:

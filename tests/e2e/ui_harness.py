@@ -25,8 +25,14 @@ from .conftest import BusClient, ControllerProcess
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-output" / "ui"
 
 
-def wait_until(predicate: Callable[[], Any], timeout: float, what: str, step: float = 0.05) -> Any:
-    """Polls ``predicate`` until it returns something truthy (bounded in count and time)."""
+def wait_until(
+    predicate: Callable[[], Any], timeout: float, what: str | Callable[[], str], step: float = 0.05
+) -> Any:
+    """Polls ``predicate`` until it returns something truthy (bounded in count and time).
+
+    ``what`` names what was waited for; a callable is asked only on timeout, so that it can
+    say what the state was then.
+    """
     deadline = time.monotonic() + timeout
     for _ in range(int(timeout / step) + 2):
         value = predicate()
@@ -35,7 +41,7 @@ def wait_until(predicate: Callable[[], Any], timeout: float, what: str, step: fl
         if time.monotonic() > deadline:
             break
         time.sleep(step)
-    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+    pytest.fail(f"timed out after {timeout:g} s waiting for {what() if callable(what) else what}")
 
 
 class UiStack:
