@@ -13,8 +13,9 @@ from gcs.ui._bus import CONFIG_RETRY_S, BusClient
 
 
 def test_a_config_queryable_declared_after_the_vehicle_appears_is_fetched() -> None:
-    # A controller declares its liveliness token before its config queryable: a UI that
-    # asked once, in between, got nothing, and its panels waited for a config forever.
+    # The UI asks on a vehicle's first sample, which can come before the config queryable
+    # is routed to it (here: declared late). A UI that asked only once got nothing, and
+    # its panels waited for a config forever.
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     vehicle = ui = None
     bus: BusClient | None = None
