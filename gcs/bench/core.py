@@ -157,21 +157,25 @@ def _sweep_figures(results: list[Any]) -> dict[str, float]:
 
 
 def _batch_kernel_speed(quick: bool) -> dict[str, float]:
-    """The batched kernel alone in this process (one core): vehicle-s per wall second of
-    its compiled call, beside the per-run compiled loop's figure of the same runs."""
+    """The batched kernel in this process: vehicle-s per wall second of its compiled call
+    on one thread and on a thread per core, beside the per-run compiled loop's figure of
+    the same runs, interleaved in the same repeats."""
     from gcs.core.trajectories import Circle
     from gcs.sim.batch import simulate_batch
     from gcs.sim.runner import Scenario, simulate
 
     n = 4 if quick else 16
+    threads = os.cpu_count() or 1
     cells = [Scenario(name="circle", trajectory=Circle(), seed=i) for i in range(n)]
     simulate_batch(cells[:1])
-    batched, single, batched_cpu, single_cpu = [], [], [], []
+    batched, spread, single, batched_cpu, single_cpu = [], [], [], [], []
     for _ in range(3 if quick else 5):
         cpu = time.process_time()
         b = simulate_batch(cells)
         batched_cpu.append(b.sim_seconds / (time.process_time() - cpu))
         batched.append(b.sim_seconds / b.wall_seconds)
+        t = simulate_batch(cells, threads=threads)
+        spread.append(t.sim_seconds / t.wall_seconds)
         cpu = time.process_time()
         walls = [simulate(c).wall_seconds for c in cells]
         single_cpu.append(b.sim_seconds / (time.process_time() - cpu))
@@ -180,9 +184,13 @@ def _batch_kernel_speed(quick: bool) -> dict[str, float]:
         "batched_per_cpu_s_median": float(np.median(batched_cpu)),
         "per_run_per_cpu_s_median": float(np.median(single_cpu)),
         "runs": float(n),
+        "threads": float(threads),
         "batched_median": float(np.median(batched)),
         "batched_min": float(np.min(batched)),
         "batched_max": float(np.max(batched)),
+        "batched_threads_median": float(np.median(spread)),
+        "batched_threads_min": float(np.min(spread)),
+        "batched_threads_max": float(np.max(spread)),
         "per_run_median": float(np.median(single)),
         "per_run_min": float(np.min(single)),
         "per_run_max": float(np.max(single)),
@@ -190,10 +198,11 @@ def _batch_kernel_speed(quick: bool) -> dict[str, float]:
 
 
 def _sweep_speed(quick: bool) -> dict[str, Any]:
-    """``gcs tune sweep`` over the default circle (30 s a run), batched and one run per
-    cell, in the same run: vehicle-seconds per wall second on one warm process pool of
-    every core (each worker has loaded the compiled kernels), and once from a cold pool
-    (process start and kernel loading included, as a one-off ``gcs tune sweep`` pays)."""
+    """``gcs tune sweep`` over the default circle (30 s a run), in the same run:
+    vehicle-seconds per wall second batched on its default pool (a thread per core, in
+    this process), batched and one run per cell on one warm process pool of every core
+    (each worker has loaded the compiled kernels), and batched once from a cold process
+    pool (process start and kernel loading included)."""
     import concurrent.futures
 
     from gcs.tune.sweep import SweepEngine, parse_axis, run_sweep
@@ -212,7 +221,8 @@ def _sweep_speed(quick: bool) -> dict[str, Any]:
         )
 
     start = time.perf_counter()
-    cold = grid(4 if quick else 8, "batch", None)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as cold_pool:
+        cold = grid(4 if quick else 8, "batch", cold_pool)
     cold_wall = time.perf_counter() - start
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
         for engine in ("batch", "cell"):  # load both paths' kernels in every worker
@@ -226,9 +236,11 @@ def _sweep_speed(quick: bool) -> dict[str, Any]:
                 executor=pool,
             )
         batched = [grid(4 if quick else 8, "batch", pool) for _ in range(repeats)]
+        threaded = [grid(4 if quick else 8, "batch", None) for _ in range(repeats)]
         per_cell = [grid(2 if quick else 4, "cell", pool) for _ in range(repeats)]
     return {
         "workers": float(workers),
+        "batched_threads": _sweep_figures(threaded),
         "batched": _sweep_figures(batched),
         "per_cell": _sweep_figures(per_cell),
         "cold_batched": {
@@ -262,30 +274,39 @@ def format_core(f: dict[str, Any]) -> str:
     bk = f.get("batch_kernel")
     if bk:
         lines.append(
-            f"{bk['runs']:.0f} circle runs in one process (one core), vehicle-s per wall s: "
+            f"{bk['runs']:.0f} circle runs in one process, vehicle-s per wall s: "
             "median [min, max]; per CPU-s (less hit by other load): median"
         )
-        for key, label in (("batched", "one batched call"), ("per_run", "one loop per run")):
+        rows = (
+            ("batched", "one batched call", f"  per CPU-s {bk['batched_per_cpu_s_median']:.0f}"),
+            ("batched_threads", f"same, {bk['threads']:.0f} threads", ""),
+            ("per_run", "one loop per run", f"  per CPU-s {bk['per_run_per_cpu_s_median']:.0f}"),
+        )
+        for key, label, cpu in rows:
             lines.append(
                 f"  {label:<17} {bk[key + '_median']:8.0f}  [{bk[key + '_min']:.0f}, "
-                f"{bk[key + '_max']:.0f}]  per CPU-s {bk[key + '_per_cpu_s_median']:.0f}"
+                f"{bk[key + '_max']:.0f}]{cpu}"
             )
     sw = f.get("sweep")
     if sw:
         lines.append(
             f"gcs tune sweep, circle (30 s a run), vehicle-s per wall s on "
-            f"{sw['workers']:.0f} processes: median [min, max] over repeats"
+            f"{sw['workers']:.0f} workers: median [min, max] over repeats"
         )
-        for name, label in (("batched", "batched"), ("per_cell", "one run per cell")):
+        for name, label in (
+            ("batched_threads", "batched, threads"),
+            ("batched", "batched, processes"),
+            ("per_cell", "per cell, processes"),
+        ):
             v = sw[name]
             lines.append(
-                f"  {label:<17} {v['median']:8.0f}  [{v['min']:.0f}, {v['max']:.0f}]  "
+                f"  {label:<19} {v['median']:8.0f}  [{v['min']:.0f}, {v['max']:.0f}]  "
                 f"{v['cells']:.0f} cells x {v['repeats']:.0f}, {v['batch_size']:.0f} runs "
                 "per compiled call"
             )
         c = sw["cold_batched"]
         lines.append(
-            f"  {'batched, cold pool':<17} {c['vehicle_seconds_per_second']:8.0f}  "
+            f"  {'batched, cold pool':<19} {c['vehicle_seconds_per_second']:8.0f}  "
             f"(one sweep of {c['cells']:.0f} cells, process start and kernel loading included)"
         )
         lines.append(

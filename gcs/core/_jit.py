@@ -55,3 +55,14 @@ def inline_kernel(fn: F) -> F:
     many times a tick, where passing its arguments costs more than its arithmetic."""
     _configure_cache()
     return cast(F, njit(cache=True, nogil=True, inline="always")(fn))
+
+
+def ieee_kernel(fn: F) -> F:
+    """A :func:`kernel` whose float division follows IEEE 754 (numpy's error model): a
+    zero divisor gives inf or nan instead of raising, so no branch guards each division.
+    The quotients are the same bits; what changes is the code around them: a branch
+    splits the function into blocks, and the compiler fuses a sine and cosine of one
+    angle into one ``sincos`` call only within a block. For kernels whose divisors are
+    validated nonzero before the call (helpers inlined into it compile the same way)."""
+    _configure_cache()
+    return cast(F, njit(cache=True, nogil=True, error_model="numpy")(fn))

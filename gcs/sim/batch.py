@@ -16,7 +16,9 @@ tests hold that.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import itertools
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -25,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.core import metrics
-from gcs.core._jit import inline_kernel, kernel
+from gcs.core._jit import ieee_kernel, inline_kernel, kernel
 from gcs.core.angles import wrap_angle
 from gcs.core.controller import CONTROLLER_KINDS, controller_step
 from gcs.core.estimator import ESTIMATOR_SIZE, estimator_init, estimator_update, lowpass_alpha
@@ -126,16 +128,25 @@ def _shared(s: Scenario) -> dict[str, Any]:
     return {f.name: getattr(s, f.name) for f in dataclasses.fields(s) if f.name not in _PER_CELL}
 
 
-def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
+def simulate_batch(scenarios: Sequence[Scenario], *, threads: int = 1) -> BatchResult:
     """Flies every scenario in one compiled call; they may differ only in gains, PID
     gains, options and seed.
 
+    Args:
+        scenarios: The cells.
+        threads: Threads that fly the cells, each a contiguous share of them in its own
+            compiled call (the kernel holds no GIL, and cells never interact, so the
+            figures do not depend on the split). One by default: a caller beside a
+            real-time loop (the UI) must not take every core.
+
     Raises:
         ValueError: The scenarios differ elsewhere, or one cannot be batched
-            (:func:`batch_refusal`), or the duration is out of range.
+            (:func:`batch_refusal`), or the duration or ``threads`` is out of range.
     """
     if not scenarios:
         raise ValueError("a batch needs at least one scenario")
+    if not 1 <= threads <= 256:
+        raise ValueError(f"threads must be in [1, 256], got {threads}")
     first = scenarios[0]
     reason = batch_refusal(first)
     if reason is not None:
@@ -169,8 +180,23 @@ def simulate_batch(scenarios: Sequence[Scenario]) -> BatchResult:
     timing = (first.mocap.latency_ticks, lowpass_alpha(dt, first.mocap.cutoff_hz))
     # A zero-cell call loads the compiled loop, so the timing is of the flights alone.
     run_batch(*args, *law, *timing, position[:0], tilt[:0])
+
+    def fly(a: int, b: int) -> None:
+        # Leading-axis slices stay C-contiguous: the same compiled signature.
+        run_batch(
+            refs, noise[a:b], dropped[a:b], *args[3:], kind, gains[a:b], pid[a:b],
+            options[a:b], *law[4:], *timing, position[a:b], tilt[a:b],
+        )  # fmt: skip
+
+    bounds = np.linspace(0, n, min(threads, n) + 1).round().astype(int)
     start = time.perf_counter()
-    run_batch(*args, *law, *timing, position, tilt)
+    if bounds.size == 2:
+        fly(0, n)
+    else:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=bounds.size - 1) as pool:
+            shares = [pool.submit(fly, int(a), int(b)) for a, b in itertools.pairwise(bounds)]
+            for share in shares:
+                share.result()
     wall = time.perf_counter() - start
     return BatchResult(tuple(scenarios), t, refs, position, tilt, wall)
 
@@ -255,7 +281,7 @@ def _combine(s: State, c: float, k1: State, k2: State, k3: State, k4: State) -> 
     )
 
 
-@kernel
+@ieee_kernel
 def _rk4_tick(
     model: int,
     state: FloatArray,

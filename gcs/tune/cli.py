@@ -86,10 +86,10 @@ def _sweep_parser() -> Parser:
     p.add_argument("--model", metavar="FILE.toml", help="vehicle model from `gcs identify`")
     p.add_argument("--seed", type=whole(0, 2**63 - 1), default=0, help="first noise seed")
     p.add_argument("--seeds", type=whole(1, 100), default=1, help="seeds per cell [1, 100] (mean)")
-    p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
+    p.add_argument("--workers", type=whole(1, 256), default=None, help="local workers (all cores)")
     p.add_argument(
         "--dask", metavar="ADDRESS",
-        help="fly on a Dask cluster (tcp://HOST:8786; the dask extra) instead of local processes",
+        help="fly on a Dask cluster (tcp://HOST:8786; the dask extra) instead of locally",
     )  # fmt: skip
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="fixed gain")
     p.add_argument("--gains", metavar="FILE.toml", help="base gains and options from TOML")
@@ -126,7 +126,8 @@ def sweep_main(argv: Sequence[str]) -> int:
             seeds=args.seeds,
             base=base,
             workers=workers,
-            executor=pool,
+            # Local: run_sweep's own pool (threads for the batched kernel, no process start).
+            executor=pool if args.dask else None,
             progress=progress_printer(),
         )
     if result.note:

@@ -1,12 +1,15 @@
-"""``gcs tune sweep``: a grid of two gains, each cell a ``gcs sim`` run, on a process pool.
+"""``gcs tune sweep``: a grid of two gains, each cell a ``gcs sim`` run, on every core.
 
 A cell is exactly the scenario ``gcs sim NAME --set X=… --set Y=… --seed S`` would fly
 (same defaults, same trajectory, same noise), so a cell's figures equal that command's.
 With several seeds a cell holds the mean over seeds ``S … S+K−1``.
 
 The cells fly in batches (:func:`gcs.sim.batch.simulate_batch`: many gain sets and seeds
-per compiled call), a few batches per process, on every core. A scenario the batched
-kernel cannot fly falls back to one ``simulate`` per cell (engine ``cell``).
+per compiled call), a few batches per worker, on every core: by default threads of this
+process (the compiled call holds no GIL, and threads start in microseconds where a process
+pool pays about 1.6 s a worker to import the package and load the kernels). A scenario the
+batched kernel cannot fly falls back to one ``simulate`` per cell (engine ``cell``) on a
+process pool, since a cell's Python (a plugin law) holds the GIL.
 """
 
 from __future__ import annotations
@@ -248,8 +251,9 @@ def run_sweep(
     engine: SweepEngine | None = None,
     batch_size: int | None = None,
 ) -> SweepResult:
-    """Flies every cell of the grid ``x`` × ``y`` (on ``executor``, default a local
-    process pool of ``workers`` processes, default all cores).
+    """Flies every cell of the grid ``x`` × ``y`` (on ``executor``; by default on
+    ``workers`` local threads for the batched engine, processes for the cell engine;
+    ``workers`` defaults to all cores).
 
     Args:
         engine: ``batch`` flies many runs per compiled call (the default when the
@@ -291,7 +295,11 @@ def run_sweep(
     n_workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
     own = executor is None
-    pool = executor or concurrent.futures.ProcessPoolExecutor(max_workers=n_workers)
+    pool = executor or (
+        concurrent.futures.ThreadPoolExecutor(max_workers=n_workers)
+        if engine == "batch"
+        else concurrent.futures.ProcessPoolExecutor(max_workers=n_workers)
+    )
     try:
         if engine == "batch":
             results, size = _fly_batched(pool, jobs, n_workers, batch_size, progress)

@@ -122,6 +122,31 @@ def test_ground_contact_matches_too() -> None:
     assert np.any(z == 0.0) and np.any(z > 0.0)
 
 
+@pytest.mark.parametrize("threads", [2, 3, 5])
+def test_cells_split_over_threads_equal_one_call(threads: int) -> None:
+    # Five cells over 2, 3 or 5 threads: uneven shares, and a share of one cell each.
+    base = Scenario(name="c", trajectory=Circle(), duration=2.0, mocap=MocapNoise(dropout=0.1))
+    cells = _cells(base, [{"lambda_x": 1.0 + i, "sigma_y": 0.5 * i} for i in range(5)], [*range(5)])
+    one, split = simulate_batch(cells), simulate_batch(cells, threads=threads)
+    np.testing.assert_array_equal(split.position, one.position)
+    np.testing.assert_array_equal(split.tilt_command, one.tilt_command)
+    assert [split.summary(i) for i in range(5)] == [one.summary(i) for i in range(5)]
+    assert not np.array_equal(one.position[0], one.position[1])  # the cells differ
+
+
+def test_more_threads_than_cells_flies_each_cell_once() -> None:
+    cells = [Scenario(name="h", trajectory=Hover(), duration=0.5, seed=7)]
+    got = simulate_batch(cells, threads=4)
+    np.testing.assert_array_equal(got.position[0], simulate(cells[0]).truth[:, 0:3])
+
+
+@pytest.mark.parametrize("threads", [0, 257])
+def test_a_thread_count_out_of_range_is_one_line(threads: int) -> None:
+    cells = [Scenario(name="h", trajectory=Hover(), duration=0.5)]
+    with pytest.raises(ValueError, match=rf"^threads must be in \[1, 256\], got {threads}$"):
+        simulate_batch(cells, threads=threads)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     seed=st.integers(0, 2**63 - 1),
