@@ -417,7 +417,7 @@ def format_sweep(result: SweepResult) -> str:
         [
             f"{len(result.rows)} cells ({result.x.n} x {result.y.n}), "
             f"{result.sim_seconds:.0f} vehicle-s in {result.wall_seconds:.1f} s on "
-            f"{result.workers} processes: {result.vehicle_seconds_per_second:.0f} "
+            f"{result.workers} workers: {result.vehicle_seconds_per_second:.0f} "
             "vehicle-seconds per wall second "
             + (
                 f"(batched, {result.batch_size} runs per compiled call)"
