@@ -237,6 +237,7 @@ def _cmd_bench(argv: Sequence[str]) -> int:
             "soak",
             "mocap",
             "predict",
+            "identify",
         ),
     )
     p.add_argument("--json", action="store_true")
@@ -365,6 +366,11 @@ def _cmd_bench(argv: Sequence[str]) -> int:
         else:
             figures = bench_predict(changes=5 if args.quick else 20)
             text = format_predict(figures)
+    elif args.what == "identify":
+        from gcs.bench.identify_mavlink import bench_identify_mavlink, format_identify_mavlink
+
+        figures = bench_identify_mavlink(runs=1 if args.quick else 3, autopilot=args.autopilot)
+        text = format_identify_mavlink(figures)
     elif args.what == "fuzz":
         from gcs.bench.fuzz import bench_fuzz, format_fuzz
 

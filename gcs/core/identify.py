@@ -26,6 +26,13 @@ Translation (eq 12 form, per axis): ẍ = G·k·(thrust direction)x − D·ẋ +
 k = u1/(m g), by linear least squares on Savitzky–Golay derivatives of the measured
 position (the same filter on both sides keeps the relation linear and unbiased).
 
+Thrust map (MAVLink vehicles, when the log gives the normalised thrust T sent): the
+vertical row of eq 11 with the autopilot's thrust curve, z̈ = g·CφCθ·(T/F)^E − Dz·ż − g
+(thrust u1 = m g·(T/F)^E, the form of :class:`gcs.vehicles.calibration.ThrustMap`), for
+the hover throttle F, the exponent E and the drag Dz, by nonlinear least squares on the
+same Savitzky–Golay derivatives of the measured height (the drive term through the same
+filter). The mass drops out: only g enters.
+
 Confidence intervals are 95 % (±1.96 σ) from the Jacobian at the optimum with the
 residual variance; for translation the variance is inflated by the filter length, since
 smoothed residuals are correlated. Both assume the model structure is right.
@@ -43,6 +50,7 @@ import numpy.typing as npt
 from gcs.core.vehicle_model import (
     MAX_DELAY_TICKS,
     AttitudeAxis,
+    ThrustCurve,
     TranslationAxis,
     VehicleModel,
 )
@@ -53,6 +61,7 @@ __all__ = [
     "FlightData",
     "Identification",
     "fit_attitude",
+    "fit_thrust_map",
     "fit_translation",
     "identify",
     "predict_attitude",
@@ -77,6 +86,9 @@ class FlightData:
         valid: Whether each pose was measured (False: a dropout), shape (N,).
         command: Command sent at each tick: φd, θd (rad), yaw rate, u1 (N), u4, (N, 5).
         hover_thrust: m g of the vehicle, N (k = u1 / (m g) in eq 12).
+        throttle: Normalised thrust sent at each tick, 0…1, shape (N,), for a MAVLink
+            vehicle (its thrust map is then fitted); None for the sim plant.
+        gravity: g, m/s².
     """
 
     dt: float
@@ -84,6 +96,8 @@ class FlightData:
     valid: npt.NDArray[np.bool_]
     command: FloatArray
     hover_thrust: float
+    throttle: FloatArray | None = None
+    gravity: float = 9.8
 
     def __post_init__(self) -> None:
         n = self.pose.shape[0]
@@ -96,6 +110,8 @@ class FlightData:
             )
         if int(np.count_nonzero(self.valid)) < MIN_TICKS:
             raise ValueError("flight data: too few valid mocap samples")
+        if self.throttle is not None and self.throttle.shape != (n,):
+            raise ValueError("flight data: throttle must be (N,), one per tick")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,9 +140,12 @@ class Identification:
     pitch: AxisFit
     x: AxisFit
     y: AxisFit
+    thrust_map: AxisFit | None = None
+    """hover_throttle, exponent, drag (1/s) and weight_n; None without a throttle."""
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready: ``attitude.roll`` → wn, zeta, dc_gain, delay_ticks, r2, ci95 …"""
+        """JSON-ready: ``attitude.roll`` → wn, zeta, dc_gain, delay_ticks, r2, ci95 …;
+        ``thrust_map`` → hover_throttle, exponent, drag, weight_n … (or None)."""
 
         def axis(fit: AxisFit) -> dict[str, Any]:
             return {**fit.values, "r2": fit.r2, "ci95": fit.ci95, "samples": fit.samples}
@@ -134,11 +153,16 @@ class Identification:
         return {
             "attitude": {"roll": axis(self.roll), "pitch": axis(self.pitch)},
             "translation": {"x": axis(self.x), "y": axis(self.y)},
+            "thrust_map": None if self.thrust_map is None else axis(self.thrust_map),
         }
 
 
-def _discrete(axis: AttitudeAxis, dt: float) -> tuple[FloatArray, FloatArray]:
-    """Exact zero-order-hold discretisation (Ad 2×2, Bd 2) of one eq 13 axis."""
+def _discrete(
+    axis: AttitudeAxis, dt: float, lag: float = 0.0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Exact zero-order-hold discretisation of one eq 13 axis with a command late by
+    ``lag`` of a tick (0 ≤ lag < 1) beyond its whole ticks: (Ad 2×2, B0, B1), the state
+    x[k+1] = Ad x[k] + B0 u[k] + B1 u[k−1] (the modified z-transform)."""
     from scipy import linalg  # SciPy loads when a fit runs, not with the core
 
     damping, stiffness, gain = axis.eq13
@@ -147,25 +171,40 @@ def _discrete(axis: AttitudeAxis, dt: float) -> tuple[FloatArray, FloatArray]:
     m[1, 0] = -stiffness
     m[1, 1] = -damping
     m[1, 2] = gain
-    e = linalg.expm(m * dt)
-    return e[:2, :2], e[:2, 2]
+    whole = linalg.expm(m * dt)
+    if lag <= 0.0:
+        return whole[:2, :2], whole[:2, 2], np.zeros(2)
+    late = linalg.expm(m * (1.0 - lag) * dt)  # u[k] acts over the tick's last (1 − lag)
+    early = linalg.expm(m * lag * dt)  # u[k − 1] over its first lag, then propagates
+    return whole[:2, :2], late[:2, 2], late[:2, :2] @ early[:2, 2]
 
 
 def simulate_attitude(
-    axis: AttitudeAxis, command: FloatArray, dt: float, *, start: tuple[float, float]
+    axis: AttitudeAxis,
+    command: FloatArray,
+    dt: float,
+    *,
+    start: tuple[float, float],
+    lag: float = 0.0,
 ) -> FloatArray:
     """The angle of one eq 13 axis under ``command`` (rad, held per tick), from the state
-    ``start`` = (angle, rate); before the record the delayed command is 0 (level)."""
+    ``start`` = (angle, rate); before the record the delayed command is 0 (level).
+    ``lag`` (ticks, [0, 1)) delays the command by that fraction of a tick more."""
     from scipy import signal
 
     n = command.shape[0]
     d = axis.delay_ticks
     u = np.zeros(n)
     u[d:] = command[: n - d] if d else command
-    ad, bd = _discrete(axis, dt)
+    ad, b0, b1 = _discrete(axis, dt, lag)
     tr = ad[0, 0] + ad[1, 1]
     det = ad[0, 0] * ad[1, 1] - ad[0, 1] * ad[1, 0]
-    b = np.array([0.0, bd[0], ad[0, 1] * bd[1] - ad[1, 1] * bd[0]])
+
+    def taps(bd: FloatArray) -> tuple[float, float]:
+        return float(bd[0]), float(ad[0, 1] * bd[1] - ad[1, 1] * bd[0])
+
+    (p1, p2), (q1, q2) = taps(b0), taps(b1)
+    b = np.array([0.0, p1, p2 + q1, q2])
     a = np.array([1.0, -tr, det])
     forced = signal.lfilter(b, a, u)
     x0 = np.array(start)
@@ -236,6 +275,7 @@ def fit_attitude(
     valid: npt.NDArray[np.bool_] | None = None,
     max_delay: int = 12,
     highpass_hz: float = HIGHPASS_HZ,
+    fractional_delay: bool = True,
 ) -> tuple[AttitudeAxis, AxisFit]:
     """Fits one eq 13 axis to a measured angle and its command (rad, one per tick).
 
@@ -246,6 +286,8 @@ def fit_attitude(
         valid: Which angles were measured (dropouts are left out of the residual).
         max_delay: Largest delay tried, ticks.
         highpass_hz: Corner of the residual's high-pass, Hz (0: none; see the module).
+        fractional_delay: Refine the whole-tick delay to a fraction of a tick (False:
+            whole ticks only, as before; ``gcs bench identify`` compares the two).
 
     Returns:
         The axis and its statistics (values wn, zeta, dc_gain, delay_ticks).
@@ -286,21 +328,74 @@ def fit_attitude(
             best = (cost, d, sol)
     assert best is not None
     cost, d, sol = best
-    # Clipped as the residual clipped them: an optimum past a bound sits on it.
-    wn, zeta, gain = (float(min(v, hi)) for v, hi in zip(np.exp(sol.x), _BOUNDS, strict=True))
-    axis = AttitudeAxis(wn=wn, zeta=zeta, dc_gain=gain, delay_ticks=d)
+    # The whole-tick delay found, refined to a fraction of a tick: over a real link the
+    # command lands at some phase of the vehicle's own tick (and its pose comes back late
+    # by a part of one). A whole-tick model absorbs the rest into ωn and ζ (the emulator
+    # over UDP: ωn 10 % and ζ 9 % high at 1 tick, within 1 % at 0.6).
     n = int(mask.sum())
-    sigma2 = 2.0 * cost / max(n - 3, 1)
+
+    def resid4(p: FloatArray) -> FloatArray:
+        wn, zeta, gain = np.exp(p[:3])
+        total = float(np.clip(p[3], 0.0, max_delay + 0.999))
+        whole = math.floor(total)
+        try:
+            axis = AttitudeAxis(
+                wn=float(min(wn, _BOUNDS[0])),
+                zeta=float(min(zeta, _BOUNDS[1])),
+                dc_gain=float(min(gain, _BOUNDS[2])),
+                delay_ticks=whole,
+            )
+        except ValueError:
+            return np.full(n, 1e3)
+        sim = simulate_attitude(axis, u, dt, start=start, lag=total - whole)
+        r: FloatArray = hp(sim - y)[mask]
+        return r
+
+    fine = None
+    hi = max_delay + 0.999
+    for d0 in (d, d - 0.5, d + 0.5) if fractional_delay else ():
+        if not 0.0 <= d0 <= hi:
+            continue
+        lo4 = np.array([-20.0, -20.0, -20.0, 0.0])
+        hi4 = np.array([*np.log(_BOUNDS), hi])
+        s4 = optimize.least_squares(
+            resid4,
+            np.clip(np.array([*sol.x, d0]), lo4 + 1e-9, hi4 - 1e-9),
+            bounds=(lo4, hi4),
+            x_scale=1.0,
+        )
+        if fine is None or s4.cost < fine.cost:
+            fine = s4
+    if fine is None:  # whole ticks only: the integer search's optimum, its delay held
+        fine = optimize.OptimizeResult(
+            x=np.array([*sol.x, float(d)]),
+            cost=sol.cost,
+            jac=np.column_stack((sol.jac, np.zeros(sol.jac.shape[0]))),
+        )
+    # Clipped as the residual clipped them: an optimum past a bound sits on it.
+    wn, zeta, gain = (float(min(v, b)) for v, b in zip(np.exp(fine.x[:3]), _BOUNDS, strict=True))
+    total = float(fine.x[3])
+    d = min(round(total), max_delay)
+    axis = AttitudeAxis(wn=wn, zeta=zeta, dc_gain=gain, delay_ticks=d)
+    sigma2 = 2.0 * float(fine.cost) / max(n - 4, 1)
+    jac = fine.jac if fractional_delay else fine.jac[:, :3]
     try:
-        cov = sigma2 * np.linalg.inv(sol.jac.T @ sol.jac)
+        cov = sigma2 * np.linalg.inv(jac.T @ jac)
         half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
     except np.linalg.LinAlgError:
-        half = np.full(3, math.inf)
+        half = np.full(jac.shape[1], math.inf)
+    if not fractional_delay:
+        half = np.append(half, 0.0)
     # Log parameters: a small interval in log p is p·(that) in p.
     ci = {"wn": wn * half[0], "zeta": zeta * half[1], "dc_gain": gain * half[2]}
-    r2 = _r2(hp(y)[mask], hp(simulate_attitude(axis, u, dt, start=start))[mask])
-    values = {"wn": wn, "zeta": zeta, "dc_gain": gain, "delay_ticks": d}
-    return axis, AxisFit(values=values, ci95={**ci, "delay_ticks": 0.0}, r2=r2, samples=n)
+    whole = math.floor(min(total, hi))
+    fitted = dataclasses.replace(axis, delay_ticks=whole)
+    r2 = _r2(
+        hp(y)[mask], hp(simulate_attitude(fitted, u, dt, start=start, lag=total - whole))[mask]
+    )
+    values = {"wn": wn, "zeta": zeta, "dc_gain": gain, "delay_ticks": d, "delay_fit_ticks": total}
+    ci95 = {**ci, "delay_ticks": 0.0, "delay_fit_ticks": float(half[3])}
+    return axis, AxisFit(values=values, ci95=ci95, r2=r2, samples=n)
 
 
 def predict_attitude(
@@ -378,10 +473,95 @@ def fit_translation(data: FlightData) -> tuple[TranslationAxis, TranslationAxis,
     return axes[0], axes[1], fits[0], fits[1]
 
 
+def fit_thrust_map(data: FlightData, *, exponent: float | None = 1.0) -> AxisFit:
+    """Fits the vertical row with the thrust curve (see the module) to a flight whose
+    ``throttle`` is known; values hover_throttle, exponent, drag (1/s) and weight_n (N,
+    not fitted: the thrust is weight_n·(T/hover_throttle)^exponent).
+
+    Args:
+        data: The flight.
+        exponent: The curve's exponent, held fixed (default 1: the autopilot linearises
+            its thrust); None fits it too. A flight near hover spans too little throttle
+            for it: the ident manoeuvre on the emulator (throttle 0.42–0.49, true 1) gave
+            0.57–0.77 ± 0.13, while F held to 0.1 %.
+
+    Raises:
+        ValueError: The data has no throttle, or it never moves off one value.
+    """
+    from scipy import optimize, signal
+
+    if data.throttle is None:
+        raise ValueError("thrust map: the flight data has no throttle (a MAVLink log has)")
+    pose = _fill_dropouts(data.pose, data.valid)
+    dt, g = data.dt, data.gravity
+    window = min(SAVGOL_WINDOW, (pose.shape[0] // 2) * 2 - 1)
+    thr = np.clip(np.asarray(data.throttle, dtype=np.float64), 1e-4, 1.0)
+    if float(np.ptp(thr)) < 1e-6:
+        raise ValueError("thrust map: the throttle never moved; fit needs a varying thrust")
+    tilt = np.cos(pose[:, 3]) * np.cos(pose[:, 4])
+    v = signal.savgol_filter(pose[:, 2], window, 3, deriv=1, delta=dt)
+    a = signal.savgol_filter(pose[:, 2], window, 3, deriv=2, delta=dt)
+    edge = window
+    target = (a + g)[edge:-edge]
+    vz = v[edge:-edge]
+
+    fixed = exponent is not None
+
+    def model(p: FloatArray) -> FloatArray:
+        f, d = math.exp(p[0]), p[-1]
+        e = exponent if exponent is not None else p[1]
+        drive = signal.savgol_filter(g * tilt * (thr / f) ** e, window, 3)[edge:-edge]
+        out: FloatArray = drive - d * vz
+        return out
+
+    def resid(p: FloatArray) -> FloatArray:
+        r: FloatArray = model(p) - target
+        return r
+
+    # Start: a linear fit of the thrust ratio against the throttle (E = 1).
+    ratio = (target + 0.0) / np.maximum(g * tilt[edge:-edge], 1e-3)
+    slope, intercept = np.polyfit(thr[edge:-edge], ratio, 1)
+    f0 = float(np.clip((1.0 - intercept) / slope if slope > 0 else np.median(thr), 0.05, 0.95))
+    lo, hi = [math.log(0.01), 0.2, 0.0], [0.0, 5.0, 50.0]
+    start = [math.log(f0), 1.0, 0.5]
+    if fixed:
+        lo, hi, start = lo[::2], hi[::2], start[::2]
+    sol = optimize.least_squares(resid, np.array(start), bounds=(lo, hi))
+    f, d = math.exp(float(sol.x[0])), float(sol.x[-1])
+    e = float(exponent) if exponent is not None else float(sol.x[1])
+    n = target.size
+    k = sol.x.size
+    sigma2 = 2.0 * float(sol.cost) / max(n - k, 1) * window  # correlated residuals
+    try:
+        half = Z95 * np.sqrt(np.clip(np.diag(sigma2 * np.linalg.inv(sol.jac.T @ sol.jac)), 0, None))
+    except np.linalg.LinAlgError:
+        half = np.full(k, math.inf)
+    if fixed:
+        half = np.array([half[0], 0.0, half[1]])
+    return AxisFit(
+        values={"hover_throttle": f, "exponent": e, "drag": d, "weight_n": data.hover_thrust},
+        ci95={
+            "hover_throttle": f * float(half[0]),
+            "exponent": float(half[1]),
+            "drag": float(half[2]),
+            "weight_n": 0.0,
+        },
+        r2=_r2(target, model(sol.x)),
+        samples=n,
+    )
+
+
 def identify(
-    data: FlightData, *, max_delay: int = 12, highpass_hz: float = HIGHPASS_HZ
+    data: FlightData,
+    *,
+    max_delay: int = 12,
+    highpass_hz: float = HIGHPASS_HZ,
+    thrust_exponent: float | None = 1.0,
+    fractional_delay: bool = True,
 ) -> Identification:
-    """Fits the whole model (eq 13 roll and pitch, eq 12 x and y) to one flight."""
+    """Fits the whole model (eq 13 roll and pitch, eq 12 x and y, and the thrust map when
+    the data has the throttle: ``thrust_exponent`` as :func:`fit_thrust_map`'s) to one
+    flight."""
     roll, roll_fit = fit_attitude(
         data.pose[:, 3],
         data.command[:, 0],
@@ -389,6 +569,7 @@ def identify(
         valid=data.valid,
         max_delay=max_delay,
         highpass_hz=highpass_hz,
+        fractional_delay=fractional_delay,
     )
     pitch, pitch_fit = fit_attitude(
         data.pose[:, 4],
@@ -397,7 +578,18 @@ def identify(
         valid=data.valid,
         max_delay=max_delay,
         highpass_hz=highpass_hz,
+        fractional_delay=fractional_delay,
     )
     x, y, x_fit, y_fit = fit_translation(data)
-    model = VehicleModel(roll=roll, pitch=pitch, x=x, y=y)
-    return Identification(model=model, roll=roll_fit, pitch=pitch_fit, x=x_fit, y=y_fit)
+    thrust = fit_thrust_map(data, exponent=thrust_exponent) if data.throttle is not None else None
+    curve = None
+    if thrust is not None:
+        t = thrust.values
+        curve = ThrustCurve(
+            hover_throttle=min(max(t["hover_throttle"], 0.05), 0.95),
+            exponent=min(max(t["exponent"], 0.5), 3.0),
+        )
+    model = VehicleModel(roll=roll, pitch=pitch, x=x, y=y, thrust=curve)
+    return Identification(
+        model=model, roll=roll_fit, pitch=pitch_fit, x=x_fit, y=y_fit, thrust_map=thrust
+    )

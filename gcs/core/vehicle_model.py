@@ -38,6 +38,7 @@ __all__ = [
     "PAPER_MODEL",
     "TABLE_I_MODEL",
     "AttitudeAxis",
+    "ThrustCurve",
     "TranslationAxis",
     "VehicleModel",
 ]
@@ -129,6 +130,26 @@ class TranslationAxis:
         check_range("translation", "bias", self.bias, lo=-10.0, hi=10.0, unit="m/s^2")
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ThrustCurve:
+    """A MAVLink vehicle's thrust map: u1 = m·g·(throttle / hover_throttle) ** exponent.
+
+    Information for the operator (``gcs controller --hover-throttle``,
+    ``--thrust-exponent``); the sim plants fly u1 in newtons and do not read it.
+
+    Attributes:
+        hover_throttle: The normalised thrust that holds m·g, in [0.05, 0.95].
+        exponent: The curve's exponent, in [0.5, 3].
+    """
+
+    hover_throttle: float
+    exponent: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_range("thrust", "hover_throttle", self.hover_throttle, lo=0.05, hi=0.95, unit="")
+        check_range("thrust", "exponent", self.exponent, lo=0.5, hi=3.0, unit="")
+
+
 _ROLL: Final = AttitudeAxis.from_eq13(damping=45.83, stiffness=414.53, input_gain=277.32)
 _PITCH: Final = AttitudeAxis.from_eq13(damping=42.57, stiffness=252.15, input_gain=183.62)
 
@@ -142,12 +163,14 @@ class VehicleModel:
         pitch: Pitch autopilot, eq 13.
         x: x translation, eq 12.
         y: y translation, eq 12 (the ÿ row in the physical frame, erratum 2).
+        thrust: The thrust map of a MAVLink vehicle (``[thrust]``), or None.
     """
 
     roll: AttitudeAxis = _ROLL
     pitch: AttitudeAxis = _PITCH
     x: TranslationAxis = TranslationAxis(gain=10.84, drag=0.37, bias=0.16)
     y: TranslationAxis = TranslationAxis(gain=10.49, drag=0.18, bias=-0.28)
+    thrust: ThrustCurve | None = None
 
     def to_array(self) -> npt.NDArray[np.float64]:
         """Packs the model for the kernels (order: ``M_*``)."""
@@ -161,14 +184,18 @@ class VehicleModel:
         return out
 
     def as_dict(self) -> dict[str, Any]:
-        """The coefficients by group and axis (``attitude.roll``, ``translation.x`` …)."""
-        return {
+        """The coefficients by group and axis (``attitude.roll``, ``translation.x`` …, and
+        ``thrust`` when the model has one)."""
+        out: dict[str, Any] = {
             "attitude": {
                 "roll": dataclasses.asdict(self.roll),
                 "pitch": dataclasses.asdict(self.pitch),
             },
             "translation": {"x": dataclasses.asdict(self.x), "y": dataclasses.asdict(self.y)},
         }
+        if self.thrust is not None:
+            out["thrust"] = dataclasses.asdict(self.thrust)
+        return out
 
     def to_toml(self, *, header: str = "") -> str:
         """TOML text that :meth:`from_toml` reads back exactly (floats in full precision)."""
@@ -178,16 +205,32 @@ class VehicleModel:
             for axis, values in d[group].items():
                 lines.append(f"\n[{group}.{axis}]")
                 lines += [f"{k} = {v!r}" for k, v in values.items()]
+        if "thrust" in d:
+            lines.append("\n[thrust]")
+            lines += [f"{k} = {v!r}" for k, v in d["thrust"].items()]
         return "\n".join(lines).lstrip("\n") + "\n"
 
     @classmethod
     def from_mapping(cls, doc: Mapping[str, Any]) -> VehicleModel:
         """From ``{"attitude": {"roll": …, "pitch": …}, "translation": {"x": …, "y": …}}``;
         a missing axis or coefficient keeps the paper's; an unknown key is an error."""
-        unknown = sorted(set(doc) - {"attitude", "translation"})
+        unknown = sorted(set(doc) - {"attitude", "translation", "thrust"})
         if unknown:
-            raise ValueError(f"model: unknown table {unknown[0]!r}; allowed: attitude, translation")
+            raise ValueError(
+                f"model: unknown table {unknown[0]!r}; allowed: attitude, translation, thrust"
+            )
         kw: dict[str, Any] = {}
+        if "thrust" in doc:
+            thrust = doc["thrust"]
+            if not isinstance(thrust, Mapping):
+                raise ValueError("model: [thrust] must be a table")
+            for key in sorted(set(thrust) - {"hover_throttle", "exponent"}):
+                raise ValueError(
+                    f"model: unknown key thrust.{key}; allowed: exponent, hover_throttle"
+                )
+            if "hover_throttle" not in thrust:
+                raise ValueError("model: [thrust] needs hover_throttle")
+            kw["thrust"] = ThrustCurve(**dict(thrust))
         for group, axes, kind in (
             ("attitude", ("roll", "pitch"), AttitudeAxis),
             ("translation", ("x", "y"), TranslationAxis),

@@ -84,6 +84,7 @@ def flight_data_from_log(path: Path | str) -> tuple[FlightData, str | None]:
     at = seqs - seqs[0]
     pose = np.array([r[1] for r in picked], dtype=np.float64)
     command = np.array([r[3] for r in picked], dtype=np.float64)
+    throttle = _throttle_sent(log.config, command[:, 3])
     valid = np.zeros(ticks.size, dtype=bool)
     valid[at] = [r[2] for r in picked]
     data = FlightData(
@@ -92,5 +93,36 @@ def flight_data_from_log(path: Path | str) -> tuple[FlightData, str | None]:
         valid=valid,
         command=np.column_stack([np.interp(ticks, seqs, command[:, j]) for j in range(5)]),
         hover_thrust=hover,
+        throttle=None if throttle is None else np.interp(ticks, seqs, throttle),
+        gravity=_gravity(plant),
     )
     return data, log.warning
+
+
+def _gravity(plant: object) -> float:
+    g = plant.get("gravity") if isinstance(plant, dict) else None
+    return float(g) if isinstance(g, int | float) and g > 0 else 9.8
+
+
+def _throttle_sent(config: dict[str, object], thrust_n: np.ndarray) -> np.ndarray | None:
+    """The normalised thrust each tick sent over MAVLink: the log's own thrust map applied
+    to the commanded u1 as the link applied it (``ThrustMap.to_throttle``: T = F·(u1 /
+    m g)^(1/E), clamped to [0, 1]); None for a log of the sim plant."""
+    plant = config.get("plant")
+    if not isinstance(plant, dict) or plant.get("kind") != "mavlink":
+        return None
+    link = plant.get("mavlink")
+    if not isinstance(link, dict):
+        return None
+    try:
+        weight = float(plant.get("weight_n", VehicleParams().hover_thrust))
+        hover = float(link["hover_throttle"])
+        exponent = float(link.get("thrust_exponent", 1.0))
+    except (KeyError, TypeError, ValueError):
+        return None  # an unreadable calibration: no thrust map, the rest still fits
+    if not (weight > 0.0 and 0.0 < hover < 1.0 and exponent > 0.0):
+        return None
+    u1 = np.where(np.isfinite(thrust_n), thrust_n, weight)
+    ratio = np.maximum(u1, 0.0) / weight
+    out: np.ndarray = np.clip(hover * ratio ** (1.0 / exponent), 0.0, 1.0)
+    return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,13 +39,34 @@ def _identify_parser() -> Parser:
         help="corner of the attitude residual's high-pass, Hz [0, 5] (default "
         f"{HIGHPASS_HZ:g}; 0: none): an autopilot's slow attitude-estimate drift is left out",
     )
+    p.add_argument(
+        "--thrust-exponent",
+        default="1",
+        metavar="E|fit",
+        help="MAVLink logs: the thrust curve's exponent, held fixed in the thrust-map fit, "
+        "[0.5, 3] (default 1: the autopilot linearises thrust), or 'fit' to fit it (needs a "
+        "flight that spans a wide throttle range)",
+    )
     return p
+
+
+def _thrust_exponent(text: str) -> float | None:
+    if text == "fit":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.5 <= value <= 3.0:
+        raise UsageError(f"--thrust-exponent must be a number in [0.5, 3] or fit, got {text!r}")
+    return value
 
 
 def identify_main(argv: Sequence[str]) -> int:
     """``gcs identify FLIGHT.mcap [--out vehicle.toml] [--json] [--max-delay N]``."""
     args = _identify_parser().parse_args(argv)
     flag_range("--highpass", args.highpass, 0.0, 5.0, "Hz")
+    exponent = _thrust_exponent(args.thrust_exponent)
     from gcs.core.identify import identify
     from gcs.tune._logdata import flight_data_from_log
     from gcs.tune._report import identification_table
@@ -52,7 +74,9 @@ def identify_main(argv: Sequence[str]) -> int:
     data, warning = flight_data_from_log(args.log)
     if warning:
         print(f"gcs: warning: {warning}", file=sys.stderr)
-    result = identify(data, max_delay=args.max_delay, highpass_hz=args.highpass)
+    result = identify(
+        data, max_delay=args.max_delay, highpass_hz=args.highpass, thrust_exponent=exponent
+    )
     if args.out:
         header = (
             f"Vehicle model identified by `gcs identify` from {Path(args.log).name}\n"

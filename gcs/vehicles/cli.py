@@ -9,7 +9,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
 
-from gcs._cliutil import Parser, UsageError, finite_float, flag_range, vector3, whole
+from gcs._cliutil import (
+    Parser,
+    UsageError,
+    finite_float,
+    flag_range,
+    read_text,
+    resolve_preset,
+    vector3,
+    whole,
+)
 
 __all__ = ["main", "params_main", "vehicle_main"]
 
@@ -120,6 +129,13 @@ def _parser() -> Parser:
         "--gps", action="store_true", help="a GPS is fitted (GPS_RAW_INT, 3D fix, 12 satellites)"
     )
     p.add_argument("--rc", action="store_true", help="an RC receiver is fitted (RC_CHANNELS)")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE.toml",
+        help="fly this vehicle model (gcs identify's format, or a shipped preset's name) "
+        "instead of the paper's autopilot model",
+    )
     p.add_argument("--duration", type=finite_float, default=None, help="stop after S seconds")
     return p
 
@@ -143,6 +159,15 @@ def main(argv: Sequence[str]) -> int:
     flag_range("--battery-drain", args.battery_drain, 0.0, 60.0, "V/min")
     if args.duration is not None:
         flag_range("--duration", args.duration, 0.1, 86400.0, "s")
+    model = None
+    if args.model is not None:
+        from gcs.core.vehicle_model import VehicleModel
+
+        try:
+            text = read_text(resolve_preset(args.model, "model"), "--model")
+            model = VehicleModel.from_toml(text)
+        except ValueError as exc:
+            raise UsageError(f"--model {args.model!r}: {exc}") from None
     from gcs.vehicles._mav import load_signing_key
     from gcs.vehicles.emulator import EmulatorConfig, VehicleEmulator
 
@@ -177,6 +202,7 @@ def main(argv: Sequence[str]) -> int:
         estimator_fault_s=args.estimator_fault_s,
         gps=args.gps,
         rc=args.rc,
+        model=model,
     )
     try:
         emulator = VehicleEmulator(config)

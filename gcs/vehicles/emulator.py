@@ -40,6 +40,7 @@ from gcs.core.frames import (
     wrap_angle,
 )
 from gcs.core.layout import CMD_SIZE, PHI, PSI, STATE_SIZE, THETA, VX, VY, VZ, X, Y, Z
+from gcs.core.vehicle_model import VehicleModel
 from gcs.vehicles import _mav
 from gcs.vehicles._frames import ThrustMap
 
@@ -152,6 +153,9 @@ class EmulatorConfig:
             an absolute position.
         rc: An RC receiver is fitted: RC_CHANNELS (rssi 80 %: PX4 sends 80, ArduPilot 203
             of 254) and SYS_STATUS's RC bit.
+        model: Fly this vehicle model (``gcs identify``'s format: eq 13 per attitude axis
+            with its delay, eq 12 per translational axis, z as eq 11) instead of the
+            paper's autopilot model: a vehicle whose coefficients identification must find.
     """
 
     listen: str
@@ -180,6 +184,7 @@ class EmulatorConfig:
     estimator_fault_s: float = 0.0
     gps: bool = False
     rc: bool = False
+    model: VehicleModel | None = None
 
     def __post_init__(self) -> None:
         if self.estimator_fault not in ESTIMATOR_FAULTS:
@@ -239,7 +244,12 @@ class VehicleEmulator:
         self.land_complete = True
         self.took_off = False
         self._low_since: float | None = None
-        self.plant = SimPlant("autopilot", yaw_input="rate", wind=config.wind)
+        if config.model is None:
+            self.plant = SimPlant("autopilot", yaw_input="rate", wind=config.wind)
+        else:
+            self.plant = SimPlant(
+                "identified", yaw_input="rate", wind=config.wind, vehicle_model=config.model
+            )
         self.plant.step(np.zeros(CMD_SIZE), 1.0 / config.rate_hz)  # load the kernel now
         state = np.zeros(STATE_SIZE)
         state[X], state[Y], state[Z] = config.start
