@@ -25,6 +25,7 @@ class Running:
         self.recorder = FlightRecorder(folder, **recorder)
         self.recorder.attach(self.node)
         self.stop = threading.Event()
+        self.times: dict[str, float] = {}  # controller time after each scripted command, s
         self.thread = threading.Thread(target=self.node.run, kwargs={"stop": self.stop})
         self.thread.start()
 
@@ -35,24 +36,34 @@ class Running:
         self.node.close()
 
 
-def fly_script(n: ControllerNode) -> None:
+def fly_script(n: ControllerNode) -> dict[str, float]:
     """Arm, take off, fly a circle for 13 s (the RMSE window fills), change gains (one
-    accepted, one refused), hold, land, disarm."""
+    accepted, one refused), hold, land, disarm.
+
+    Returns:
+        The controller's time just after the ``start`` and ``hold`` replies, s: on the sim
+        clock a stalled test thread lets the loop fly on, so the run is as long as these
+        say, not exactly 13 s.
+    """
+    times: dict[str, float] = {}
     assert command(n, "arm")["ok"]
     assert command(n, "takeoff", height=1.0)["ok"]
     fly_for(n, 6.0)
     assert command(n, "trajectory", name="circle", requester="tuner")["ok"]
     assert command(n, "start")["ok"]
+    times["start"] = n.t
     fly_for(n, 4.0)
     assert command(n, "gains", gains={"lambda_x": 3.0}, requester="tuner@lab")["ok"]
     refused = command(n, "gains", gains={"lambda_y": 300.0}, requester="tuner@lab")
     assert not refused["ok"]
     fly_for(n, 9.0)
     assert command(n, "hold")["ok"]
+    times["hold"] = n.t
     fly_for(n, 1.0)
     assert command(n, "land")["ok"]
     wait_state(n, "DISARMED")
     fly_for(n, 0.5)
+    return times
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +71,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Running
     folder = tmp_path_factory.mktemp("recorded")
     run = Running(folder)
     try:
-        fly_script(run.node)
+        run.times = fly_script(run.node)
     finally:
         run.close()
     yield run, list(run.recorder.files)

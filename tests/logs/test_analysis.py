@@ -31,12 +31,14 @@ def test_recomputed_live_rmse_equals_every_recorded_status(
 
 
 def test_summary_has_the_run_and_the_gain_history(recorded: tuple[Running, list[Path]]) -> None:
-    _, files = recorded
+    rec, files = recorded
     s = summarize(read_log(files[1]))
     assert s["vehicle"] == "rec1" and s["kind"] == "flight" and s["complete"]
     assert [r["trajectory"] for r in s["runs"]] == ["circle"]
     run = s["runs"][0]
-    assert 12.0 < run["t_end"] - run["t_start"] < 14.5
+    # As long as the script flew it (13 s, and more if the test thread stalled).
+    flown = rec.times["hold"] - rec.times["start"]
+    assert 12.9 < flown and abs(run["t_end"] - run["t_start"] - flown) < 0.25, (run, rec.times)
     assert run["controller"] == "smc" and run["plant_options"] == []
     assert all(0.0 < run["rmse_mm"][a] < 100.0 for a in "xyz")
     assert [(g["ok"], g["new"]) for g in s["gain_changes"]] == [
