@@ -34,7 +34,7 @@ chromium:
 test: $(STAMP) lint chromium
 	$(BIN)/python -m pytest -q
 
-# The pure and in-process tests, no real-clock flight: about a minute on an idle 2-core
+# The pure and in-process tests, no real-clock flight: about 4 min on a shared 2-core
 # machine. `make test` runs everything; both print the ten slowest tests (pyproject's addopts).
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m 'not slow'
