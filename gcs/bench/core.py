@@ -134,6 +134,7 @@ def bench_core(*, quick: bool = False, interpreted: bool = True) -> dict[str, An
     }
     figures["batch_kernel"] = _batch_kernel_speed(quick)
     figures["sweep"] = _sweep_speed(quick)
+    figures["autotune"] = _autotune_speed(quick)
     if interpreted:
         figures["interpreted"] = _interpreted(quick)
     return figures
@@ -253,6 +254,48 @@ def _sweep_speed(quick: bool) -> dict[str, Any]:
     }
 
 
+def _autotune_speed(quick: bool) -> dict[str, float]:
+    """``gcs tune auto`` on the circle (30 s a run, ±0.2, one seed: five plants a
+    candidate), batched and one run per candidate, interleaved on one warm process pool
+    of every core: wall seconds and runs per wall second, and whether both engines
+    returned the same gains and figures (they must)."""
+    import concurrent.futures
+
+    from gcs.tune.auto import AutoEngine, autotune
+
+    workers = os.cpu_count() or 1
+    maxiter, popsize = (1, 1) if quick else (2, 2)
+    engines: tuple[AutoEngine, ...] = ("batch", "run")
+    walls: dict[str, list[float]] = {"batch": [], "run": []}
+    results: dict[str, Any] = {}
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+
+        def tune(engine: AutoEngine, maxiter: int, popsize: int) -> Any:
+            return autotune(
+                scenario="circle", robust=0.2, seeds=1, maxiter=maxiter, popsize=popsize,
+                workers=workers, executor=pool, engine=engine,
+            )  # fmt: skip
+
+        for engine in engines:  # load both paths' kernels in every worker
+            tune(engine, 1, 1)
+        for _ in range(2 if quick else 3):
+            for engine in engines:
+                r = tune(engine, maxiter, popsize)
+                walls[engine].append(r.wall_seconds)
+                results[engine] = r
+    b, r = results["batch"], results["run"]
+    same = (b.gains, b.nominal, b.worst) == (r.gains, r.nominal, r.worst)
+    return {
+        "workers": float(workers),
+        "runs": float(b.evaluations),
+        "batched_wall_s_median": float(np.median(walls["batch"])),
+        "per_run_wall_s_median": float(np.median(walls["run"])),
+        "speedup": float(np.median(walls["run"]) / np.median(walls["batch"])),
+        "repeats": float(len(walls["batch"])),
+        "same_result": float(same),
+    }
+
+
 def format_core(f: dict[str, Any]) -> str:
     """The benchmark as a readable table."""
     lines = ["controller step (Python call into the compiled kernel), µs: median / p99"]
@@ -311,6 +354,17 @@ def format_core(f: dict[str, Any]) -> str:
         )
         lines.append(
             f"  rotorpy batched: {sw['rotorpy_batched']:.0f}; the issue's target {sw['target']:.0f}"
+        )
+    at = f.get("autotune")
+    if at:
+        lines.append(
+            f"gcs tune auto, circle (30 s a run, +-0.2, 1 seed), {at['runs']:.0f} runs on "
+            f"{at['workers']:.0f} processes, wall s median of {at['repeats']:.0f}:"
+        )
+        lines.append(
+            f"  batched {at['batched_wall_s_median']:.2f} s, one run per candidate "
+            f"{at['per_run_wall_s_median']:.2f} s: {at['speedup']:.1f}x; same gains and "
+            f"figures: {'yes' if at['same_result'] else 'NO'}"
         )
     interp = f.get("interpreted")
     if interp:

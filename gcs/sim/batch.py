@@ -95,6 +95,8 @@ class BatchResult:
         reference: The shared reference (T, 12).
         position: True x, y, z per cell and tick, m (N, T, 3).
         tilt_command: Commanded φd, θd per cell and tick, rad (N, T, 2).
+        thrust_command: Commanded collective thrust u1 per cell and tick, N (N, T): the
+            command's column 3 of ``gcs sim``, which autotune's thrust limit reads.
         wall_seconds: Time of the compiled loop, s.
     """
 
@@ -103,6 +105,7 @@ class BatchResult:
     reference: FloatArray
     position: FloatArray
     tilt_command: FloatArray
+    thrust_command: FloatArray
     wall_seconds: float
 
     @property
@@ -175,17 +178,18 @@ def simulate_batch(scenarios: Sequence[Scenario], *, threads: int = 1) -> BatchR
     kind = CONTROLLER_KINDS[str(first.controller)]
     position = np.empty((n, ticks, 3))
     tilt = np.empty((n, ticks, 2))
+    thrust = np.empty((n, ticks))
     args = (refs, noise, dropped, state0, model, vp, fp, wind, yaw_input, ground, substeps)
     law = (kind, gains, pid, options, first.vehicle.to_array(), dt)
     timing = (first.mocap.latency_ticks, lowpass_alpha(dt, first.mocap.cutoff_hz))
     # A zero-cell call loads the compiled loop, so the timing is of the flights alone.
-    run_batch(*args, *law, *timing, position[:0], tilt[:0])
+    run_batch(*args, *law, *timing, position[:0], tilt[:0], thrust[:0])
 
     def fly(a: int, b: int) -> None:
         # Leading-axis slices stay C-contiguous: the same compiled signature.
         run_batch(
             refs, noise[a:b], dropped[a:b], *args[3:], kind, gains[a:b], pid[a:b],
-            options[a:b], *law[4:], *timing, position[a:b], tilt[a:b],
+            options[a:b], *law[4:], *timing, position[a:b], tilt[a:b], thrust[a:b],
         )  # fmt: skip
 
     bounds = np.linspace(0, n, min(threads, n) + 1).round().astype(int)
@@ -198,7 +202,7 @@ def simulate_batch(scenarios: Sequence[Scenario], *, threads: int = 1) -> BatchR
             for share in shares:
                 share.result()
     wall = time.perf_counter() - start
-    return BatchResult(tuple(scenarios), t, refs, position, tilt, wall)
+    return BatchResult(tuple(scenarios), t, refs, position, tilt, thrust, wall)
 
 
 @inline_kernel
@@ -356,13 +360,15 @@ def run_batch(
     alpha: float,
     position: FloatArray,
     tilt: FloatArray,
+    thrust: FloatArray,
 ) -> None:
     """Flies the first ``position.shape[0]`` cells over every tick of ``refs``.
 
     Cell i has its own ``gains[i]``, ``pid[i]``, ``options[i]`` and mocap ``noise[i]``,
     ``dropped[i]`` (ticks × 6, ticks); everything else is shared. Writes the true
-    position (cells × ticks × 3) and the commanded φd, θd (cells × ticks × 2) at every
-    tick, as :func:`gcs.sim._closed_loop.run_closed_loop` writes its rows.
+    position (cells × ticks × 3), the commanded φd, θd (cells × ticks × 2) and the
+    commanded u1 (cells × ticks) at every tick, as
+    :func:`gcs.sim._closed_loop.run_closed_loop` writes its rows.
     """
     n = position.shape[0]
     ticks = refs.shape[0]
@@ -418,6 +424,7 @@ def run_batch(
             )
             tilt[i, k, 0] = cmd[i, 0]
             tilt[i, k, 1] = cmd[i, 1]
+            thrust[i, k] = cmd[i, 3]
             for j in range(CMD_SIZE):
                 applied[j] = cmd[i, j]
             if plant_model == MODEL_IDENTIFIED:

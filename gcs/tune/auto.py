@@ -10,6 +10,11 @@ reverse). Constraints enter as penalties that dominate any RMSE: chatter over
 The optimiser is ``scipy.optimize.differential_evolution``: bounded, derivative-free
 (the RMSE of a noisy closed loop is not smooth in the gains), and it evaluates each
 generation through a ``map`` that a process pool provides, so all cores work.
+
+A generation's runs fly batched (:func:`gcs.sim.batch.simulate_batch`) when the scenario
+can be: every member and seed on one plant in a few compiled calls, one per worker. Each
+batched run's figures are bit-equal to its single ``gcs sim`` run's, so the optimiser
+takes the same steps and returns the same gains either way; only the wall time differs.
 """
 
 from __future__ import annotations
@@ -24,19 +29,32 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, Literal
 
 import numpy as np
 
 from gcs._cliutil import Parser, UsageError, finite_float, flag_range, whole
+from gcs.core import metrics
 from gcs.core.controller import ControllerName
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.vehicle_model import TABLE_I_MODEL, VehicleModel
-from gcs.sim.runner import simulate
+from gcs.sim.batch import batch_refusal, simulate_batch
+from gcs.sim.runner import Scenario, simulate
 from gcs.tune.sweep import SWEEP_SCENARIOS, cell_scenario, figures
 
-__all__ = ["TUNED", "AutoResult", "auto_main", "autotune", "evaluate"]
+__all__ = [
+    "TUNED",
+    "AutoEngine",
+    "AutoResult",
+    "auto_main",
+    "autotune",
+    "evaluate",
+    "evaluate_batch",
+]
+
+AutoEngine = Literal["batch", "run"]
+"""How a generation flies: batched kernels, or one ``gcs sim`` run each."""
 
 TUNED: Final[dict[str, tuple[float, float]]] = {
     "lambda_x": (0.5, 15.0),
@@ -61,10 +79,8 @@ class _Task:
     controller: ControllerName = "smc"
 
 
-def evaluate(task: _Task) -> dict[str, float]:
-    """One run's figures: RMSE per axis (mm), chatter, max tilt, and the share of ticks
-    whose tilt or thrust command sat at its limit."""
-    scenario = cell_scenario(
+def _scenario(task: _Task) -> Scenario:
+    return cell_scenario(
         scenario=task.scenario,
         gains=task.gains,
         base=task.base,
@@ -73,18 +89,41 @@ def evaluate(task: _Task) -> dict[str, float]:
         seed=task.seed,
         controller=task.controller,
     )
-    result = simulate(scenario)
-    s = result.summary()
+
+
+def _limit_shares(scenario: Scenario, tilt_cmd: Any, u1: Any) -> dict[str, float]:
+    """The share of the window's ticks whose tilt command (φd, θd in rad, (T, 2)) or
+    thrust command (u1 in N, (T,)) sat at its limit."""
     opts = scenario.options
-    cmd = result.command[result.window]
     weight = scenario.vehicle.hover_thrust
-    tilt = np.degrees(np.maximum(np.abs(cmd[:, 0]), np.abs(cmd[:, 1])))
+    tilt = np.degrees(np.maximum(np.abs(tilt_cmd[:, 0]), np.abs(tilt_cmd[:, 1])))
     at_tilt = float(np.mean(tilt >= opts.tilt_max_deg - 1e-6))
-    u1 = cmd[:, 3]
     at_thrust = float(
         np.mean((u1 <= opts.thrust_min * weight + 1e-9) | (u1 >= opts.thrust_max * weight - 1e-9))
     )
-    return {**figures(s), "at_tilt_limit": at_tilt, "at_thrust_limit": at_thrust}
+    return {"at_tilt_limit": at_tilt, "at_thrust_limit": at_thrust}
+
+
+def evaluate(task: _Task) -> dict[str, float]:
+    """One run's figures: RMSE per axis (mm), chatter, max tilt, and the share of ticks
+    whose tilt or thrust command sat at its limit."""
+    scenario = _scenario(task)
+    result = simulate(scenario)
+    cmd = result.command[result.window]
+    return {**figures(result.summary()), **_limit_shares(scenario, cmd[:, 0:2], cmd[:, 3])}
+
+
+def evaluate_batch(tasks: Sequence[_Task]) -> list[dict[str, float]]:
+    """:func:`evaluate` of each task, bit-equal, flown in one batch (the tasks may differ
+    only in gains and seed)."""
+    scenarios = [_scenario(t) for t in tasks]
+    flown = simulate_batch(scenarios)
+    out = []
+    for i, scenario in enumerate(scenarios):
+        w = metrics.eval_window(flown.t.size, scenario.eval_from)
+        shares = _limit_shares(scenario, flown.tilt_command[i, w], flown.thrust_command[i, w])
+        out.append({**figures(flown.summary(i)), **shares})
+    return out
 
 
 def _cost(run: dict[str, float]) -> float:
@@ -120,6 +159,8 @@ class AutoResult:
     evaluations: int
     wall_seconds: float
     message: str
+    engine: AutoEngine = "run"
+    note: str | None = None
 
 
 def autotune(
@@ -138,6 +179,7 @@ def autotune(
     progress: Callable[[int, int, int], None] | None = None,
     controller: ControllerName = "smc",
     executor: concurrent.futures.Executor | None = None,
+    engine: AutoEngine | None = None,
 ) -> AutoResult:
     """Minimises the worst-case max(RMSE x, RMSE y) over the corners and seeds, flying
     the built-in ``controller`` (its other gains and options from ``base``).
@@ -145,7 +187,9 @@ def autotune(
     ``progress`` is called after each generation with (generations flown, at most
     ``maxiter + 1``, runs so far); the optimiser may stop earlier when it converges.
     ``executor`` flies the runs (default: a pool of ``workers`` local processes), e.g. a
-    Dask cluster's."""
+    Dask cluster's. ``engine`` None batches when the scenario can be batched and flies
+    single runs otherwise (the result says which, and why in its ``note``); either
+    engine gives the same result for the same seeds."""
     base = base or ControllerSettings()
     mocap = mocap or MocapNoise()
     names = list(TUNED)
@@ -154,6 +198,23 @@ def autotune(
     if robust > 0.0:
         plants += corner_models(model or TABLE_I_MODEL, robust)[1:]
     seed_list = list(range(seed, seed + seeds))
+    refusals = {
+        batch_refusal(
+            cell_scenario(
+                scenario=scenario, gains={}, base=base, model=p, mocap=mocap, seed=seed,
+                controller=controller,
+            )
+        )
+        for p in plants
+    } - {None}  # fmt: skip
+    refusal = "; ".join(sorted(str(r) for r in refusals)) or None
+    note = None
+    if engine is None:
+        engine = "run" if refusal else "batch"
+        if refusal:
+            note = f"one run per candidate, not batched: {refusal}"
+    elif engine == "batch" and refusal:
+        raise ValueError(f"engine batch: {refusal}")
     start = time.perf_counter()
     n_workers = workers or os.cpu_count() or 1
     evaluations = 0
@@ -170,13 +231,30 @@ def autotune(
             concurrent.futures.ProcessPoolExecutor(max_workers=n_workers)
         )
 
+        def fly(flat: list[_Task]) -> list[dict[str, float]]:
+            """Every task's figures, in order: one run each, or a few batches per plant
+            (a batch's cells share the plant, so each plant's tasks split over workers)."""
+            if engine == "run":
+                return list(pool.map(evaluate, flat))
+            jobs: list[list[int]] = []
+            for p in range(len(plants)):
+                mine = [i for i, t in enumerate(flat) if t.model is plants[p]]
+                shares = np.array_split(np.arange(len(mine)), min(n_workers, len(mine)))
+                jobs += [[mine[j] for j in share] for share in shares if share.size]
+            flown = pool.map(evaluate_batch, [[flat[i] for i in job] for job in jobs])
+            out: list[dict[str, float]] = [{} for _ in flat]
+            for job, runs in zip(jobs, flown, strict=True):
+                for i, run in zip(job, runs, strict=True):
+                    out[i] = run
+            return out
+
         def vector_cost(population: Any) -> Any:
             nonlocal evaluations, generations
             # vectorized=True hands the generation as (gains, members).
             pop = np.asarray(population).reshape(len(names), -1).T
             jobs = [tasks(member.tolist()) for member in pop]
             flat = [t for group in jobs for t in group]
-            runs = list(pool.map(evaluate, flat))
+            runs = fly(flat)
             evaluations += len(flat)
             generations += 1
             if progress is not None:
@@ -205,7 +283,7 @@ def autotune(
             tol=1e-3,
         )
         best = {n: float(v) for n, v in zip(names, sol.x, strict=True)}
-        runs = list(pool.map(evaluate, tasks(sol.x.tolist())))
+        runs = fly(tasks(sol.x.tolist()))
     nominal = runs[0]  # the plant `gcs sim` flies, the first seed
     worst = max(runs, key=_cost)
     return AutoResult(
@@ -215,6 +293,8 @@ def autotune(
         evaluations=evaluations,
         wall_seconds=time.perf_counter() - start,
         message=str(sol.message),
+        engine=engine,
+        note=note,
     )
 
 
@@ -310,6 +390,11 @@ def _parser() -> Parser:
     p.add_argument("--popsize", type=whole(1, 50), default=4, help="population per gain [1, 50]")
     p.add_argument("--workers", type=whole(1, 256), default=None, help="processes (all cores)")
     p.add_argument(
+        "--engine", choices=("batch", "run"), default=None,
+        help="batch: each generation in batched kernels (the default when the scenario "
+        "can be); run: one gcs sim run per candidate. Both give the same result",
+    )  # fmt: skip
+    p.add_argument(
         "--dask", metavar="ADDRESS",
         help="fly on a Dask cluster (tcp://HOST:8786; the dask extra) instead of local processes",
     )  # fmt: skip
@@ -337,7 +422,12 @@ def auto_main(argv: Sequence[str]) -> int:
     from gcs.tune._executor import executor_for
 
     with executor_for(dask=args.dask, workers=args.workers) as (pool, _):
-        result = _autotune_on(pool, args, model, base)
+        try:
+            result = _autotune_on(pool, args, model, base)
+        except ValueError as exc:
+            if not str(exc).startswith("engine batch:"):
+                raise
+            raise UsageError(f"--engine {exc}") from None
     return _report(result, args, argv, base)
 
 
@@ -355,12 +445,15 @@ def _autotune_on(pool: concurrent.futures.Executor, args: Any, model: Any, base:
         progress=_print_progress if args.progress else None,
         controller=args.controller,
         executor=pool,
+        engine=args.engine,
     )
 
 
 def _report(result: AutoResult, args: Any, argv: Sequence[str], base: Any) -> int:
     """Prints (and writes, with ``--out``) what ``gcs tune auto`` found."""
     seeds = list(range(args.seed, args.seed + args.seeds))
+    if result.note:
+        print(f"gcs: note: {result.note}", file=sys.stderr)
     broken = _broken(result.worst)
     if broken:
         print(f"gcs: warning: the worst case breaks a constraint: {broken}", file=sys.stderr)
@@ -385,7 +478,9 @@ def _report(result: AutoResult, args: Any, argv: Sequence[str], base: Any) -> in
         g = ", ".join(f"{k} {v:.4g}" for k, v in result.gains.items())
         n, w = result.nominal, result.worst
         print(
-            f"tuned in {result.evaluations} runs, {result.wall_seconds:.1f} s ({result.message})\n"
+            f"tuned in {result.evaluations} runs, {result.wall_seconds:.1f} s, "
+            f"{'batched' if result.engine == 'batch' else 'one run per candidate'} "
+            f"({result.message})\n"
             f"gains: {g}\n"
             f"nominal: RMSE x/y {n['rmse_x_mm']:.2f} / {n['rmse_y_mm']:.2f} mm, chatter "
             f"{n['chatter_deg_per_tick']:.3f} deg/tick\n"

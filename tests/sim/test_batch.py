@@ -46,6 +46,7 @@ def _assert_each_cell_equals_gcs_sim(cells: list[Scenario]) -> None:
         alone = simulate(cell)
         np.testing.assert_array_equal(batch.position[i], alone.truth[:, 0:3])
         np.testing.assert_array_equal(batch.tilt_command[i], alone.command[:, 0:2])
+        np.testing.assert_array_equal(batch.thrust_command[i], alone.command[:, 3])
         want, got = alone.summary(), batch.summary(i)
         for key in ("rmse_mm", "max_error_mm", "max_tilt_cmd_deg", "chatter_deg_per_tick"):
             assert got[key] == want[key], key  # exactly, not approximately

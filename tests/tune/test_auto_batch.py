@@ -1,0 +1,48 @@
+"""Autotune's batched evaluation equals its single `gcs sim` runs, bit for bit."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+
+import pytest
+
+from gcs.core.estimator import MocapNoise
+from gcs.core.settings import ControllerSettings
+from gcs.core.vehicle_model import TABLE_I_MODEL
+from gcs.tune.auto import _Task, autotune, corner_models, evaluate, evaluate_batch
+
+
+def _tight_thrust() -> ControllerSettings:
+    # A thrust band of ±2 % about hover: the noisy z loop's command touches both ends,
+    # so the thrust-limit share is neither 0 nor 1 and a wrong figure would show.
+    base = ControllerSettings()
+    options = dataclasses.replace(base.options, thrust_min=0.98, thrust_max=1.02)
+    return dataclasses.replace(base, options=options)
+
+
+@pytest.mark.parametrize("model", [None, corner_models(TABLE_I_MODEL, 0.2)[3]])
+def test_each_batched_candidate_equals_its_single_run(model: object) -> None:
+    base = _tight_thrust()
+    gains = [{}, {"lambda_x": 15.0, "sigma_x": 8.0, "epsilon": 0.02}, {"lambda_z": 20.0}]
+    tasks = [
+        _Task("step", g, base, model, seed, MocapNoise())  # type: ignore[arg-type]
+        for g in gains
+        for seed in (0, 7)
+    ]
+    batched = evaluate_batch(tasks)
+    alone = [evaluate(t) for t in tasks]
+    assert batched == alone  # every figure exactly, not approximately
+    assert any(0.0 < run["at_thrust_limit"] < 1.0 for run in alone)
+    assert any(run["at_tilt_limit"] > 0.0 for run in alone)
+
+
+def test_the_batched_autotune_returns_what_single_runs_return() -> None:
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
+        kw = {"scenario": "step", "robust": 0.1, "seeds": 1, "maxiter": 1, "popsize": 1}
+        runs = autotune(**kw, workers=2, executor=pool, engine="run")  # type: ignore[arg-type]
+        batched = autotune(**kw, workers=2, executor=pool)  # type: ignore[arg-type]
+    assert batched.engine == "batch" and runs.engine == "run"
+    assert batched.gains == runs.gains
+    assert batched.nominal == runs.nominal and batched.worst == runs.worst
+    assert batched.evaluations == runs.evaluations
