@@ -8,9 +8,13 @@ delay d (whole ticks) the continuous model φ̈ = −2ζωn φ̇ − ωn² φ + 
 discretised exactly under the zero-order hold of the command, simulated from the
 measured start over the whole record, and (ωn, ζ, K) minimise the squared difference
 to the measured angle (``scipy.optimize.least_squares``, started from an ARX fit). The
-delay with the least residual wins. Simulating, rather than regressing on measured past
-angles (ARX), keeps mocap noise out of the regressors, where it would bias the damping.
-In closed loop the command depends on past noise only, so the fit stays consistent.
+delay with the least residual wins, and is then refined to a fraction of a tick (a fourth
+parameter: the command of tick k acts that fraction of a tick late, discretised exactly
+by the modified z-transform), since over a real link the command lands at some phase of
+the vehicle's own tick and a whole-tick model would put the rest into ωn and ζ.
+Simulating, rather than regressing on measured past angles (ARX), keeps mocap noise out
+of the regressors, where it would bias the damping. In closed loop the command depends
+on past noise only, so the fit stays consistent.
 
 The residual is high-passed (second-order Butterworth at ``HIGHPASS_HZ``, below the
 manoeuvre's lowest sweep, 0.5 Hz) before it is squared: a real autopilot holds its own
