@@ -264,7 +264,7 @@ def _autotune_speed(quick: bool) -> dict[str, float]:
     from gcs.tune.auto import AutoEngine, autotune
 
     workers = os.cpu_count() or 1
-    maxiter, popsize = (1, 1) if quick else (2, 2)
+    maxiter, popsize = (1, 1) if quick else (2, 3)
     engines: tuple[AutoEngine, ...] = ("batch", "run")
     walls: dict[str, list[float]] = {"batch": [], "run": []}
     results: dict[str, Any] = {}

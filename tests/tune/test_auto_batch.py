@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import json
 
 import pytest
 
+from gcs.cli import main
 from gcs.core.estimator import MocapNoise
 from gcs.core.settings import ControllerSettings
 from gcs.core.vehicle_model import TABLE_I_MODEL
@@ -46,3 +48,17 @@ def test_the_batched_autotune_returns_what_single_runs_return() -> None:
     assert batched.gains == runs.gains
     assert batched.nominal == runs.nominal and batched.worst == runs.worst
     assert batched.evaluations == runs.evaluations
+
+
+def test_the_engine_is_chosen_and_reported(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["tune", "auto", "--scenario", "hover", "--robust", "0", "--seeds", "1",
+            "--maxiter", "1", "--popsize", "1", "--workers", "1", "--json"]  # fmt: skip
+    out = {}
+    for engine in ("run", "batch"):
+        assert main([*argv, "--engine", engine]) == 0
+        out[engine] = json.loads(capsys.readouterr().out)
+    assert out["run"]["engine"] == "run" and out["batch"]["engine"] == "batch"
+    assert out["run"]["gains"] == out["batch"]["gains"]
+    assert out["run"]["worst"] == out["batch"]["worst"]
+    assert main([*argv, "--engine", "gpu"]) == 2
+    assert "--engine" in capsys.readouterr().err
