@@ -45,7 +45,7 @@ def _why(node: Any) -> str:
 def fly_ident_flights(
     folder: Path,
     *,
-    model: Path,
+    model: Path | None,
     flights: int = 2,
     seed: int = 0,
     hover_throttle: float = 0.5,
@@ -57,7 +57,8 @@ def fly_ident_flights(
 
     Args:
         folder: Where the flight logs go.
-        model: The emulator's vehicle model file.
+        model: The emulator's vehicle model file (its identified, eq 12 plant), or None
+            for the emulator's default vehicle (the paper's autopilot model).
         flights: Flights (one log each).
         seed: The emulator's noise seed.
         hover_throttle: The emulator's true hover throttle.
@@ -80,8 +81,9 @@ def fly_ident_flights(
     spool = ("--spool-up", "0") if autopilot == "ardupilot" else ()
     emulator = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "vehicle-emulator", "--listen",
-         f"udpin:127.0.0.1:{port}", "--autopilot", autopilot, "--model", str(model),
-         "--seed", str(seed), "--hover-throttle", str(hover_throttle), *spool, *emulator_args],
+         f"udpin:127.0.0.1:{port}", "--autopilot", autopilot,
+         *(() if model is None else ("--model", str(model))), "--seed", str(seed),
+         "--hover-throttle", str(hover_throttle), *spool, *emulator_args],
         env=dict(os.environ, PYTHONPATH=REPO),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

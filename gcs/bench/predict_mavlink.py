@@ -4,13 +4,16 @@ The controller node (real clock, 120 Hz) flies ``gcs vehicle-emulator`` over MAV
 UDP, as in the lab, along a repeating circle (r 0.5 m, T 10 s). Every ``horizon_s`` a
 random staged change (the sim bench's ranges, σ from 0.6) is predicted as the UI predicts
 it: from the last 0.2 s of the node's estimates, at the reference time of its last
-reference position, on the paper's model (which the emulator's autopilot model is), with
-the controller's gain ramp. The change is then applied and flown for the horizon, and the
-flown RMSE (estimate against reference, as the RMSE tab counts it) is compared with the
-predicted one.
+reference position, with the controller's gain ramp, on two models in the same run: the
+paper's (which the emulator's autopilot model is), and one identified from an ``ident``
+flight through the same emulator first (``gcs identify`` on its log, as an operator would
+make one; ``identified=False`` skips it). The change is then applied and flown for the
+horizon, and the flown RMSE (estimate against reference, as the RMSE tab counts it) is
+compared with each prediction.
 
-What the prediction does not model here is the link itself: the emulator's own
-integration, MAVLink's thrust map, the setpoint's trip over UDP and the estimate's delay.
+What the paper's model leaves out is the link itself: the emulator's own integration,
+MAVLink's thrust map, the setpoint's trip over UDP and the estimate's delay. The
+identified model has what of them the log shows (the delay above all, in whole ticks).
 """
 
 from __future__ import annotations
@@ -52,20 +55,80 @@ def _wait(predicate: Any, timeout: float, what: str) -> None:
     raise RuntimeError(f"bench predict: no {what} within {timeout:g} s")
 
 
+def _identify_through_emulator(autopilot: str, seed: int) -> tuple[Any, dict[str, Any]]:
+    """One ``ident`` flight through the emulator, identified: the same vehicle the bench
+    then flies (the emulator's default), not a model file of its own."""
+    import tempfile
+
+    from gcs.bench.identify_mavlink import fly_ident_flights
+    from gcs.core.identify import identify
+    from gcs.core.vehicle_model import PAPER_MODEL
+    from gcs.tune._logdata import flight_data_from_log
+
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-predict-") as tmp:
+        folder = Path(tmp)
+        logs = fly_ident_flights(folder, model=None, flights=1, seed=seed, autopilot=autopilot)
+        data, _ = flight_data_from_log(logs[0])
+    found = identify(data)
+    summary = {
+        name: {
+            "wn": getattr(found.model, name).wn,
+            "zeta": getattr(found.model, name).zeta,
+            "dc_gain": getattr(found.model, name).dc_gain,
+            "delay_ticks": getattr(found.model, name).delay_ticks,
+            "paper_wn": getattr(PAPER_MODEL, name).wn,
+            "paper_delay_ticks": getattr(PAPER_MODEL, name).delay_ticks,
+        }
+        for name in ("roll", "pitch")
+    }
+    return found.model, summary
+
+
+def _relative(rows: list[dict[str, Any]], model: str) -> dict[str, float]:
+    rel = [
+        abs(p - f) / f * 100.0
+        for r in rows
+        for p, f in zip(r["predicted_mm"][model], r["flew_mm"], strict=True)
+    ]
+    return {
+        "median_pct": float(np.median(rel)),
+        "p90_pct": float(np.percentile(rel, 90)),
+        "max_pct": float(max(rel)),
+        "within_25_pct": sum(1 for x in rel if x <= 25.0) / len(rel),
+    }
+
+
 def bench_predict_mavlink(
-    *, changes: int = 20, horizon_s: float = 10.0, seed: int = 0, autopilot: str = "px4"
+    *,
+    changes: int = 20,
+    horizon_s: float = 10.0,
+    seed: int = 0,
+    autopilot: str = "px4",
+    identified: bool = True,
 ) -> dict[str, Any]:
     """Flies ``changes`` staged changes through the emulator; see the module.
 
+    Args:
+        changes: Staged changes counted.
+        horizon_s: Seconds each is predicted and flown, s.
+        seed: The draws' seed (and the identification flight's noise).
+        autopilot: ``px4`` or ``ardupilot``, as the emulator plays it.
+        identified: Also predict on a model identified through the emulator first.
+
     Returns:
-        The relative RMSE error (%) median, p90 and max over both axes; per change the
-        gains, the predicted and the flown RMSE x and y; the loop's overruns.
+        Per model (``paper``, ``identified``) the relative RMSE error (%) median, p90 and
+        max over both axes; per change the gains, the predicted RMSE x and y per model and
+        the flown ones; the identified coefficients; the loop's overruns.
     """
     from gcs.bench.mavlink import _free_udp_port, _port_taken
     from gcs.controller.flight import FlightState
     from gcs.controller.node import ControllerNode, NodeConfig
     from gcs.vehicles.mavlink import MavlinkConfig
 
+    models: dict[str, Any] = {"paper": None}
+    identification: dict[str, Any] | None = None
+    if identified:
+        models["identified"], identification = _identify_through_emulator(autopilot, seed)
     sys.setswitchinterval(0.001)  # as gcs controller does
     rng = np.random.default_rng(seed)
     port = _free_udp_port()
@@ -133,13 +196,18 @@ def bench_predict_mavlink(
             poses = np.array([r[1][[0, 1, 2, 6, 7, 8]] for r in recent])
             t_ref = reference_time(circle, recent[-1][2][0:3], guess=recent[-1][3])
             start = start_from_poses(t, poses, t_ref=t_ref)
-            scenario = Scenario(name="circle", trajectory=circle, mocap=MocapNoise())
             t0 = time.perf_counter()
-            predicted = predict(
-                scenario, start=start, horizon_s=horizon_s,
-                gains={"staged": staged}, ramp_from=flying, ramp_s=ramp_s,
-            )["staged"].figures()  # fmt: skip
-            took_ms = (time.perf_counter() - t0) * 1e3
+            predicted: dict[str, Any] = {}
+            for name, model in models.items():
+                scenario = Scenario(
+                    name="circle", trajectory=circle, mocap=MocapNoise(),
+                    plant="autopilot" if model is None else "identified", model=model,
+                )  # fmt: skip
+                predicted[name] = predict(
+                    scenario, start=start, horizon_s=horizon_s,
+                    gains={"staged": staged}, ramp_from=flying, ramp_s=ramp_s,
+                )["staged"].figures()  # fmt: skip
+            took_ms = (time.perf_counter() - t0) * 1e3 / len(models)
             changed_at = t[-1]
             body = json.dumps({"gains": {k: getattr(staged, k) for k in _RANGES}}).encode()
             if not json.loads(node.submit("gains", body))["ok"]:
@@ -164,7 +232,9 @@ def bench_predict_mavlink(
             out.append(
                 {
                     "gains": {k: getattr(staged, k) for k in _RANGES},
-                    "predicted_mm": [predicted["rmse_x_mm"], predicted["rmse_y_mm"]],
+                    "predicted_mm": {
+                        name: [p["rmse_x_mm"], p["rmse_y_mm"]] for name, p in predicted.items()
+                    },
                     "flew_mm": [float(flew[0]), float(flew[1])],
                     "ticks": len(window),
                     "prediction_ms": took_ms,
@@ -178,21 +248,12 @@ def bench_predict_mavlink(
             node.close()
         emulator.terminate()
         emulator.wait(timeout=10.0)
-    rel = [
-        abs(p - f) / f * 100.0
-        for r in out
-        for p, f in zip(r["predicted_mm"], r["flew_mm"], strict=True)
-    ]
     return {
         "autopilot": autopilot,
         "changes": changes,
         "horizon_s": horizon_s,
-        "relative_rmse_error": {
-            "median_pct": float(np.median(rel)),
-            "p90_pct": float(np.percentile(rel, 90)),
-            "max_pct": float(max(rel)),
-            "within_25_pct": sum(1 for x in rel if x <= 25.0) / len(rel),
-        },
+        "relative_rmse_error": {name: _relative(out, name) for name in models},
+        "identification": identification,
         "overruns": int(overruns),
         "refused_draws": refused,
         "interrupted": interrupted,
@@ -203,15 +264,28 @@ def bench_predict_mavlink(
 
 def format_predict_mavlink(f: dict[str, Any]) -> str:
     """The figures as text."""
-    s = f["relative_rmse_error"]
     lines = [
         f"predicted against flown RMSE x and y through MAVLink ({f['autopilot']} emulator), "
-        f"{f['changes']} random staged changes, {f['horizon_s']:g} s each, the paper's model",
-        f"  |predicted - flew| / flew: median {s['median_pct']:.1f} %, p90 {s['p90_pct']:.1f} %, "
-        f"max {s['max_pct']:.1f} %; within 25 %: {s['within_25_pct'] * 100:.0f} % "
+        f"{f['changes']} random staged changes, {f['horizon_s']:g} s each "
         f"(loop overruns {f['overruns']}; {f['refused_draws']} draws refused by the flight "
         "envelope, drawn again)",
     ]
+    ident = f.get("identification")
+    if ident:
+        lines.append(
+            "  identified through the emulator (one ident flight): "
+            + "; ".join(
+                f"{axis} wn {a['wn']:.2f} rad/s (paper {a['paper_wn']:.2f}), zeta {a['zeta']:.3f},"
+                f" delay {a['delay_ticks']} ticks (paper {a['paper_delay_ticks']})"
+                for axis, a in ident.items()
+            )
+        )
+    for name, s in f["relative_rmse_error"].items():
+        lines.append(
+            f"  {name + ' model:':18s} |predicted - flew| / flew: median {s['median_pct']:.1f} %,"
+            f" p90 {s['p90_pct']:.1f} %, max {s['max_pct']:.1f} %; within 25 %: "
+            f"{s['within_25_pct'] * 100:.0f} %"
+        )
     for why in f["interrupted"]:
         lines.append(f"  not counted: tracking stopped during a change ({why})")
     for r in f["rows"]:
@@ -219,6 +293,6 @@ def format_predict_mavlink(f: dict[str, Any]) -> str:
         lines.append(
             f"    λ {g['lambda_x']:.2f}/{g['lambda_y']:.2f} σ {g['sigma_x']:.2f}/{g['sigma_y']:.2f}"
             f" ε {g['epsilon']:.3f}: flew {r['flew_mm'][0]:6.1f} {r['flew_mm'][1]:6.1f}"
-            f"  predicted {r['predicted_mm'][0]:6.1f} {r['predicted_mm'][1]:6.1f}"
+            + "".join(f"  {name} {p[0]:6.1f} {p[1]:6.1f}" for name, p in r["predicted_mm"].items())
         )
     return "\n".join(lines)

@@ -215,3 +215,35 @@ def test_the_reference_time_is_found_from_the_reference_position() -> None:
     at = circle.sample(7.3456)[0, 0:3]
     assert reference_time(circle, at, guess=7.2) == pytest.approx(7.3456, abs=1e-6)
     assert reference_time(circle, at + 1.0, guess=7.2) == 7.2  # nothing close: the guess
+
+
+def test_the_emulator_bench_compares_each_model_with_what_flew() -> None:
+    from gcs.bench.predict_mavlink import _relative, format_predict_mavlink
+
+    gains = {"lambda_x": 2.0, "lambda_y": 2.0, "sigma_x": 1.0, "sigma_y": 1.0, "epsilon": 0.1}
+    rows = [
+        {"gains": gains, "flew_mm": [10.0, 20.0],
+         "predicted_mm": {"paper": [11.0, 14.0], "identified": [10.0, 21.0]}},
+        {"gains": gains, "flew_mm": [5.0, 4.0],
+         "predicted_mm": {"paper": [5.5, 6.0], "identified": [5.0, 4.4]}},
+    ]  # fmt: skip
+    paper, identified = _relative(rows, "paper"), _relative(rows, "identified")
+    # |p - f| / f: paper 10, 30, 10, 50 %; identified 0, 5, 0, 10 %.
+    assert paper["median_pct"] == pytest.approx(20.0) and paper["max_pct"] == pytest.approx(50.0)
+    assert paper["within_25_pct"] == 0.5
+    assert identified["median_pct"] == pytest.approx(2.5) and identified["within_25_pct"] == 1.0
+    text = format_predict_mavlink(
+        {
+            "autopilot": "px4", "changes": 2, "horizon_s": 10.0, "overruns": 0,
+            "refused_draws": 0, "interrupted": [], "rows": rows,
+            "relative_rmse_error": {"paper": paper, "identified": identified},
+            "identification": {
+                axis: {"wn": 17.0, "zeta": 1.7, "dc_gain": 1.2, "delay_ticks": 1,
+                       "paper_wn": 17.0, "paper_delay_ticks": 0}
+                for axis in ("roll", "pitch")
+            },
+        }
+    )  # fmt: skip
+    assert "paper model:" in text and "identified model:" in text
+    assert "median 20.0 %" in text and "median 2.5 %" in text
+    assert "delay 1 ticks (paper 0)" in text
