@@ -62,3 +62,20 @@ def test_the_engine_is_chosen_and_reported(capsys: pytest.CaptureFixture[str]) -
     assert out["run"]["worst"] == out["batch"]["worst"]
     assert main([*argv, "--engine", "gpu"]) == 2
     assert "--engine" in capsys.readouterr().err
+
+
+def test_a_scenario_that_cannot_batch_falls_back_to_single_runs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # No built-in law or plant that autotune flies is refused today, so the refusal is
+    # forced; the fallback must still fly, and say why.
+    import gcs.tune.auto as auto
+
+    monkeypatch.setattr(auto, "batch_refusal", lambda _s: "plant 'full' is not batched")
+    kw = {"scenario": "hover", "robust": 0.0, "seeds": 1, "maxiter": 1, "popsize": 1}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        got = autotune(**kw, executor=pool)  # type: ignore[arg-type]
+        assert got.engine == "run"
+        assert got.note == "one run per candidate, not batched: plant 'full' is not batched"
+        with pytest.raises(ValueError, match=r"^engine batch: plant 'full' is not batched$"):
+            autotune(**kw, executor=pool, engine="batch")  # type: ignore[arg-type]
