@@ -55,33 +55,55 @@ def _wait(predicate: Any, timeout: float, what: str) -> None:
     raise RuntimeError(f"bench predict: no {what} within {timeout:g} s")
 
 
+_IDENTIFY_CHILD = """
+import json, sys, tempfile
+from pathlib import Path
+from gcs.bench.identify_mavlink import fly_ident_flights
+from gcs.core.identify import identify
+from gcs.tune._logdata import flight_data_from_log
+with tempfile.TemporaryDirectory(prefix="gcs-bench-predict-") as tmp:
+    logs = fly_ident_flights(
+        Path(tmp), model=None, flights=1, seed=int(sys.argv[1]), autopilot=sys.argv[2]
+    )
+    data, _ = flight_data_from_log(logs[0])
+print("--- model ---")
+print(identify(data).model.to_toml())
+"""
+
+
 def _identify_through_emulator(autopilot: str, seed: int) -> tuple[Any, dict[str, Any]]:
     """One ``ident`` flight through the emulator, identified: the same vehicle the bench
-    then flies (the emulator's default), not a model file of its own."""
-    import tempfile
+    then flies (the emulator's default), not a model file of its own.
 
-    from gcs.bench.identify_mavlink import fly_ident_flights
-    from gcs.core.identify import identify
-    from gcs.core.vehicle_model import PAPER_MODEL
-    from gcs.tune._logdata import flight_data_from_log
+    It flies in a child process, so that nothing of it (its node's threads, the log's
+    heap) stays in the process whose loop then flies the changes.
+    """
+    from gcs.core.vehicle_model import PAPER_MODEL, VehicleModel
 
-    with tempfile.TemporaryDirectory(prefix="gcs-bench-predict-") as tmp:
-        folder = Path(tmp)
-        logs = fly_ident_flights(folder, model=None, flights=1, seed=seed, autopilot=autopilot)
-        data, _ = flight_data_from_log(logs[0])
-    found = identify(data)
+    child = subprocess.run(
+        [sys.executable, "-c", _IDENTIFY_CHILD, str(seed), autopilot],
+        env=dict(os.environ, PYTHONPATH=REPO),
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    if child.returncode != 0:
+        last = (child.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"bench predict: the identification flight failed: {last}")
+    model = VehicleModel.from_toml(child.stdout.split("--- model ---\n", 1)[-1])
     summary = {
         name: {
-            "wn": getattr(found.model, name).wn,
-            "zeta": getattr(found.model, name).zeta,
-            "dc_gain": getattr(found.model, name).dc_gain,
-            "delay_ticks": getattr(found.model, name).delay_ticks,
+            "wn": getattr(model, name).wn,
+            "zeta": getattr(model, name).zeta,
+            "dc_gain": getattr(model, name).dc_gain,
+            "delay_ticks": getattr(model, name).delay_ticks,
             "paper_wn": getattr(PAPER_MODEL, name).wn,
             "paper_delay_ticks": getattr(PAPER_MODEL, name).delay_ticks,
         }
         for name in ("roll", "pitch")
     }
-    return found.model, summary
+    return model, summary
 
 
 def _relative(rows: list[dict[str, Any]], model: str) -> dict[str, float]:
