@@ -26,11 +26,24 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UiStack]:
         s.close()
 
 
-def _commands(stack: UiStack) -> list[str]:
-    return [e.name for e in stack.probe.snapshot_events() if e.kind == "command"]
+def _commands(stack: UiStack, *, after: set[tuple[int, str]] | None = None) -> list[str]:
+    """The commands the vehicle reported, but those in ``after`` (seen before)."""
+    return [
+        e.name
+        for e in stack.probe.snapshot_events()
+        if e.kind == "command" and (e.stamp_ns, e.name) not in (after or set())
+    ]
+
+
+def _seen(stack: UiStack) -> set[tuple[int, str]]:
+    # The stack outlives a first attempt: its rerun must not count that attempt's
+    # commands (the operator's E-STOP, the clean-up's disarm and reset).
+    return {(e.stamp_ns, e.name) for e in stack.probe.snapshot_events() if e.kind == "command"}
 
 
 def test_without_the_token_a_browser_watches_and_with_it_commands(stack: UiStack) -> None:
+    wait_until(lambda: stack.state() == "DISARMED", 20.0, "DISARMED")
+    before = _seen(stack)
     with browser() as chrome:
         watcher = open_page(chrome, stack.url, width=1280, height=720, uncovered=False)
         operator = open_page(chrome, stack.url, width=1280, height=720, uncovered=False)
@@ -55,7 +68,8 @@ def test_without_the_token_a_browser_watches_and_with_it_commands(stack: UiStack
             )
             time.sleep(1.0)
             assert stack.station.door.refused >= 1
-            assert _commands(stack) == [], "a read-only browser's command reached the vehicle"
+            reached = _commands(stack, after=before)
+            assert reached == [], f"a read-only browser's command reached the vehicle: {reached}"
             assert stack.state() == "DISARMED"
 
             operator.bring_to_front()
@@ -75,7 +89,7 @@ def test_without_the_token_a_browser_watches_and_with_it_commands(stack: UiStack
             operator.evaluate("() => document.activeElement && document.activeElement.blur()")
             operator.keyboard.press("Shift+E")
             wait_until(lambda: stack.state() == "ESTOP", 10.0, "ESTOP from the shortcut")
-            assert "estop" in _commands(stack)
+            assert "estop" in _commands(stack, after=before)
             save(operator, "22-operator-estop-shortcut")
             # The watcher still may not: it is read-only until it gives the token.
             assert not stack.station.door.may_command(None)
