@@ -271,6 +271,21 @@ def _start(y: FloatArray, dt: float) -> tuple[float, float]:
     return float(y[0]), rate
 
 
+def _bounded_axis(wn_zeta_gain: FloatArray, delay_ticks: int) -> AttitudeAxis | None:
+    """The axis of an optimiser's (ωn rad/s, ζ, K), each held under its bound, or None
+    where the axis refuses them (the residual then says "far off")."""
+    wn, zeta, gain = wn_zeta_gain
+    try:
+        return AttitudeAxis(
+            wn=float(min(wn, _BOUNDS[0])),
+            zeta=float(min(zeta, _BOUNDS[1])),
+            dc_gain=float(min(gain, _BOUNDS[2])),
+            delay_ticks=delay_ticks,
+        )
+    except ValueError:
+        return None
+
+
 def fit_attitude(
     angle: FloatArray,
     command: FloatArray,
@@ -309,15 +324,8 @@ def fit_attitude(
         guess = np.log(np.array(_arx_guess(y, u, dt, d)))
 
         def resid(p: FloatArray, d: int = d) -> FloatArray:
-            wn, zeta, gain = np.exp(np.clip(p, -20.0, 5.0))
-            try:
-                axis = AttitudeAxis(
-                    wn=float(min(wn, _BOUNDS[0])),
-                    zeta=float(min(zeta, _BOUNDS[1])),
-                    dc_gain=float(min(gain, _BOUNDS[2])),
-                    delay_ticks=d,
-                )
-            except ValueError:
+            axis = _bounded_axis(np.exp(np.clip(p, -20.0, 5.0)), d)
+            if axis is None:
                 return np.full(int(mask.sum()), 1e3)
             r: FloatArray = hp(simulate_attitude(axis, u, dt, start=start) - y)[mask]
             return r
@@ -339,17 +347,10 @@ def fit_attitude(
     n = int(mask.sum())
 
     def resid4(p: FloatArray) -> FloatArray:
-        wn, zeta, gain = np.exp(p[:3])
         total = float(np.clip(p[3], 0.0, max_delay + 0.999))
         whole = math.floor(total)
-        try:
-            axis = AttitudeAxis(
-                wn=float(min(wn, _BOUNDS[0])),
-                zeta=float(min(zeta, _BOUNDS[1])),
-                dc_gain=float(min(gain, _BOUNDS[2])),
-                delay_ticks=whole,
-            )
-        except ValueError:
+        axis = _bounded_axis(np.exp(p[:3]), whole)
+        if axis is None:
             return np.full(n, 1e3)
         sim = simulate_attitude(axis, u, dt, start=start, lag=total - whole)
         r: FloatArray = hp(sim - y)[mask]
